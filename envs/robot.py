@@ -1,0 +1,148 @@
+"""The HRP-2 lower-limb robot: its one MJCF file, its names, and both simulators' views of it.
+
+Robot facts live here and in ``assets/hrp2_legs.xml``; everything else looks things up by name.
+
+Conventions (the one tested place where they are converted):
+
+=============  ============================  =============================================
+simulator      configuration                 velocity
+=============  ============================  =============================================
+MuJoCo         base xyz [m], quaternion      base linear velocity in the **world** frame,
+               (w, x, y, z), 12 joints [rad] angular velocity in the base frame, joints
+Pinocchio      base xyz [m], quaternion      base twist (linear, angular) in the **base**
+               (x, y, z, w), 12 joints [rad] frame, joints [rad/s]
+=============  ============================  =============================================
+
+The free joint's origin is the waist body's origin in both, and the joints come in the same
+order (the file's tree order: right leg, then left leg), which ``tests/test_robot.py`` checks.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+ROBOT_XML = ASSETS / "hrp2_legs.xml"
+
+BASE_BODY = "BODY"
+LEG_JOINTS = ("JOINT0", "JOINT1", "JOINT2", "JOINT3", "JOINT4", "JOINT5")
+"""hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
+JOINT_NAMES = tuple(f"RLEG_{j}" for j in LEG_JOINTS) + tuple(f"LLEG_{j}" for j in LEG_JOINTS)
+LEFT_SOLE = "LLEG_SOLE"
+RIGHT_SOLE = "RLEG_SOLE"
+SOLE_FRAMES = (LEFT_SOLE, RIGHT_SOLE)
+"""Sole frames (MuJoCo sites, Pinocchio frames), in the planner's order [left, right]."""
+SOLE_GEOMS = ("LLEG_sole", "RLEG_sole")
+SOLE_HALF_SIZE = (0.115, 0.07)
+"""Half length and half width of the rectangular sole [m]."""
+FLOOR_GEOM = "floor"
+HALF_SITTING = "half_sitting"
+NQ, NV, NJ = 19, 18, 12
+
+
+def robot_sha256(path: Path = ROBOT_XML) -> str:
+    """SHA-256 of the robot file: references store it to detect a changed model."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def load_pinocchio_model(path: Path = ROBOT_XML) -> pin.Model:
+    """The robot as a Pinocchio model with a free-flyer base (read from the MJCF)."""
+    return pin.buildModelFromMJCF(str(path))
+
+
+@functools.lru_cache(maxsize=4)
+def _raw_mujoco_model(path: str) -> mujoco.MjModel:
+    return mujoco.MjModel.from_xml_path(path)
+
+
+def torque_limits(path: Path = ROBOT_XML) -> np.ndarray:
+    """(12,) joint torque limits [N m] in ``JOINT_NAMES`` order (the file's actuatorfrcrange)."""
+    model = _raw_mujoco_model(str(path))
+    ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) for name in JOINT_NAMES]
+    return model.jnt_actfrcrange[ids, 1].copy()
+
+
+def build_mujoco_model(path: Path = ROBOT_XML, timestep: float = 0.002, floor_friction: float = 1.0
+                       ) -> mujoco.MjModel:
+    """The robot on a floor with one torque actuator per joint, limited by its actuatorfrcrange.
+
+    Only the floor (with a light) and the actuators are added to the file's content.
+    """
+    spec = mujoco.MjSpec.from_file(str(path))
+    spec.option.timestep = timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 720
+    texture = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                               rgb1=[0.25, 0.3, 0.35], rgb2=[0.35, 0.4, 0.45], width=300, height=300)
+    material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1)
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture.name
+    spec.worldbody.add_geom(name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
+                            contype=1, conaffinity=2, material="grid",
+                            friction=[floor_friction, 0.02, 0.001])
+    spec.worldbody.add_light(name="sun", pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             diffuse=[0.7, 0.7, 0.7])
+    limits = torque_limits(path)
+    for name, limit in zip(JOINT_NAMES, limits):
+        spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                          ctrlrange=[-limit, limit], ctrllimited=True, gear=[1, 0, 0, 0, 0, 0])
+    return spec.compile()
+
+
+def half_sitting_configuration(path: Path = ROBOT_XML) -> np.ndarray:
+    """(19,) the half-sitting posture as a Pinocchio configuration (keyframe of the file)."""
+    model = _raw_mujoco_model(str(path))
+    key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, HALF_SITTING)
+    qpos = model.key_qpos[key].copy()
+    q, _ = mj_to_pin(qpos, np.zeros(model.nv))
+    return q
+
+
+def leg_length(model: pin.Model, data: pin.Data | None = None) -> float:
+    """Hip-to-sole distance [m] of the straight leg (neutral configuration)."""
+    data = data or model.createData()
+    q = pin.neutral(model)
+    pin.framesForwardKinematics(model, data, q)
+    hip = data.oMi[model.getJointId(JOINT_NAMES[0])].translation
+    sole = data.oMf[model.getFrameId(RIGHT_SOLE)].translation
+    return float(np.linalg.norm(hip - sole))
+
+
+# ---------------------------------------------------------------- conversions
+def _quat_wxyz_to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
+    mat = np.zeros(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat_wxyz, dtype=float) / np.linalg.norm(quat_wxyz))
+    return mat.reshape(3, 3)
+
+
+def mj_to_pin(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """MuJoCo (qpos, qvel) -> Pinocchio (q, v) for a free-flyer robot (see the module table)."""
+    qpos = np.asarray(qpos, dtype=float)
+    qvel = np.asarray(qvel, dtype=float)
+    q = qpos.copy()
+    q[3:6] = qpos[4:7]
+    q[6] = qpos[3]
+    rotation = _quat_wxyz_to_matrix(qpos[3:7])
+    v = qvel.copy()
+    v[0:3] = rotation.T @ qvel[0:3]
+    return q, v
+
+
+def pin_to_mj(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio (q, v) -> MuJoCo (qpos, qvel): the inverse of :func:`mj_to_pin`."""
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    qpos = q.copy()
+    qpos[3] = q[6]
+    qpos[4:7] = q[3:6]
+    rotation = _quat_wxyz_to_matrix(qpos[3:7])
+    qvel = v.copy()
+    qvel[0:3] = rotation @ v[0:3]
+    return qpos, qvel

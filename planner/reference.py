@@ -1,0 +1,199 @@
+"""`WalkingReference`: the walk the planner outputs, the contract between planner and env.
+
+One ``.npz`` file, readable without this code (``numpy.load``). Keys, shapes, units, frames:
+
+=======================  =============  ==========================================================
+key                      shape          meaning
+=======================  =============  ==========================================================
+``t``                    (N+1,)         knot times [s]
+``q``                    (N+1, nq)      configuration, Pinocchio convention: base position [m],
+                                        base quaternion (x, y, z, w), joint angles [rad]
+``v``                    (N+1, nv)      velocity, Pinocchio convention: base twist in the base
+                                        frame [m/s, rad/s], joint rates [rad/s]
+``tau``                  (N, nj)        joint torques [N m], held over interval k
+``contacts``             (N+1, 2)       bool, soles in contact on interval k, order [left, right]
+``wrenches``             (N, 2, 6)      whole-body contact wrench [force N; torque N m] of each
+                                        sole at the sole frame origin, world-aligned axes
+``com``                  (N+1, 3)       whole-body CoM(q) [m, world]
+``momentum``             (N+1, 6)       whole-body A_g(q) v = [m ċ; L] about the CoM [kg m/s, kg m²/s]
+``centroidal_com``       (N+1, 3)       centroidal c [m, world]
+``centroidal_momentum``  (N+1, 6)       centroidal [m ċ; L] about the CoM, world axes
+``centroidal_wrenches``  (N, 2, 6)      centroidal contact wrenches, same convention as ``wrenches``
+``footsteps``            (S+1, 2, 3)    sole positions [m, world] after each of the S steps
+``sole_positions``       (N+1, 2, 3)    nominal sole positions of the gait [m, world]
+``meta``                 ()             JSON string: robot file name and SHA-256, gait parameters,
+                                        solver settings, per-iteration residuals and timings,
+                                        package version
+=======================  =============  ==========================================================
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.errors import ReferenceFileError
+
+ARRAY_KEYS = ("t", "q", "v", "tau", "contacts", "wrenches", "com", "momentum",
+              "centroidal_com", "centroidal_momentum", "centroidal_wrenches",
+              "footsteps", "sole_positions")
+
+
+@dataclass(frozen=True)
+class ReferenceSample:
+    """The reference at one time ``t`` (see :meth:`WalkingReference.at`)."""
+
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    contacts: np.ndarray
+    wrenches: np.ndarray
+    com: np.ndarray
+    sole_positions: np.ndarray
+
+
+def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    """Spherical interpolation of unit quaternions (any component order), shortest arc."""
+    dot = float(np.dot(q0, q1))
+    if dot < 0.0:
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        out = q0 + s * (q1 - q0)
+        return out / np.linalg.norm(out)
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    return (np.sin((1 - s) * theta) * q0 + np.sin(s * theta) * q1) / np.sin(theta)
+
+
+@dataclass
+class WalkingReference:
+    """A planned walk; see the module docstring for every field's shape, unit and frame."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    contacts: np.ndarray
+    wrenches: np.ndarray
+    com: np.ndarray
+    momentum: np.ndarray
+    centroidal_com: np.ndarray
+    centroidal_momentum: np.ndarray
+    centroidal_wrenches: np.ndarray
+    footsteps: np.ndarray
+    sole_positions: np.ndarray
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.t) - 1
+        expected = {
+            "q": (n + 1, None), "v": (n + 1, None), "tau": (n, None), "contacts": (n + 1, 2),
+            "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
+            "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
+            "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
+        }
+        for key, shape in expected.items():
+            arr = getattr(self, key)
+            if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
+                raise ReferenceFileError(
+                    f"walking reference field {key!r} has shape {arr.shape}, expected {shape} "
+                    f"for N = {n} intervals")
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def n_knots(self) -> int:
+        return len(self.t) - 1
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def robot_sha256(self) -> str | None:
+        return self.meta.get("robot", {}).get("sha256")
+
+    def at(self, time: float) -> ReferenceSample:
+        """The reference at ``time`` [s], clamped to [0, duration].
+
+        Configuration: base position and joints interpolated linearly, the base quaternion by
+        slerp (a geodesic on R³ × SO(3)); velocity linearly; torques, wrenches and contacts
+        are held over each interval (they are piecewise constant in both problems).
+        """
+        time = float(np.clip(time, self.t[0], self.t[-1]))
+        k = int(min(np.searchsorted(self.t, time, side="right") - 1, self.n_knots - 1))
+        k = max(k, 0)
+        s = (time - self.t[k]) / (self.t[k + 1] - self.t[k])
+        q0, q1 = self.q[k], self.q[k + 1]
+        q = q0 + s * (q1 - q0)
+        q[3:7] = _slerp(q0[3:7], q1[3:7], s)
+        v = self.v[k] + s * (self.v[k + 1] - self.v[k])
+        com = self.com[k] + s * (self.com[k + 1] - self.com[k])
+        soles = self.sole_positions[k] + s * (self.sole_positions[k + 1] - self.sole_positions[k])
+        contact_knot = k + 1 if s >= 1.0 else k
+        return ReferenceSample(time, q, v, self.tau[k].copy(), self.contacts[contact_knot].copy(),
+                               self.wrenches[k].copy(), com, soles)
+
+    # ------------------------------------------------------------------ I/O
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write one ``.npz`` atomically (a temporary file renamed over ``path``)."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {key: np.asarray(getattr(self, key)) for key in ARRAY_KEYS}
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz.tmp")
+        try:
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, robot_sha256: str | None = None) -> "WalkingReference":
+        """Read a reference written by :meth:`save`.
+
+        Raises :class:`ReferenceFileError` when the file is missing, truncated or corrupt, lacks
+        a key, or (with ``robot_sha256``) was made for another robot file.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise ReferenceFileError(f"walking reference {path} does not exist")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = [key for key in ARRAY_KEYS + ("meta",) if key not in data.files]
+                if missing:
+                    raise ReferenceFileError(f"walking reference {path} lacks the keys {missing}")
+                arrays = {key: data[key] for key in ARRAY_KEYS}
+                meta = json.loads(str(data["meta"]))
+        except ReferenceFileError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, json.JSONDecodeError) as exc:
+            raise ReferenceFileError(f"walking reference {path} is truncated or corrupt: {exc}") from exc
+        arrays["contacts"] = arrays["contacts"].astype(bool)
+        reference = cls(**arrays, meta=meta)
+        if robot_sha256 is not None and reference.robot_sha256 != robot_sha256:
+            raise ReferenceFileError(
+                f"walking reference {path} was made for robot file "
+                f"{meta.get('robot', {}).get('file')!r} with SHA-256 {reference.robot_sha256}, "
+                f"not the installed model (SHA-256 {robot_sha256})")
+        return reference
+
+    def equals(self, other: "WalkingReference") -> bool:
+        """Exact equality of every array and of ``meta``."""
+        return all(np.array_equal(getattr(self, f.name), getattr(other, f.name))
+                   for f in fields(self) if f.name != "meta") and self.meta == other.meta
