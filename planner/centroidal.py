@@ -1,0 +1,539 @@
+"""The centroidal optimal-control problem (the "centroidal step" of the ADMM, eq. (10)).
+
+The state of the centroidal model is the CoM and the centroidal momentum; the controls are
+the contact wrenches of the stance soles. The continuous dynamics is the Newton-Euler
+equation (2) of the paper,
+
+    m c̈ = Σ_i f_i + m g,        L̇ = Σ_i (p_i − c) × f_i + τ_i,
+
+written for 6-D sole wrenches (a sole wrench [f; τ] at the sole frame origin p_i is the sum
+of the point forces of eq. (2) over the sole's contact points).
+
+Glossary (units, frames)
+------------------------
+- ``N``: number of intervals of the gait (:class:`planner.gait.Gait`), ``dt`` [s] its step;
+  knot k = 0..N at time k dt, interval k = [k dt, (k+1) dt].
+- ``m`` [kg]: total mass; ``g = (0, 0, -9.81)`` [m/s²], world frame.
+- ``c_k`` [m, world]: CoM position at knot k.
+- ``h_k = m ċ_k`` [kg m/s, world]: linear momentum at knot k.
+- ``L_k`` [kg m²/s, world axes, about the CoM]: angular momentum at knot k.
+- ``w_ik = [f_ik; τ_ik]`` [N; N m]: wrench exerted by the ground on sole i (order [left,
+  right]) on interval k, at the sole frame origin ``p_ik = gait.sole_positions[k, i]``,
+  world-aligned axes (flat feet: the sole frame has the world orientation). It exists only
+  while ``gait.contacts[k, i]``; a swinging sole's wrench is zero (no decision variable).
+
+Discretisation (consistent with Crocoddyl's semi-implicit Euler, v⁺ = v + dt a; q⁺ = q + dt v⁺)
+----------------------------------------------------------------------------------------------
+    h_{k+1} = h_k + dt (Σ_i f_ik + m g)
+    c_{k+1} = c_k + dt h_{k+1} / m
+    L_{k+1} = L_k + dt Σ_i ((p_ik − c_k) × f_ik + τ_ik)         k = 0..N−1
+
+Constraints
+-----------
+- Contact-wrench polytope K of each stance wrench: ``lb ≤ A w ≤ ub`` with A, lb, ub from
+  ``crocoddyl.WrenchCone(I₃, μ, [2 hx, 2 hy], 4, True)`` (the whole-body side uses the same):
+  unilaterality f_z ≥ 0, the inner friction pyramid, the CoP inside the sole rectangle
+  (|τ_x| ≤ hy f_z, |τ_y| ≤ hx f_z) and the yaw-torque bounds. Infinite bounds are skipped.
+- Boundary: c_0 = com0, h_0 = 0, L_0 = 0 (the walk starts at rest); h_N = 0, L_N = 0 and
+  c_N xy = midpoint of the final footsteps (the walk ends at rest over the final support).
+  All boundary conditions are simple variable bounds.
+- Fixed angular momentum (section IV-E): ``solve(..., fixed_angular_momentum=L)`` bounds
+  L_k = L[k] for every knot k = 0..N (so L_0 = 0 / L_N = 0 are replaced by the given L) and
+  the angular-momentum dynamics then constrain the wrenches and c.
+
+Costs (running terms are integrated as Σ dt (…), as Crocoddyl weights its running costs)
+---------------------------------------------------------------------------------------
+First solve, :meth:`CentroidalProblem.solve_initial` (paper V-A):
+
+    Σ_{k=0..N} dt [ w_v ‖h_k/m‖² + w_z (c_kz − com0_z)² + w_b B_k(c_k) ]
+  + Σ_{k=0..N−1} dt Σ_i [ w_f ‖f_ik‖² + w_τ ‖τ_ik‖² ]
+
+with w_v = 10 (CoM velocity), w_f = 1e-4 (forces), w_τ = 1e-2 (torques), a weak CoM-height
+regularisation w_z (default 1) toward the initial height, and the kinematic-feasibility
+proxy B_k, a smooth (relaxed) log barrier standing in for the paper's learned feasibility
+measure [7]:
+
+    B_k(c) = Σ_{i stance at k} β(1 − ‖c − p_ik‖² / r²) + β((c_z − z_min)/(z_max − z_min))
+                                                       + β((z_max − c_z)/(z_max − z_min))
+    β(s) = −ln s                                  for s ≥ δ
+         = ½ (((s − 2δ)/δ)² − 1) − ln δ           for s < δ   (C², defined for every s)
+
+- reach r = max_i ‖com0 − p_i0‖ + reach_margin · leg_length: the legs may extend by
+  ``reach_margin`` (default 5 %) of the leg length beyond the initial (half-sitting) posture;
+- height band [z_min, z_max] = com0_z + [−height_band_below, +height_band_above] · leg_length
+  (defaults 10 % each), the knees neither collapse nor lift the CoM unreachably;
+- δ = ``barrier_delta`` (default 0.05), w_b = ``barrier_weight`` (default 1).
+Stance at knot k means ``gait.contacts[k, i]`` (contacts[N] = the final stance).
+
+Later solves, :meth:`CentroidalProblem.solve` (the ADMM augmented-Lagrangian terms only):
+
+    Σ_{k=0..N} dt [ ρ_c/2 ‖c_k − c_ref,k‖² + ρ_m/2 ‖[h_k; L_k] − m_ref,k‖² ]
+  + Σ_{k=0..N−1} dt Σ_i ρ_λ/2 ‖w_ik − w_ref,ik‖²
+
+All knots are treated alike, the terminal knot N included (weight ρ dt; the whole-body side
+puts ρ dt on its terminal model, which Crocoddyl does not multiply by dt). Swinging soles
+contribute the constant ρ_λ/2 dt ‖w_ref‖², which is included in the reported ``cost``.
+
+Implementation (measured on the default walk, 190 intervals, 2 shared CPU cores: cold
+``solve_initial`` ~100 ms / 8 iterations, cold ``solve`` ~80-90 ms / 7-8 iterations, warm
+``solve`` ~30-45 ms / 2-3 iterations; IPOPT's linear algebra (MUMPS) dominates, the CasADi
+function evaluations are ~4-5 ms of a warm solve): one CasADi SX NLP built once per problem (all references, weights and the
+initial/ADMM cost switch are parameters; boundary values and the fixed L are variable
+bounds), solved by IPOPT (MUMPS, exact Hessian). Re-solves are warm-started in primal and
+dual variables (``warm_start_init_point``) by a second IPOPT instance of the same NLP.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import crocoddyl
+import numpy as np
+
+from planner.consensus import Consensus, ConsensusWeights
+from planner.errors import PlanningError
+from planner.gait import Gait
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+_SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class CentroidalSettings:
+    """Settings of the centroidal problem (costs of the first solve, polytope, IPOPT)."""
+
+    friction_coefficient: float = 0.7
+    """μ of the friction pyramid (inner approximation, 4 facets)."""
+    com_velocity_weight: float = 10.0
+    """w_v on ‖ċ‖² in the first solve (paper V-A)."""
+    force_weight: float = 1e-4
+    """w_f on ‖f‖² in the first solve (paper V-A)."""
+    torque_weight: float = 1e-2
+    """w_τ on ‖τ‖² in the first solve (paper V-A)."""
+    com_height_weight: float = 1.0
+    """w_z on (c_z − com0_z)² in the first solve: weak regularisation of the CoM height."""
+    barrier_weight: float = 1.0
+    """w_b on the kinematic-feasibility log barrier in the first solve."""
+    barrier_delta: float = 0.05
+    """δ of the relaxed log barrier: quadratic extension below this normalised slack."""
+    reach_margin: float = 0.05
+    """Leg extension allowed beyond the initial CoM-sole distance d0, as a fraction of leg length."""
+    flexion_margin: float = 0.10
+    """Leg flexion allowed below the initial CoM-sole distance d0, as a fraction of leg length."""
+    height_band_below: float = 0.10
+    """z_min = com0_z − height_band_below · leg_length."""
+    height_band_above: float = 0.10
+    """z_max = com0_z + height_band_above · leg_length."""
+    cone_form: str = "face"
+    """How K is imposed: "face", lb ≤ A w ≤ ub on 6-D wrench variables; "span", each wrench is
+    G β with β ≥ 0 the 16 pyramid-edge intensities at the sole corners (same polytope,
+    bounds instead of inequality rows: a smaller KKT system)."""
+    tolerance: float = 1e-8
+    """IPOPT ``tol``."""
+    max_iterations: int = 200
+    """IPOPT ``max_iter``."""
+    warm_mu_init: float = 1e-6
+    """IPOPT ``mu_init`` of warm-started solves."""
+    warm_bound_push: float = 1e-9
+    """IPOPT ``warm_start_bound_push`` / ``warm_start_mult_bound_push`` (and slack variants)."""
+
+
+@dataclass(frozen=True)
+class CentroidalSolution:
+    """A solution of the centroidal problem."""
+
+    com: np.ndarray
+    """(N+1, 3) c [m, world]."""
+    momentum: np.ndarray
+    """(N+1, 6) [m ċ; L] [kg m/s; kg m²/s, world axes, about the CoM]."""
+    wrenches: np.ndarray
+    """(N, 2, 6) sole wrenches [f; τ] at the sole frame, world axes, [left, right]; 0 in swing."""
+    cost: float
+    iterations: int
+    solve_time: float
+    """Wall time of the IPOPT call [s]."""
+    status: str
+    x: np.ndarray = field(repr=False, default=None)
+    lam_x: np.ndarray = field(repr=False, default=None)
+    lam_g: np.ndarray = field(repr=False, default=None)
+    ipopt_time: float = field(repr=False, default=float("nan"))
+    """IPOPT's own t_wall_total [s] (for profiling)."""
+
+    @property
+    def consensus(self) -> Consensus:
+        return Consensus(self.com.copy(), self.momentum.copy(), self.wrenches.copy())
+
+
+def _relaxed_log(s, delta: float):
+    """C² relaxed log barrier β(s) (see the module docstring); defined for every s."""
+    quad = 0.5 * (((s - 2 * delta) / delta) ** 2 - 1) - math.log(delta)
+    return ca.if_else(s >= delta, -ca.log(ca.fmax(s, delta)), quad)
+
+
+def _positive(name: str, value) -> float:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _finite_array(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite (contains NaN or inf)")
+    return arr
+
+
+class CentroidalProblem:
+    """The centroidal OCP of a gait: built once, solved cold then warm (see module docstring)."""
+
+    def __init__(self, gait: Gait, mass: float, com0: np.ndarray,
+                 sole_half_size: tuple[float, float], leg_length: float,
+                 settings: CentroidalSettings = CentroidalSettings(),
+                 weights: ConsensusWeights = ConsensusWeights()):
+        if not isinstance(gait, Gait):
+            raise ValueError(f"gait must be a planner.gait.Gait, got {type(gait).__name__}")
+        self.gait = gait
+        self.mass = _positive("mass", mass)
+        self.com0 = _finite_array("com0", com0, (3,))
+        if len(tuple(sole_half_size)) != 2:
+            raise ValueError(f"sole_half_size must be (half length, half width), got {sole_half_size!r}")
+        self.sole_half_size = tuple(_positive("sole_half_size", v) for v in sole_half_size)
+        self.leg_length = _positive("leg_length", leg_length)
+        if not isinstance(settings, CentroidalSettings):
+            raise ValueError("settings must be a CentroidalSettings")
+        _positive("settings.friction_coefficient", settings.friction_coefficient)
+        if not isinstance(weights, ConsensusWeights):
+            raise ValueError("weights must be a ConsensusWeights")
+        for name in ("com", "momentum", "wrench"):
+            w = float(getattr(weights, name))
+            if not math.isfinite(w) or w < 0:
+                raise ValueError(f"weights.{name} must be non-negative, got {w!r}")
+        self.settings = settings
+        self.weights = weights
+        self.n = gait.n_knots
+        self.dt = gait.dt
+        cone = crocoddyl.WrenchCone(np.eye(3), settings.friction_coefficient,
+                                    np.array([2 * self.sole_half_size[0], 2 * self.sole_half_size[1]]),
+                                    4, True)
+        self.cone_A = np.array(cone.A)
+        self.cone_lb = np.array(cone.lb)
+        self.cone_ub = np.array(cone.ub)
+        if settings.cone_form not in ("face", "span"):
+            raise ValueError(f"settings.cone_form must be 'face' or 'span', got {settings.cone_form!r}")
+        self.span = settings.cone_form == "span"
+        self.G = self._span_generators()
+        self._G_pinv = np.linalg.pinv(self.G)
+        p0 = gait.sole_positions[0]
+        d0 = float(max(np.linalg.norm(self.com0 - p0[i]) for i in range(2)))
+        self.reach = (d0 - settings.flexion_margin * self.leg_length,
+                      d0 + settings.reach_margin * self.leg_length)
+        if self.reach[0] <= 0:
+            raise ValueError("settings.flexion_margin leaves no admissible CoM-sole distance")
+        self.z_band = (float(self.com0[2] - settings.height_band_below * self.leg_length),
+                       float(self.com0[2] + settings.height_band_above * self.leg_length))
+        self.final_midpoint = gait.footsteps[-1].mean(axis=0)
+        self._build()
+        self._cold = None
+        self._warm = None
+        self.last_solution: CentroidalSolution | None = None
+
+    # ------------------------------------------------------------------ building
+    def _span_generators(self) -> np.ndarray:
+        """(6, 16) wrenches of the pyramid edges at the 4 sole corners (the span form of K).
+
+        With the same inner pyramid μ/√2 as the face form A, the cone they span is the same
+        polytope (Caron et al., 2015); both forms are checked against A in the tests.
+        """
+        hx, hy = self.sole_half_size
+        mu = self.settings.friction_coefficient / math.sqrt(2.0)
+        cols = []
+        for sx in (1.0, -1.0):
+            for sy in (1.0, -1.0):
+                corner = np.array([sx * hx, sy * hy, 0.0])
+                for edge in ((mu, 0, 1), (-mu, 0, 1), (0, mu, 1), (0, -mu, 1)):
+                    u = np.array(edge, dtype=float)
+                    cols.append(np.r_[u, np.cross(corner, u)])
+        return np.array(cols).T
+
+    def _build(self) -> None:
+        n, dt, m = self.n, self.dt, self.mass
+        contacts = self.gait.contacts
+        sole = self.gait.sole_positions
+        s = self.settings
+        blocks = []
+        offset = 0
+
+        def new(name: str, size: int):
+            nonlocal offset
+            sym = ca.SX.sym(name, size)
+            blocks.append(sym)
+            idx = np.arange(offset, offset + size)
+            offset += size
+            return sym, idx
+
+        c, h, L = [], [], []
+        ic, ih, iL = np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int)
+        w = {}
+        iw = {}
+        for k in range(n + 1):
+            ck, ic[k] = new(f"c{k}", 3)
+            hk, ih[k] = new(f"h{k}", 3)
+            Lk, iL[k] = new(f"L{k}", 3)
+            c.append(ck), h.append(hk), L.append(Lk)
+            if k < n:
+                for i in range(2):
+                    if contacts[k, i]:
+                        if self.span:
+                            beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
+                            w[k, i] = ca.mtimes(ca.DM(self.G), beta)
+                        else:
+                            w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
+        x = ca.vertcat(*blocks)
+        self.nx = offset
+        self.ic, self.ih, self.iL, self.iw = ic, ih, iL, iw
+        self.stance = sorted(iw)  # (k, i) of every wrench variable
+        nw = len(self.stance)
+
+        # parameters: [s_init, ρ_c, ρ_m, ρ_λ, c_ref (N+1)*3, m_ref (N+1)*6, w_ref nw*6]
+        s_init = ca.SX.sym("s_init")
+        rho = ca.SX.sym("rho", 3)
+        c_ref = ca.SX.sym("c_ref", 3, n + 1)
+        m_ref = ca.SX.sym("m_ref", 6, n + 1)
+        w_ref = ca.SX.sym("w_ref", 6, max(nw, 1))
+        p = ca.vertcat(s_init, rho, ca.vec(c_ref), ca.vec(m_ref), ca.vec(w_ref))
+        self.np_ = p.numel()
+
+        g_dyn, g_cone, lbg, ubg = [], [], [], []
+        mg = m * GRAVITY
+        rows = [r for r in range(self.cone_A.shape[0])
+                if np.isfinite(self.cone_lb[r]) or np.isfinite(self.cone_ub[r])]
+        A = ca.DM(self.cone_A[rows])
+        for k in range(n):
+            ftot = ca.DM(mg)
+            torque = ca.DM.zeros(3)
+            for i in range(2):
+                if (k, i) in w:
+                    f, tau = w[k, i][:3], w[k, i][3:]
+                    ftot = ftot + f
+                    torque = torque + ca.cross(ca.DM(sole[k, i]) - c[k], f) + tau
+            g_dyn.append(h[k + 1] - h[k] - dt * ftot)
+            g_dyn.append(c[k + 1] - c[k] - dt * h[k + 1] / m)
+            g_dyn.append(L[k + 1] - L[k] - dt * torque)
+        ndyn = 9 * n
+        lbg += [0.0] * ndyn
+        ubg += [0.0] * ndyn
+        for key in self.stance if not self.span else ():
+            g_cone.append(ca.mtimes(A, w[key]))
+            lbg += list(self.cone_lb[rows])
+            ubg += list(self.cone_ub[rows])
+        g = ca.vertcat(*g_dyn, *g_cone)
+        self.ndyn = ndyn
+        self.lbg = np.array(lbg)
+        self.ubg = np.array(ubg)
+
+        # initial-solve cost
+        z_lo, z_hi = self.z_band
+        band = z_hi - z_lo
+        delta = s.barrier_delta
+        r_lo2, r_hi2 = self.reach[0] ** 2, self.reach[1] ** 2
+        r_band = r_hi2 - r_lo2
+        J0 = 0
+        for k in range(n + 1):
+            vel = h[k] / m
+            bar = _relaxed_log((c[k][2] - z_lo) / band, delta) + _relaxed_log((z_hi - c[k][2]) / band, delta)
+            for i in range(2):
+                if contacts[k, i]:
+                    d2 = ca.sumsqr(c[k] - ca.DM(sole[k, i]))
+                    bar = bar + _relaxed_log((r_hi2 - d2) / r_band, delta) \
+                        + _relaxed_log((d2 - r_lo2) / r_band, delta)
+            J0 = J0 + dt * (s.com_velocity_weight * ca.sumsqr(vel)
+                            + s.com_height_weight * (c[k][2] - self.com0[2]) ** 2
+                            + s.barrier_weight * bar)
+        for key in self.stance:
+            J0 = J0 + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
+        # augmented-Lagrangian cost
+        J1 = 0
+        for k in range(n + 1):
+            J1 = J1 + dt / 2 * (rho[0] * ca.sumsqr(c[k] - c_ref[:, k])
+                                + rho[1] * ca.sumsqr(ca.vertcat(h[k], L[k]) - m_ref[:, k]))
+        for j, key in enumerate(self.stance):
+            J1 = J1 + dt / 2 * rho[2] * ca.sumsqr(w[key] - w_ref[:, j])
+        J = s_init * J0 + J1
+        self._nlp = {"x": x, "p": p, "f": J, "g": g}
+
+        # default bounds and the cold initial guess
+        lbx = np.full(self.nx, -np.inf)
+        ubx = np.full(self.nx, np.inf)
+        for idx, val in ((ic[0], self.com0), (ih[0], np.zeros(3)), (iL[0], np.zeros(3)),
+                         (ih[n], np.zeros(3)), (iL[n], np.zeros(3)),
+                         (ic[n][:2], self.final_midpoint[:2])):
+            lbx[idx] = val
+            ubx[idx] = val
+        if self.span:
+            for idx in iw.values():
+                lbx[idx] = 0.0
+        self._lbx, self._ubx = lbx, ubx
+        x0 = np.zeros(self.nx)
+        for k in range(n + 1):
+            a = k / n
+            x0[ic[k]] = (1 - a) * self.com0 + a * np.r_[self.final_midpoint[:2], self.com0[2]]
+        for (k, i), idx in iw.items():
+            x0[idx] = self._wrench_to_x(np.r_[0.0, 0.0, m * 9.81 / contacts[k].sum(), 0, 0, 0])
+        self._x_guess = x0
+
+    def _wrench_to_x(self, wrench: np.ndarray) -> np.ndarray:
+        """Decision variables of a wrench (span form: a non-negative least-norm guess)."""
+        if not self.span:
+            return np.asarray(wrench, dtype=float)
+        beta = np.maximum(self._G_pinv @ wrench, 0.0)
+        return beta + 1e-3 * max(wrench[2], 0.0) / len(beta)
+
+    def _options(self, warm: bool) -> dict:
+        s = self.settings
+        ipopt = {"print_level": 0, "sb": "yes", "tol": s.tolerance, "max_iter": int(s.max_iterations),
+                 "linear_solver": "mumps", "hessian_approximation": "exact"}
+        if warm:
+            ipopt.update({"warm_start_init_point": "yes", "mu_init": s.warm_mu_init,
+                          "warm_start_bound_push": s.warm_bound_push,
+                          "warm_start_bound_frac": s.warm_bound_push,
+                          "warm_start_slack_bound_push": s.warm_bound_push,
+                          "warm_start_slack_bound_frac": s.warm_bound_push,
+                          "warm_start_mult_bound_push": s.warm_bound_push})
+        return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
+
+    def _solver(self, warm: bool):
+        if warm:
+            if self._warm is None:
+                self._warm = ca.nlpsol("centroidal_warm", "ipopt", self._nlp, self._options(True))
+            return self._warm
+        if self._cold is None:
+            self._cold = ca.nlpsol("centroidal_cold", "ipopt", self._nlp, self._options(False))
+        return self._cold
+
+    # ------------------------------------------------------------------ packing
+    def _pack_reference(self, reference: Consensus | None, s_init: float) -> tuple[np.ndarray, float]:
+        n = self.n
+        nw = len(self.stance)
+        if reference is None:
+            return np.r_[s_init, 0.0, 0.0, 0.0, np.zeros(9 * (n + 1) + 6 * max(nw, 1))], 0.0
+        wr = np.zeros((6, max(nw, 1)))
+        for j, (k, i) in enumerate(self.stance):
+            wr[:, j] = reference.wrenches[k, i]
+        swing = ~self.gait.contacts[:n]
+        const = 0.5 * self.dt * self.weights.wrench * float(np.sum(reference.wrenches[swing] ** 2))
+        rho = [self.weights.com, self.weights.momentum, self.weights.wrench]
+        return np.r_[s_init, rho, reference.com.ravel(), reference.momentum.ravel(),
+                     wr.ravel(order="F")], const
+
+    def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        com = x[self.ic]
+        momentum = np.concatenate([x[self.ih], x[self.iL]], axis=1)
+        wrenches = np.zeros((self.n, 2, 6))
+        for (k, i), idx in self.iw.items():
+            wrenches[k, i] = self.G @ x[idx] if self.span else x[idx]
+        return com, momentum, wrenches
+
+    def _pack_x(self, com, momentum, wrenches) -> np.ndarray:
+        x = np.zeros(self.nx)
+        x[self.ic] = com
+        x[self.ih] = momentum[:, :3]
+        x[self.iL] = momentum[:, 3:]
+        for (k, i), idx in self.iw.items():
+            x[idx] = self._wrench_to_x(wrenches[k, i])
+        return x
+
+    def _run(self, p: np.ndarray, const: float, lbx, ubx, x0, lam_x0=None, lam_g0=None) -> CentroidalSolution:
+        warm = lam_g0 is not None
+        solver = self._solver(warm)
+        args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
+        if warm:
+            args["lam_x0"] = lam_x0
+            args["lam_g0"] = lam_g0
+        start = time.perf_counter()
+        out = solver(**args)
+        elapsed = time.perf_counter() - start
+        stats = solver.stats()
+        status = str(stats.get("return_status", "unknown"))
+        if status not in _SUCCESS:
+            raise PlanningError(f"centroidal solve failed: {status}", subproblem="centroidal")
+        x = np.array(out["x"]).ravel()
+        com, momentum, wrenches = self._unpack(x)
+        sol = CentroidalSolution(com=com, momentum=momentum, wrenches=wrenches,
+                                 cost=float(out["f"]) + const,
+                                 iterations=int(stats.get("iter_count", -1)), solve_time=elapsed,
+                                 status=status, x=x, lam_x=np.array(out["lam_x"]).ravel(),
+                                 lam_g=np.array(out["lam_g"]).ravel(),
+                                 ipopt_time=float(stats.get("t_wall_total", float("nan"))))
+        self.last_solution = sol
+        return sol
+
+    # ------------------------------------------------------------------ public API
+    def solve_initial(self) -> CentroidalSolution:
+        """First solve: feasibility barrier + CoM-velocity and wrench regularisation (cold)."""
+        p, const = self._pack_reference(None, 1.0)
+        return self._run(p, const, self._lbx, self._ubx, self._x_guess)
+
+    def solve(self, reference: Consensus, fixed_angular_momentum: np.ndarray | None = None,
+              warm_start: CentroidalSolution | None = None) -> CentroidalSolution:
+        """ADMM centroidal step: minimise the augmented-Lagrangian terms toward ``reference``.
+
+        ``fixed_angular_momentum`` (N+1, 3): L is fixed to it (section IV-E). ``warm_start``:
+        a previous solution of this problem (primal-dual warm start); None reuses the last
+        solution of this problem, or, if there is none, starts cold from the reference.
+        """
+        n = self.n
+        if not isinstance(reference, Consensus):
+            raise ValueError(f"reference must be a Consensus, got {type(reference).__name__}")
+        if reference.n_knots != n:
+            raise ValueError(f"reference has {reference.n_knots} intervals, the gait has {n}")
+        for name in ("com", "momentum", "wrenches"):
+            if not np.all(np.isfinite(getattr(reference, name))):
+                raise ValueError(f"reference.{name} must be finite (contains NaN or inf)")
+        lbx, ubx = self._lbx.copy(), self._ubx.copy()
+        if fixed_angular_momentum is not None:
+            fixed = _finite_array("fixed_angular_momentum", fixed_angular_momentum, (n + 1, 3))
+            lbx[self.iL] = fixed
+            ubx[self.iL] = fixed
+        if warm_start is not None and not isinstance(warm_start, CentroidalSolution):
+            raise ValueError("warm_start must be a CentroidalSolution or None")
+        warm = warm_start if warm_start is not None else self.last_solution
+        if warm is not None and (warm.x is None or warm.x.shape != (self.nx,)):
+            raise ValueError("warm_start is not a solution of this problem")
+        p, const = self._pack_reference(reference, 0.0)
+        if warm is None:
+            x0 = self._pack_x(reference.com, reference.momentum, reference.wrenches)
+            return self._run(p, const, lbx, ubx, x0)
+        x0 = np.clip(warm.x, lbx, ubx)
+        return self._run(p, const, lbx, ubx, x0, warm.lam_x, warm.lam_g)
+
+    def reset(self) -> None:
+        """Forget the last solution: the next :meth:`solve` without ``warm_start`` starts cold."""
+        self.last_solution = None
+
+    def dynamics_defects(self, solution: CentroidalSolution) -> np.ndarray:
+        """Max-abs residual of the discretised dynamics, recomputed in numpy (0-d array).
+
+        Independent of the CasADi expressions; a nonzero swing wrench also counts as a defect.
+        """
+        n, dt, m = self.n, self.dt, self.mass
+        c = solution.com
+        h, L = solution.momentum[:, :3], solution.momentum[:, 3:]
+        w = solution.wrenches
+        contacts = self.gait.contacts[:n]
+        f, tau = w[:, :, :3], w[:, :, 3:]
+        lever = self.gait.sole_positions[:n] - c[:n, None, :]
+        d_h = h[1:] - h[:-1] - dt * (f.sum(axis=1) + m * GRAVITY)
+        d_c = c[1:] - c[:-1] - dt * h[1:] / m
+        d_L = L[1:] - L[:-1] - dt * (np.cross(lever, f) + tau).sum(axis=1)
+        swing = np.abs(w[~contacts]).ravel()
+        return np.array(max(np.abs(d_h).max(), np.abs(d_c).max(), np.abs(d_L).max(),
+                            swing.max() if swing.size else 0.0))

@@ -1,0 +1,175 @@
+"""The centroidal OCP: dynamics, contact polytope, boundary conditions, ADMM re-solves."""
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from envs import robot
+from planner.centroidal import GRAVITY, CentroidalProblem, CentroidalSettings, CentroidalSolution
+from planner.consensus import Consensus
+from planner.errors import PlanningError
+from planner.gait import GaitParameters, build_gait
+
+MASS = 58.0
+
+
+@pytest.fixture(scope="module")
+def hrp2():
+    model = robot.load_pinocchio_model()
+    data = model.createData()
+    com0 = pin.centerOfMass(model, data, robot.half_sitting_configuration()).copy()
+    return {"mass": pin.computeTotalMass(model), "com0": com0, "leg_length": robot.leg_length(model)}
+
+
+@pytest.fixture(scope="module")
+def problem(hrp2):
+    return CentroidalProblem(build_gait(), hrp2["mass"], hrp2["com0"], robot.SOLE_HALF_SIZE,
+                             hrp2["leg_length"])
+
+
+@pytest.fixture(scope="module")
+def initial(problem):
+    return problem.solve_initial()
+
+
+def numpy_defects(gait, sol, mass):
+    """The semi-implicit Euler centroidal dynamics, written out once more."""
+    worst = 0.0
+    for k in range(gait.n_knots):
+        f = sol.wrenches[k, :, :3]
+        tau = sol.wrenches[k, :, 3:]
+        c, h, L = sol.com[k], sol.momentum[k, :3], sol.momentum[k, 3:]
+        h1 = h + gait.dt * (f[0] + f[1] + mass * GRAVITY)
+        c1 = c + gait.dt * h1 / mass
+        L1 = L + gait.dt * sum(np.cross(gait.sole_positions[k, i] - c, f[i]) + tau[i] for i in range(2))
+        worst = max(worst, np.abs(h1 - sol.momentum[k + 1, :3]).max(),
+                    np.abs(c1 - sol.com[k + 1]).max(), np.abs(L1 - sol.momentum[k + 1, 3:]).max())
+    return worst
+
+
+def test_initial_solve_is_dynamically_consistent(problem, initial, hrp2):
+    gait = problem.gait
+    n = gait.n_knots
+    assert initial.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert initial.com.shape == (n + 1, 3) and initial.momentum.shape == (n + 1, 6)
+    assert initial.wrenches.shape == (n, 2, 6)
+    assert numpy_defects(gait, initial, hrp2["mass"]) < 1e-6
+    assert problem.dynamics_defects(initial) < 1e-6
+    # starts at rest at com0, ends at rest over the final support
+    np.testing.assert_allclose(initial.com[0], hrp2["com0"], atol=1e-9)
+    np.testing.assert_allclose(initial.momentum[0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(initial.momentum[-1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(initial.com[-1, :2], gait.footsteps[-1].mean(axis=0)[:2], atol=1e-9)
+    # walks forward at a sensible height
+    assert initial.com[-1, 0] - initial.com[0, 0] > 0.35
+    assert np.all(np.diff(initial.com[:, 0]) > -1e-6)
+    assert 0.60 < initial.com[:, 2].min() and initial.com[:, 2].max() < 0.75
+    assert np.isfinite(initial.cost) and initial.iterations > 0 and initial.solve_time > 0
+
+
+def test_initial_wrenches_are_in_the_contact_polytope(problem, initial):
+    gait = problem.gait
+    hx, hy = robot.SOLE_HALF_SIZE
+    cone = crocoddyl.WrenchCone(np.eye(3), 0.7, np.array([2 * hx, 2 * hy]), 4, True)
+    A, lb, ub = np.array(cone.A), np.array(cone.lb), np.array(cone.ub)
+    for k in range(gait.n_knots):
+        for i in range(2):
+            w = initial.wrenches[k, i]
+            if not gait.contacts[k, i]:
+                assert np.all(w == 0.0)
+                continue
+            Aw = A @ w
+            assert np.all(Aw >= lb - 1e-6) and np.all(Aw <= ub + 1e-6)
+            fz = w[2]
+            assert fz >= -1e-9
+            if fz > 1.0:
+                cop = np.array([-w[4] / fz, w[3] / fz])
+                assert abs(cop[0]) <= hx + 1e-6 and abs(cop[1]) <= hy + 1e-6
+    # the stance soles carry the robot's weight on average
+    mean_fz = initial.wrenches[:, :, 2].sum(axis=1).mean()
+    assert mean_fz == pytest.approx(MASS * 9.81, rel=0.05)
+
+
+def test_warm_resolve_on_its_own_consensus_reproduces_it(problem, initial):
+    reference = initial.consensus
+    assert isinstance(reference, Consensus)
+    warm = problem.solve(reference, warm_start=initial)
+    assert np.abs(warm.com - initial.com).max() < 1e-5
+    assert np.abs(warm.momentum - initial.momentum).max() < 1e-3
+    assert np.abs(warm.wrenches - initial.wrenches).max() < 1e-1
+    assert warm.cost < 1e-8
+    problem.reset()
+    cold = problem.solve(reference)  # no previous solution: cold, from the reference
+    assert np.abs(cold.com - initial.com).max() < 1e-5
+    assert warm.iterations < cold.iterations
+    again = problem.solve(reference)  # reuses the last solution
+    assert again.iterations <= 2
+
+
+def test_perturbed_reference_pulls_the_solution(problem, initial):
+    reference = initial.consensus
+    reference.com[:, 2] += 0.02
+    sol = problem.solve(reference, warm_start=initial)
+    assert problem.dynamics_defects(sol) < 1e-6
+    before = np.linalg.norm(initial.com - reference.com)
+    after = np.linalg.norm(sol.com - reference.com)
+    # the paper's ρ make a CoM offset cheap next to the wrench change it needs: a partial pull
+    assert after < 0.95 * before
+    assert sol.com[1:, 2].mean() > initial.com[1:, 2].mean() + 1e-3
+    # and the augmented-Lagrangian cost is below that of the unperturbed solution
+    dt, w = problem.dt, problem.weights
+    r = initial.consensus - reference
+    old = dt / 2 * (w.com * np.sum(r.com ** 2) + w.momentum * np.sum(r.momentum ** 2)
+                    + w.wrench * np.sum(r.wrenches ** 2))
+    assert sol.cost < old
+
+
+def test_fixed_angular_momentum_is_returned_exactly(problem, initial):
+    gait = problem.gait
+    s = np.sin(np.pi * gait.t / gait.duration)[:, None]
+    fixed = 0.5 * initial.momentum[:, 3:] + s * np.array([0.3, -0.5, 0.1])
+    reference = initial.consensus
+    reference.momentum[:, 3:] = fixed
+    sol = problem.solve(reference, fixed_angular_momentum=fixed, warm_start=initial)
+    np.testing.assert_array_equal(sol.momentum[:, 3:], fixed)
+    assert problem.dynamics_defects(sol) < 1e-6
+    # the angular part of the momentum residual vanishes
+    assert np.abs((sol.consensus - reference).momentum[:, 3:]).max() == 0.0
+
+
+def test_invalid_inputs_raise(problem, initial, hrp2):
+    gait = problem.gait
+    with pytest.raises(ValueError, match="mass"):
+        CentroidalProblem(gait, 0.0, hrp2["com0"], robot.SOLE_HALF_SIZE, hrp2["leg_length"])
+    with pytest.raises(ValueError, match="com0"):
+        CentroidalProblem(gait, MASS, np.zeros(2), robot.SOLE_HALF_SIZE, hrp2["leg_length"])
+    with pytest.raises(ValueError, match="leg_length"):
+        CentroidalProblem(gait, MASS, hrp2["com0"], robot.SOLE_HALF_SIZE, -1.0)
+    bad = initial.consensus
+    bad.com[3, 1] = np.nan
+    with pytest.raises(ValueError, match="reference.com"):
+        problem.solve(bad)
+    with pytest.raises(ValueError, match="intervals"):
+        problem.solve(Consensus.zeros(gait.n_knots - 1))
+    with pytest.raises(ValueError, match="fixed_angular_momentum"):
+        problem.solve(initial.consensus, fixed_angular_momentum=np.zeros((gait.n_knots, 3)))
+
+
+def test_failed_solve_raises_planning_error(hrp2):
+    gait = build_gait(GaitParameters(n_steps=1, dt=0.05))
+    small = CentroidalProblem(gait, hrp2["mass"], hrp2["com0"], robot.SOLE_HALF_SIZE,
+                              hrp2["leg_length"], CentroidalSettings(max_iterations=1))
+    with pytest.raises(PlanningError, match="centroidal solve failed") as info:
+        small.solve_initial()
+    assert info.value.subproblem == "centroidal"
+    assert isinstance(CentroidalSolution, type)
+
+
+def test_span_form_generators_lie_in_the_face_form_cone(problem):
+    # the optional span form (settings.cone_form="span") uses G β, β ≥ 0: every edge of it
+    # satisfies the face form A g ≤ 0 (the lower bounds, 0 for f_z, hold too)
+    A, lb, ub = problem.cone_A, problem.cone_lb, problem.cone_ub
+    Ag = A @ problem.G
+    assert problem.G.shape == (6, 16)
+    assert np.all(Ag <= ub[:, None] + 1e-12) and np.all(Ag >= lb[:, None] - 1e-12)
