@@ -1,0 +1,131 @@
+"""Roll a policy out in HRP2Walk-v0 and record, plot and film what happened (used by
+``scripts/rollout.py`` and the tests)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass
+class Trajectory:
+    """What one episode did: per env step (after the step), in SI units, world frame."""
+
+    time: np.ndarray
+    com: np.ndarray
+    com_ref: np.ndarray
+    soles: np.ndarray
+    soles_ref: np.ndarray
+    base: np.ndarray
+    base_ref: np.ndarray
+    rewards: np.ndarray
+    terminated: bool
+    truncated: bool
+    frames: list = field(default_factory=list, repr=False)
+
+    @property
+    def com_rms_m(self) -> float:
+        return float(np.sqrt(np.mean(np.sum((self.com - self.com_ref) ** 2, axis=1))))
+
+    @property
+    def final_base_error_m(self) -> float:
+        return float(np.linalg.norm(self.base[-1] - self.base_ref[-1]))
+
+    def summary(self) -> dict:
+        return {"steps": len(self.time), "duration_s": float(self.time[-1]) if len(self.time) else 0.0,
+                "terminated": self.terminated, "truncated": self.truncated,
+                "return": float(self.rewards.sum()), "com_rms_m": self.com_rms_m,
+                "final_base_error_m": self.final_base_error_m}
+
+
+def expert_policy(env) -> Callable[[np.ndarray], np.ndarray]:
+    """The env's inverse-dynamics expert as a policy ``obs -> action``."""
+    return lambda obs: env.unwrapped.expert_action()
+
+
+def sb3_policy(path: str | Path) -> Callable[[np.ndarray], np.ndarray]:
+    """A saved Stable-Baselines3 policy (any algorithm), deterministic."""
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.base_class import BaseAlgorithm  # noqa: F401
+    for name in ("PPO", "SAC", "TD3", "A2C", "DDPG"):
+        try:
+            model = getattr(sb3, name).load(str(path), device="cpu")
+            break
+        except Exception:  # noqa: BLE001  (wrong algorithm for this zip)
+            continue
+    else:
+        raise ValueError(f"{path} is not a Stable-Baselines3 model of a known algorithm")
+    return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def rollout(env, policy: Callable[[np.ndarray], np.ndarray], seed: int | None = 0,
+            render: bool = False, max_steps: int | None = None) -> Trajectory:
+    """Run one episode; ``render`` collects ``env.render()`` frames (render_mode "rgb_array")."""
+    obs, info = env.reset(seed=seed)
+    keys = ("time", "com", "com_ref", "soles", "soles_ref", "base_position", "base_position_ref")
+    rec = {k: [] for k in keys}
+    rewards, frames = [], []
+    if render:
+        frames.append(env.render())
+    terminated = truncated = False
+    steps = 0
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        rewards.append(reward)
+        for k in keys:
+            rec[k].append(np.array(info[k], dtype=float))
+        if render:
+            frames.append(env.render())
+        steps += 1
+        if max_steps is not None and steps >= max_steps:
+            break
+    return Trajectory(np.array(rec["time"]), np.array(rec["com"]), np.array(rec["com_ref"]),
+                      np.array(rec["soles"]), np.array(rec["soles_ref"]),
+                      np.array(rec["base_position"]), np.array(rec["base_position_ref"]),
+                      np.array(rewards), bool(terminated), bool(truncated), frames)
+
+
+def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path:
+    """PNG: tracked (solid) vs reference (dashed) CoM x, y, z and sole x, z over time."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
+    for j, axis in enumerate("xyz"):
+        ax = axes[0, j]
+        ax.plot(traj.time, traj.com[:, j], label="CoM tracked")
+        ax.plot(traj.time, traj.com_ref[:, j], "--", label="CoM reference")
+        ax.set_ylabel(f"CoM {axis} [m]")
+        ax = axes[1, j]
+        for i, side in enumerate(("left", "right")):
+            line, = ax.plot(traj.time, traj.soles[:, i, j], label=f"{side} sole tracked")
+            ax.plot(traj.time, traj.soles_ref[:, i, j], "--", color=line.get_color(),
+                    label=f"{side} sole reference")
+        ax.set_ylabel(f"sole {axis} [m]")
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 0].legend(fontsize=8)
+    s = traj.summary()
+    fig.suptitle(f"{title}  CoM RMS error {100 * s['com_rms_m']:.2f} cm, final base error "
+                 f"{100 * s['final_base_error_m']:.2f} cm, {'fell' if s['terminated'] else 'ok'}")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def write_video(frames: list, path: str | Path, fps: float) -> Path:
+    """MP4 (H.264 via imageio-ffmpeg) of ``frames``."""
+    import imageio.v2 as imageio
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with imageio.get_writer(path, fps=fps, codec="libx264", macro_block_size=8) as writer:
+        for frame in frames:
+            writer.append_data(frame)
+    return path

@@ -1,0 +1,303 @@
+"""Algorithm 1 of the paper: ADMM consensus between the centroidal and whole-body problems.
+
+Glossary (section IV-C; every trajectory spans the whole horizon, see :mod:`planner.consensus`)
+
+- Φ_c: consensus variables of the centroidal solution d_c: (c, m ċ, L, λ).
+- Φ_l: the same quantities mapped from the whole-body solution d_l: (CoM(q), A_g(q) v, g_λ(q, v, τ)).
+- Φ_d: the scaled dual, z = y / ρ (section IV-B), one trajectory per coupling constraint.
+- r = Φ_c − Φ_l: the primal residual (7a)-(7c); s = ρ (Φ_l^k − Φ_l^{k-1}): the dual residual
+  (Boyd et al. 2011, section 3.3). Both are reported in the ρ-weighted norm
+  ‖x‖_ρ = sqrt(Σ_k dt (ρ_c‖x_c‖² + ρ_m‖x_m‖² + ρ_λ‖x_λ‖²)), the norm of the penalty (8).
+
+Methods (same interface, for comparison):
+
+- ``admm``: Algorithm 1 with the options of sections IV-D, IV-E and IV-F.
+- ``hierarchical``: the centroidal problem once, then the whole-body problem once tracking it.
+- ``feedback``: alternate with no dual, each solver tracking the other's last output
+  (the heuristic of the paper's reference [9]).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+import numpy as np
+import pinocchio as pin
+
+from planner import __version__
+from planner.centroidal import CentroidalProblem, CentroidalSettings, CentroidalSolution
+from planner.consensus import Consensus, ConsensusWeights
+from planner.errors import PlanningError
+from planner.gait import Gait, GaitParameters, build_gait
+from planner.reference import WalkingReference
+from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolution
+
+Method = Literal["admm", "hierarchical", "feedback"]
+METHODS: tuple[str, ...] = ("admm", "hierarchical", "feedback")
+DualInitialization = Literal["residual", "zero"]
+
+
+@dataclass(frozen=True)
+class ADMMSettings:
+    """Settings of the consensus loop; defaults are the paper's (section V)."""
+
+    max_iterations: int = 10
+    """ADMM iterations (section V-B stops after 10)."""
+    primal_tolerance: float = 1e-6
+    """Stop when ‖Φ_c − Φ_l‖_ρ is below this ..."""
+    dual_tolerance: float = 1e-6
+    """... and ‖Φ_l^k − Φ_l^{k-1}‖_ρ is below this (Boyd et al. 2011, section 3.3)."""
+    weights: ConsensusWeights = ConsensusWeights()
+    """ρ_c = 1, ρ_m = 1e-2, ρ_λ = 1e-4 (section V-A)."""
+    fix_angular_momentum: bool = True
+    """Section IV-E: fix L in the centroidal step to the AM part of Φ_l − Φ_d."""
+    dual_initialization: DualInitialization = "residual"
+    """``residual``: Φ_d ← Φ_c − Φ_l (Algorithm 1, line 3). ``zero``: Φ_d ← 0, so the first
+    centroidal re-solve tracks the whole-body output itself: the effect the paper's section IV-D
+    describes for its suggested Φ_d¹ ← Φ_c¹ ("the feedback from the first iteration equal to
+    the output")."""
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Everything that defines a plan besides the robot and the gait."""
+
+    admm: ADMMSettings = ADMMSettings()
+    centroidal: CentroidalSettings = CentroidalSettings()
+    wholebody: WholeBodySettings = WholeBodySettings()
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One ADMM iteration (``meta["iterations"]`` of the reference holds these as dicts)."""
+
+    iteration: int
+    primal: float
+    dual: float
+    com: float
+    linear_momentum: float
+    angular_momentum: float
+    force: float
+    com_rms: float
+    linear_momentum_rms: float
+    angular_momentum_rms: float
+    force_rms: float
+    cost_centroidal: float
+    cost_wholebody: float
+    iterations_centroidal: int
+    iterations_wholebody: int
+    time_centroidal: float
+    time_wholebody: float
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass
+class PlanResult:
+    """A finished plan: the reference, both final solutions and the per-iteration record."""
+
+    reference: WalkingReference
+    centroidal: CentroidalSolution
+    wholebody: WholeBodySolution
+    history: list[IterationRecord]
+    consensus_history: list[tuple[Consensus, Consensus]] = field(repr=False)
+    """(Φ_c, Φ_l) after each iteration, for the figures."""
+    wall_time: float = 0.0
+
+
+def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
+            weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
+            wholebody: WholeBodySolution) -> IterationRecord:
+    residual = phi_c - phi_l
+    stats = residual.stats()
+    dual = (phi_l - phi_l_previous).scaled_norm(weights, dt) if phi_l_previous is not None else float("nan")
+    return IterationRecord(
+        iteration=iteration, primal=residual.scaled_norm(weights, dt), dual=dual,
+        com=stats["com_max"], linear_momentum=stats["linear_momentum_max"],
+        angular_momentum=stats["angular_momentum_max"], force=stats["force_max"],
+        com_rms=stats["com_rms"], linear_momentum_rms=stats["linear_momentum_rms"],
+        angular_momentum_rms=stats["angular_momentum_rms"], force_rms=stats["force_rms"],
+        cost_centroidal=float(centroidal.cost), cost_wholebody=float(wholebody.cost),
+        iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
+        time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
+    )
+
+
+class ConsensusPlanner:
+    """Both subproblems of one walk, built once, and the loops that couple them.
+
+    The planner takes a Pinocchio model (free-flyer first), the names of its left and right
+    sole frames, an initial configuration ``q0`` standing on both soles, and a gait. It holds
+    the built problems (immutable descriptions); each :meth:`plan` call runs from the same
+    initial guesses, so the same inputs always give the same reference.
+    """
+
+    def __init__(self, model: pin.Model, left_sole: str, right_sole: str, q0: np.ndarray,
+                 gait: Gait | GaitParameters = GaitParameters(),
+                 settings: PlannerSettings = PlannerSettings(),
+                 sole_half_size: tuple[float, float] = (0.115, 0.07),
+                 robot_meta: dict | None = None):
+        for name in (left_sole, right_sole):
+            if not model.existFrame(name):
+                raise ValueError(f"the model has no sole frame named {name!r}")
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (model.nq,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must be a finite configuration of shape ({model.nq},), got {q0.shape}")
+        self.model = model
+        self.left_sole, self.right_sole = left_sole, right_sole
+        self.q0 = q0.copy()
+        self.settings = settings
+        self.robot_meta = dict(robot_meta or {})
+        data = model.createData()
+        self.mass = float(pin.computeTotalMass(model))
+        self.com0 = pin.centerOfMass(model, data, self.q0).copy()
+        leg = _leg_length(model, data, right_sole)
+        if isinstance(gait, GaitParameters):
+            gait = build_gait(gait, leg_length=leg, start=self._sole_midpoint(data))
+        self.gait = gait
+        self.centroidal = CentroidalProblem(gait, self.mass, self.com0, sole_half_size, leg,
+                                            settings.centroidal, settings.admm.weights)
+        self.wholebody = WholeBodyProblem(model, gait, left_sole, right_sole, self.q0,
+                                          settings.wholebody, settings.admm.weights)
+
+    def _sole_midpoint(self, data: pin.Data) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, data, self.q0)
+        left = data.oMf[self.model.getFrameId(self.left_sole)].translation
+        right = data.oMf[self.model.getFrameId(self.right_sole)].translation
+        mid = 0.5 * (left + right)
+        mid[2] = 0.0
+        return mid
+
+    # ------------------------------------------------------------------ helpers
+    def _centroidal(self, iteration: int, history: list, reference: Consensus | None,
+                    fixed_angular_momentum: np.ndarray | None = None) -> CentroidalSolution:
+        try:
+            if reference is None:
+                return self.centroidal.solve_initial()
+            return self.centroidal.solve(reference, fixed_angular_momentum=fixed_angular_momentum)
+        except PlanningError as exc:
+            raise PlanningError(f"centroidal subproblem failed at ADMM iteration {iteration}: {exc}",
+                                subproblem="centroidal", iteration=iteration,
+                                history=[h.to_dict() for h in history]) from exc
+
+    def _wholebody(self, iteration: int, history: list, reference: Consensus) -> WholeBodySolution:
+        try:
+            return self.wholebody.solve(reference)
+        except PlanningError as exc:
+            raise PlanningError(f"whole-body subproblem failed at ADMM iteration {iteration}: {exc}",
+                                subproblem="wholebody", iteration=iteration,
+                                history=[h.to_dict() for h in history]) from exc
+
+    # ------------------------------------------------------------------ loops
+    def plan(self, method: Method = "admm", max_iterations: int | None = None,
+             callback: Callable[[IterationRecord], None] | None = None) -> PlanResult:
+        """Run ``method`` and return the consensus plan.
+
+        ``callback`` is called with each iteration's record as soon as it is done (a progress
+        line). Raises :class:`PlanningError` (which subproblem, which iteration, the history so
+        far) when a subproblem fails.
+        """
+        if method not in METHODS:
+            raise ValueError(f"unknown planning method {method!r}; choose one of {METHODS}")
+        admm = self.settings.admm
+        iterations = admm.max_iterations if max_iterations is None else int(max_iterations)
+        if iterations < 1:
+            raise ValueError(f"max_iterations must be at least 1, got {iterations}")
+        weights, dt = admm.weights, self.gait.dt
+        start = time.perf_counter()
+        history: list[IterationRecord] = []
+        consensus_history: list[tuple[Consensus, Consensus]] = []
+
+        def log(iteration, d_c, d_l, phi_l_previous):
+            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l)
+            history.append(record)
+            consensus_history.append((d_c.consensus, d_l.consensus))
+            if callback is not None:
+                callback(record)
+            return record
+
+        # Algorithm 1, lines 1-2: d_c^0 from the feasibility-proxy problem (section V-A),
+        # d_l^0 from the whole-body problem tracking it (the hierarchical plan).
+        self.centroidal.reset()
+        self.wholebody.reset()
+        d_c = self._centroidal(0, history, None)
+        d_l = self._wholebody(0, history, d_c.consensus)
+        log(1, d_c, d_l, None)
+        if method == "hierarchical" or iterations == 1:
+            return self._result(d_c, d_l, history, consensus_history, method, start)
+
+        phi_c, phi_l = d_c.consensus, d_l.consensus
+        if method == "admm":
+            # line 3 (or the section IV-D variant)
+            phi_d = phi_c - phi_l if admm.dual_initialization == "residual" else Consensus.zeros(self.gait.n_knots)
+        else:
+            phi_d = Consensus.zeros(self.gait.n_knots)
+        for iteration in range(2, iterations + 1):
+            # line 5: the centroidal step tracks Φ_l − Φ_d
+            target_c = phi_l - phi_d
+            fixed_l = target_c.momentum[:, 3:] if admm.fix_angular_momentum else None
+            d_c = self._centroidal(iteration, history, target_c, fixed_l)
+            phi_c = d_c.consensus
+            # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
+            # contact-force reference)
+            d_l = self._wholebody(iteration, history, phi_c + phi_d)
+            phi_l_previous, phi_l = phi_l, d_l.consensus
+            # line 7: dual update (no dual for the direct-feedback baseline)
+            if method == "admm":
+                phi_d = phi_d + phi_c - phi_l
+            record = log(iteration, d_c, d_l, phi_l_previous)
+            if record.primal < admm.primal_tolerance and record.dual < admm.dual_tolerance:
+                break
+        return self._result(d_c, d_l, history, consensus_history, method, start)
+
+    # ------------------------------------------------------------------ output
+    def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,
+                method: str, start: float) -> PlanResult:
+        wall = time.perf_counter() - start
+        meta = {
+            "robot": self.robot_meta,
+            "method": method,
+            "gait": self.gait.parameters.to_dict(),
+            "settings": self.settings.to_dict(),
+            "iterations": [h.to_dict() for h in history],
+            "wall_time": wall,
+            "mass": self.mass,
+            "sole_frames": [self.left_sole, self.right_sole],
+            "version": __version__,
+        }
+        reference = WalkingReference(
+            t=self.gait.t.copy(), q=d_l.q.copy(), v=d_l.v.copy(), tau=d_l.tau.copy(),
+            contacts=self.gait.contacts.copy(), wrenches=d_l.wrenches.copy(),
+            com=d_l.consensus.com.copy(), momentum=d_l.consensus.momentum.copy(),
+            centroidal_com=d_c.com.copy(), centroidal_momentum=d_c.momentum.copy(),
+            centroidal_wrenches=d_c.wrenches.copy(), footsteps=self.gait.footsteps.copy(),
+            sole_positions=self.gait.sole_positions.copy(), meta=meta)
+        return PlanResult(reference, d_c, d_l, history, consensus_history, wall)
+
+
+def _leg_length(model: pin.Model, data: pin.Data, sole: str) -> float:
+    """Distance [m] from the sole to the first joint of its leg at the neutral configuration."""
+    q = pin.neutral(model)
+    pin.framesForwardKinematics(model, data, q)
+    frame = model.frames[model.getFrameId(sole)]
+    joint = frame.parentJoint
+    while model.parents[joint] > 1:
+        joint = model.parents[joint]
+    return float(np.linalg.norm(data.oMf[model.getFrameId(sole)].translation - data.oMi[joint].translation))
+
+
+def plan_walk(model: pin.Model, left_sole: str, right_sole: str, q0: np.ndarray,
+              gait: GaitParameters = GaitParameters(), method: Method = "admm",
+              settings: PlannerSettings = PlannerSettings(), robot_meta: dict | None = None,
+              sole_half_size: tuple[float, float] = (0.115, 0.07),
+              callback: Callable[[IterationRecord], None] | None = None) -> PlanResult:
+    """Plan one walk (builds the problems, runs ``method``)."""
+    planner = ConsensusPlanner(model, left_sole, right_sole, q0, gait, settings, sole_half_size, robot_meta)
+    return planner.plan(method, callback=callback)

@@ -1,0 +1,433 @@
+"""The whole-body optimal-control problem of the ADMM loop (paper sections IV-A.3, IV-F, V-A.2).
+
+The whole-body step solves, over the gait's fixed contact sequence and time grid, the
+Lagrangian dynamics (1) of the robot with rigid 6D sole contacts (Crocoddyl's contact
+forward dynamics, the solver of ref. [15] of the paper), minimising the regularisation
+costs of section V-A.2 plus the augmented-Lagrangian tracking terms of the consensus
+variables Φ = (CoM, [m ċ; L], λ) toward a per-knot reference (Algorithm 1, line 6).
+
+Transcription (one Crocoddyl action model instance per knot, so per-knot references can be
+changed in place between ADMM iterations without rebuilding anything):
+
+- knot k = 0..N-1: ``IntegratedActionModelEuler`` (semi-implicit Euler, time step dt) of a
+  ``DifferentialActionModelContactFwdDynamics`` with a ``ContactModel6D`` on each sole that
+  is in contact on interval k (``gait.contacts[k]``), expressed in LOCAL_WORLD_ALIGNED,
+  Baumgarte gains [0, 50] (as Crocoddyl's biped utilities). Running costs are multiplied
+  by dt by the integrator.
+- knot N: terminal model (both soles in contact, no control); its costs are not multiplied
+  by dt, so every terminal weight is the running weight times dt: each knot 0..N of the
+  CoM / momentum tracking terms is weighted alike, dt ρ/2 ‖r‖².
+
+Touch-down scheme (a "foot switch", no impulse node): at a touch-down knot k (contact on
+interval k, not on k-1) the sole's contact model is simply switched on in the model of
+interval k; costs evaluated at x_k put the sole on its footstep (placement, flat) with zero
+spatial velocity. The velocity being continuous (no impulse node), the solution lives on
+the common grid as it is: q, v at the N+1 knots, tau and wrenches per interval. The
+centroidal side has no impulses; driving the sole velocity to ~0 at touch-down makes the
+missing impulse negligible (the Baumgarte damping of the contact absorbs what is left).
+
+Frames and units: wrenches are [force; torque] [N; N m] of each sole at the sole frame
+origin in world-aligned axes (the contact's LOCAL_WORLD_ALIGNED λ), order [left, right];
+momentum is pinocchio's h_g = A_g(q) v, [linear; angular] about the CoM in world axes.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+
+from planner.consensus import Consensus, ConsensusWeights
+from planner.errors import PlanningError
+from planner.gait import LEFT, RIGHT, SIDE_NAMES, Gait
+
+
+@dataclass(frozen=True)
+class WholeBodySettings:
+    """Weights and solver settings of the whole-body problem.
+
+    Each weight w multiplies the activation of its residual: ½‖r‖² for quadratic costs,
+    so a weight ρ gives ρ/2 ‖r‖²; running costs are further multiplied by dt.
+    """
+
+    friction_coefficient: float = 0.7
+    """μ of the sole wrench cones (chosen here, as Crocoddyl's biped examples)."""
+    posture_weight: float = 1e-6
+    """Posture regularisation toward the initial configuration q0 (paper V-A.2: 1e-6)."""
+    base_orientation_weight: float = 20.0
+    """Free-flyer orientation toward the identity, SO(3) log residual (paper V-A.2: 20)."""
+    velocity_weight: float = 1e-1
+    """Generalised velocity regularisation toward 0 (chosen here: conditions FDDP)."""
+    control_weight: float = 1e-3
+    """Joint torque regularisation toward 0, [N m]² (chosen here: small)."""
+    swing_tracking_weight: float = 1e4
+    """Swing sole position toward ``gait.sole_positions`` on each swing knot (chosen here)."""
+    footstep_weight: float = 1e7
+    """Sole placement (position + flat orientation) on its footstep at touch-down (chosen
+    here: large, lands within ~0.1 mm)."""
+    touchdown_velocity_weight: float = 1e5
+    """Sole spatial velocity toward 0 at touch-down (chosen here: kills the impulse)."""
+    wrench_cone_weight: float = 10.0
+    """Quadratic barrier on the sole wrench cone (friction, CoP in the sole, unilaterality)
+    of each stance sole (chosen here, as Crocoddyl's biped examples)."""
+    sole_half_size: tuple[float, float] = (0.115, 0.07)
+    """Half length and half width of the rectangular soles [m] for the CoP bounds of the cones
+    (HRP-2's soles by default, as envs/robot.py SOLE_HALF_SIZE; the planner does not import envs)."""
+    wrench_cone_facets: int = 4
+    """Facets of the friction pyramid (inner approximation) (chosen here)."""
+    min_normal_force: float = 0.0
+    """Lower bound of each stance sole's normal force in its cone [N] (chosen here)."""
+    baumgarte_gains: tuple[float, float] = (0.0, 50.0)
+    """Contact stabilisation gains [position, velocity] (Crocoddyl's biped utilities)."""
+    max_iterations: int = 100
+    """FDDP iteration limit of a solve (chosen here)."""
+    stop_threshold: float = 1e-5
+    """FDDP ``th_stop``: a solve converges when ``SolverFDDP.solve`` returns True, i.e. the
+    iterate is dynamically feasible and Crocoddyl's stopping criterion ``solver.stop``
+    (Σ_k ‖Q_u,k‖², the squared control gradient over the horizon) drops below it, and
+    the dynamics defect is below ``feasibility_threshold``. Chosen here: Crocoddyl's
+    default 1e-9 is not reached with the wrench-cone barriers (FDDP cycles between
+    stop ~1e-9 and ~1e-3 around the touch-down knots, where the quadratic barrier's
+    Hessian switches), 1e-5 is reached in ~40 iterations cold."""
+    feasibility_threshold: float = 1e-6
+    """Maximum dynamics defect [state-tangent norm] accepted for convergence (chosen here)."""
+    threads: int = 1
+    """Threads used by Crocoddyl for calc/calcDiff (chosen here: the machines are small)."""
+
+
+@dataclass(frozen=True)
+class WholeBodySolution:
+    q: np.ndarray
+    """(N+1, nq) configurations at the knots (post-touch-down at a touch-down knot)."""
+    v: np.ndarray
+    """(N+1, nv) generalised velocities at the knots (pinocchio convention)."""
+    tau: np.ndarray
+    """(N, nu) joint torques on each interval [N m]."""
+    wrenches: np.ndarray
+    """(N, 2, 6) sole wrenches [f; τ] at the sole origins, world-aligned, [left, right]."""
+    consensus: Consensus
+    """Φ_l: CoM(q_k), A_g(q_k) v_k and the wrenches."""
+    cost: float
+    iterations: int
+    converged: bool
+    solve_time: float
+    """Wall time of the FDDP solve [s] (reference updates excluded)."""
+    xs: list = field(repr=False)
+    us: list = field(repr=False)
+
+
+@dataclass
+class _KnotCosts:
+    """Handles to one knot's augmented-Lagrangian cost items (None where absent)."""
+
+    com: object
+    momentum: object
+    wrenches: list  # [left, right] cost items or None for a swinging sole
+    scale: float    # 1 for running knots, dt for the terminal knot
+
+
+class WholeBodyProblem:
+    """The whole-body OCP over ``gait``, built once; solve() updates references in place."""
+
+    def __init__(self, model: pin.Model, gait: Gait, left_sole: str, right_sole: str,
+                 q0: np.ndarray, settings: WholeBodySettings = WholeBodySettings(),
+                 weights: ConsensusWeights = ConsensusWeights()):
+        model = self._with_root_joint_name(model)
+        self.model = model
+        self.data = model.createData()
+        self.gait = gait
+        self.settings = settings
+        self.weights = weights
+        self.dt = float(gait.dt)
+        self.n_knots = gait.n_knots
+        q0 = np.asarray(q0, dtype=float).copy()
+        if q0.shape != (model.nq,):
+            raise ValueError(f"q0 must have shape ({model.nq},), got {q0.shape}")
+        self.q0 = q0
+        self.x0 = np.concatenate([q0, np.zeros(model.nv)])
+        self.sole_names = (left_sole, right_sole)
+        self.sole_ids = tuple(model.getFrameId(name) for name in self.sole_names)
+        for name, fid in zip(self.sole_names, self.sole_ids):
+            if fid >= model.nframes:
+                raise ValueError(f"no frame named {name!r} in the model")
+        self.base_id = self._base_frame(model)
+        self.mass = float(pin.computeTotalMass(model))
+
+        self.state = crocoddyl.StateMultibody(model)
+        self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
+        self.nu = self.actuation.nu
+        if self.nu != model.nv - 6:
+            raise ValueError(f"floating-base actuation has {self.nu} inputs, expected {model.nv - 6}")
+        self._knots: list[_KnotCosts] = []
+        running = [self._running_model(k) for k in range(self.n_knots)]
+        terminal = self._terminal_model()
+        self.problem = crocoddyl.ShootingProblem(self.x0, running, terminal)
+        self.problem.nthreads = settings.threads
+        self.solver = crocoddyl.SolverFDDP(self.problem)
+        self.solver.th_stop = settings.stop_threshold
+        self._running_models = running
+        self._contact_names = [
+            [self._contact_name(side) if gait.contacts[k, side] else None for side in (LEFT, RIGHT)]
+            for k in range(self.n_knots)
+        ]
+        self._reference_active = False
+        self.last_solution: WholeBodySolution | None = None
+        self._last_feasible = False
+        self.set_reference(None, weights)
+
+    # ------------------------------------------------------------------ construction
+    @staticmethod
+    def _with_root_joint_name(model: pin.Model) -> pin.Model:
+        """A copy of ``model`` whose free-flyer joint is named "root_joint" (if it was not).
+
+        Crocoddyl 3.2's ActuationModelFloatingBase finds the floating base by that name and
+        otherwise takes joint 0 (the universe): with pin 4 it then leaves 17 of 18 rows
+        actuated, i.e. pushes the base with "torques" (found by floating_base_residual).
+        """
+        if model.njoints < 2 or model.joints[1].shortname() != "JointModelFreeFlyer":
+            raise ValueError("the model must have a free-flyer root joint")
+        if model.existJointName("root_joint"):
+            return model
+        model = pin.Model(model)
+        model.names[1] = "root_joint"
+        return model
+
+    @staticmethod
+    def _base_frame(model: pin.Model) -> int:
+        """The frame of the free-flyer joint (joint 1)."""
+        for fid, frame in enumerate(model.frames):
+            if frame.parentJoint == 1 and frame.type == pin.FrameType.JOINT:
+                return fid
+        for fid, frame in enumerate(model.frames):
+            if frame.parentJoint == 1:
+                return fid
+        raise ValueError("the model has no free-flyer base frame")
+
+    def _contact_name(self, side: int) -> str:
+        return f"{SIDE_NAMES[side]}_contact"
+
+    def _contacts(self, active: np.ndarray) -> crocoddyl.ContactModelMultiple:
+        contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
+        for side in (LEFT, RIGHT):
+            if active[side]:
+                contact = crocoddyl.ContactModel6D(
+                    self.state, self.sole_ids[side], pin.SE3.Identity(),
+                    pin.LOCAL_WORLD_ALIGNED, self.nu, np.array(self.settings.baumgarte_gains))
+                contacts.addContact(self._contact_name(side), contact)
+        return contacts
+
+    def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float) -> None:
+        s, nv = self.settings, self.model.nv
+        posture = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.ones(nv), np.zeros(nv)]),
+            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+        costs.addCost("posture", posture, s.posture_weight * scale)
+        velocity = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
+            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+        costs.addCost("velocity", velocity, s.velocity_weight * scale)
+        base = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, np.eye(3), self.nu))
+        costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
+
+    def _running_model(self, k: int) -> crocoddyl.IntegratedActionModelEuler:
+        s, gait = self.settings, self.gait
+        active = gait.contacts[k]
+        costs = crocoddyl.CostModelSum(self.state, self.nu)
+        self._regularisation(costs, 1.0)
+        costs.addCost("control", crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ResidualModelControl(self.state, self.nu)), s.control_weight)
+        hx, hy = s.sole_half_size
+        touchdowns = {side for (kk, side) in gait.touchdown_knots() if kk == k}
+        wrench_items: list = [None, None]
+        for side in (LEFT, RIGHT):
+            fid, name = self.sole_ids[side], SIDE_NAMES[side]
+            if active[side]:
+                cone = crocoddyl.WrenchCone(np.eye(3), s.friction_coefficient, np.array([2 * hx, 2 * hy]),
+                                            s.wrench_cone_facets, True, s.min_normal_force)
+                cone_cost = crocoddyl.CostModelResidual(
+                    self.state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
+                    crocoddyl.ResidualModelContactWrenchCone(self.state, fid, cone, self.nu, True))
+                costs.addCost(f"{name}_wrench_cone", cone_cost, s.wrench_cone_weight)
+                force = crocoddyl.CostModelResidual(
+                    self.state, crocoddyl.ResidualModelContactForce(self.state, fid, pin.Force.Zero(), 6, self.nu, True))
+                costs.addCost(f"{name}_wrench_track", force, 0.0)
+                wrench_items[side] = f"{name}_wrench_track"
+            else:
+                track = crocoddyl.CostModelResidual(
+                    self.state, crocoddyl.ResidualModelFrameTranslation(
+                        self.state, fid, gait.sole_positions[k, side].copy(), self.nu))
+                costs.addCost(f"{name}_swing", track, s.swing_tracking_weight)
+            if side in touchdowns:
+                target = pin.SE3(np.eye(3), self._footstep(k, side))
+                place = crocoddyl.CostModelResidual(
+                    self.state, crocoddyl.ResidualModelFramePlacement(self.state, fid, target, self.nu))
+                costs.addCost(f"{name}_footstep", place, s.footstep_weight)
+                vel = crocoddyl.CostModelResidual(
+                    self.state, crocoddyl.ResidualModelFrameVelocity(
+                        self.state, fid, pin.Motion.Zero(), pin.LOCAL_WORLD_ALIGNED, self.nu))
+                costs.addCost(f"{name}_touchdown_velocity", vel, s.touchdown_velocity_weight)
+        self._add_tracking(costs)
+        dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
+            self.state, self.actuation, self._contacts(active), costs, 0.0, True)
+        model = crocoddyl.IntegratedActionModelEuler(dmodel, self.dt)
+        self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
+                                      [costs.costs[n] if n else None for n in wrench_items], 1.0))
+        return model
+
+    def _terminal_model(self) -> crocoddyl.IntegratedActionModelEuler:
+        costs = crocoddyl.CostModelSum(self.state, self.nu)
+        self._regularisation(costs, self.dt)
+        self._add_tracking(costs)
+        dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
+            self.state, self.actuation, self._contacts(np.array([True, True])), costs, 0.0, True)
+        model = crocoddyl.IntegratedActionModelEuler(dmodel, 0.0)
+        self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
+                                      [None, None], self.dt))
+        return model
+
+    def _add_tracking(self, costs: crocoddyl.CostModelSum) -> None:
+        com = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ResidualModelCoMPosition(self.state, np.zeros(3), self.nu))
+        costs.addCost("com_track", com, 0.0)
+        momentum = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ResidualModelCentroidalMomentum(self.state, np.zeros(6), self.nu))
+        costs.addCost("momentum_track", momentum, 0.0)
+
+    def _footstep(self, k: int, side: int) -> np.ndarray:
+        """The footstep the sole lands on at touch-down knot k: its stance position at k."""
+        return np.asarray(self.gait.sole_positions[k, side], dtype=float).copy()
+
+    # ------------------------------------------------------------------ references
+    def set_reference(self, reference: Consensus | None, weights: ConsensusWeights | None = None) -> None:
+        """Set every knot's tracking references and ρ in place (None: tracking terms off)."""
+        if weights is not None:
+            self.weights = weights
+        w = self.weights
+        if reference is None:
+            for item in self._knots:
+                item.com.weight = 0.0
+                item.momentum.weight = 0.0
+                for wi in item.wrenches:
+                    if wi is not None:
+                        wi.weight = 0.0
+            self._reference_active = False
+            return
+        if reference.n_knots != self.n_knots:
+            raise ValueError(f"reference has {reference.n_knots} intervals, the problem {self.n_knots}")
+        com, momentum, wrenches = reference.com, reference.momentum, reference.wrenches
+        for k, item in enumerate(self._knots):
+            item.com.weight = w.com * item.scale
+            item.com.cost.residual.reference = com[k]
+            item.momentum.weight = w.momentum * item.scale
+            item.momentum.cost.residual.reference = momentum[k]
+            for side, wi in enumerate(item.wrenches):
+                if wi is not None:
+                    wi.weight = w.wrench
+                    wi.cost.residual.reference = pin.Force(wrenches[k, side])
+        self._reference_active = True
+
+    def reset(self) -> None:
+        """Forget the last solution: the next solve without ``warm_start`` starts cold."""
+        self.last_solution = None
+        self._last_feasible = False
+
+    # ------------------------------------------------------------------ solve
+    def solve(self, reference: Consensus | None = None, weights: ConsensusWeights | None = None,
+              warm_start: WholeBodySolution | None = None, max_iterations: int | None = None,
+              require_convergence: bool = True) -> WholeBodySolution:
+        """Solve with FDDP toward ``reference`` (None: augmented-Lagrangian terms off).
+
+        Warm start: ``warm_start``'s (xs, us), else this problem's last solution, else a cold
+        start (xs = x0 everywhere, us = quasi-static torques). Raises ``PlanningError`` when
+        FDDP does not converge and ``require_convergence`` is True.
+        """
+        self.set_reference(reference, weights)
+        start = warm_start if warm_start is not None else self.last_solution
+        feasible = False
+        if start is not None:
+            xs = [np.array(x) for x in start.xs]
+            us = [np.array(u) for u in start.us]
+            # a dynamically feasible warm start lets FDDP stop at once when it is optimal
+            # (it only tests its stopping criterion on feasible iterates)
+            if start is self.last_solution:
+                feasible = self._last_feasible
+            else:
+                feasible = self.dynamics_defects(start) <= self.settings.feasibility_threshold
+        else:
+            xs = [self.x0.copy() for _ in range(self.n_knots + 1)]
+            us = list(self.problem.quasiStatic(xs[:-1]))
+        iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
+        t0 = time.perf_counter()
+        ok = self.solver.solve(xs, us, iterations, feasible)
+        solve_time = time.perf_counter() - t0
+        ffeas = float(self.solver.ffeas)
+        converged = bool(ok) and ffeas <= self.settings.feasibility_threshold
+        if require_convergence and not converged:
+            raise PlanningError(
+                "whole-body solve did not converge: "
+                f"{self.solver.iter} FDDP iterations (limit {iterations}), stop = {self.solver.stop:.3e} "
+                f"(threshold {self.settings.stop_threshold:.1e}), dynamics defect = {ffeas:.3e} "
+                f"(threshold {self.settings.feasibility_threshold:.1e})",
+                subproblem="wholebody")
+        solution = self._extract(solve_time, converged)
+        self.last_solution = solution
+        self._last_feasible = ffeas <= self.settings.feasibility_threshold
+        return solution
+
+    def _extract(self, solve_time: float, converged: bool) -> WholeBodySolution:
+        model, data, nq = self.model, self.data, self.model.nq
+        xs = [np.array(x) for x in self.solver.xs]
+        us = [np.array(u) for u in self.solver.us]
+        X = np.array(xs)
+        q, v = X[:, :nq].copy(), X[:, nq:].copy()
+        tau = np.array(us)
+        wrenches = np.zeros((self.n_knots, 2, 6))
+        for k, d in enumerate(self.problem.runningDatas):
+            contacts = d.differential.multibody.contacts.contacts
+            for side, name in enumerate(self._contact_names[k]):
+                if name is not None:
+                    wrenches[k, side] = contacts[name].f.vector
+        com = np.zeros((self.n_knots + 1, 3))
+        momentum = np.zeros((self.n_knots + 1, 6))
+        for k in range(self.n_knots + 1):
+            com[k] = pin.centerOfMass(model, data, q[k], False)
+            momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
+        return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
+                                 float(self.solver.cost), int(self.solver.iter), converged,
+                                 solve_time, xs, us)
+
+    # ------------------------------------------------------------------ checks
+    def dynamics_defects(self, solution: WholeBodySolution) -> float:
+        """max over knots of ‖f(x_k, u_k) ⊖ x_{k+1}‖₂ (and ‖x_0 ⊖ x0‖₂), in the state tangent space."""
+        xs, us = list(solution.xs), list(solution.us)
+        self.problem.calc(xs, us)
+        worst = float(np.linalg.norm(self.state.diff(self.x0, xs[0])))
+        for k, d in enumerate(self.problem.runningDatas):
+            worst = max(worst, float(np.linalg.norm(self.state.diff(xs[k + 1], d.xnext))))
+        return worst
+
+    def floating_base_residual(self, solution: WholeBodySolution) -> np.ndarray:
+        """(N, 6) RNEA(q_k, v_k, a_k) − Σ_i J_i(q_k)ᵀ λ_i on the 6 unactuated rows [N; N m].
+
+        Recomputed with pinocchio only: a_k = (v_{k+1} − v_k)/dt (semi-implicit Euler
+        evaluates the dynamics at (q_k, v_k)), J_i the sole Jacobian in LOCAL_WORLD_ALIGNED
+        (the frame of λ_i).
+        """
+        model, data, dt = self.model, self.data, self.dt
+        out = np.zeros((self.n_knots, 6))
+        for k in range(self.n_knots):
+            q, v = solution.q[k], solution.v[k]
+            a = (solution.v[k + 1] - v) / dt
+            tau = pin.rnea(model, data, q, v, a).copy()
+            pin.computeJointJacobians(model, data, q)
+            pin.updateFramePlacements(model, data)
+            for side in (LEFT, RIGHT):
+                if self.gait.contacts[k, side]:
+                    J = pin.getFrameJacobian(model, data, self.sole_ids[side], pin.LOCAL_WORLD_ALIGNED)
+                    tau -= J.T @ solution.wrenches[k, side]
+            out[k] = tau[:6]
+        return out

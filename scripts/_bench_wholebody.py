@@ -1,0 +1,116 @@
+"""Benchmark: this project's WholeBodyProblem vs Crocoddyl's SimpleBipedGaitProblem on talos_legs.
+
+The walk is the one of Crocoddyl's examples/bipedal_walk.py: two steps (right half step
+0.3 m, then left full step 0.6 m), step height 0.1 m, dt 0.03 s, 25 swing knots, 2 double
+support knots. Crocoddyl's problem has 55 running models (its two impulse nodes included);
+ours has the same contact sequence on a uniform grid (2 DS + 25 SS + 2 DS + 25 SS + 1 DS =
+55 intervals; touch-downs are foot switches, not impulse nodes).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+
+def _talos_gait(rmodel, q0, left, right, step_length=0.6, step_height=0.1, dt=0.03,
+                step_knots=25, support_knots=2):
+    import pinocchio as pin
+
+    from planner.gait import Gait, GaitParameters, Phase
+
+    data = rmodel.createData()
+    pin.framesForwardKinematics(rmodel, data, q0)
+    feet = np.array([data.oMf[rmodel.getFrameId(left)].translation,
+                     data.oMf[rmodel.getFrameId(right)].translation])
+    steps = [feet.copy()]
+    feet[1, 0] += 0.5 * step_length   # right half step
+    steps.append(feet.copy())
+    feet[0, 0] += step_length         # left full step
+    steps.append(feet.copy())
+    steps = np.array(steps)
+    phases, k = [], 0
+    for swing in (1, 0):
+        phases.append(Phase(k, k + support_knots, (True, True)))
+        k += support_knots
+        phases.append(Phase(k, k + step_knots, (swing == 1, swing == 0)))
+        k += step_knots
+    phases.append(Phase(k, k + 1, (True, True)))
+    k += 1
+    n = k
+    contacts = np.ones((n + 1, 2), dtype=bool)
+    sole = np.zeros((n + 1, 2, 3))
+    j = 0
+    for ph in phases:
+        side = ph.swing_side
+        for kk in range(ph.start, ph.stop):
+            contacts[kk] = ph.contacts
+            sole[kk] = steps[j]
+            if side is not None:
+                s = (kk - ph.start) / (ph.stop - ph.start)
+                p0, p1 = steps[j, side], steps[j + 1, side]
+                sole[kk, side] = p0 + s * (p1 - p0)
+                sole[kk, side, 2] = p0[2] + step_height * math.sin(math.pi * s)
+        if side is not None:
+            j += 1
+    sole[n] = steps[-1]
+    params = GaitParameters(n_steps=2, step_length=step_length, step_height=step_height, dt=dt)
+    return Gait(params, dt * np.arange(n + 1), contacts, sole, steps, tuple(phases))
+
+
+def bench_talos_legs(max_iterations: int = 100) -> dict:
+    """Cold and warm solve times [ms] of both problems on talos_legs, in the same process."""
+    import crocoddyl
+    import example_robot_data
+    from crocoddyl.utils.biped import SimpleBipedGaitProblem
+
+    from planner.wholebody import WholeBodyProblem, WholeBodySettings
+
+    robot = example_robot_data.load("talos_legs")
+    rmodel = robot.model
+    q0 = rmodel.referenceConfigurations["half_sitting"].copy()
+    left, right = "left_sole_link", "right_sole_link"
+    out: dict = {}
+
+    # --- ours
+    gait = _talos_gait(rmodel, q0, left, right)
+    settings = WholeBodySettings(sole_half_size=(0.05, 0.025), max_iterations=max_iterations)
+    t = time.perf_counter()
+    ours = WholeBodyProblem(rmodel, gait, left, right, q0, settings)
+    out["ours_build_ms"] = 1e3 * (time.perf_counter() - t)
+    cold = ours.solve(warm_start=None, require_convergence=False)
+    out["ours_cold_ms"] = 1e3 * cold.solve_time
+    out["ours_cold_iterations"] = cold.iterations
+    out["ours_cold_converged"] = cold.converged
+    warm = ours.solve(warm_start=cold, require_convergence=False)
+    out["ours_warm_ms"] = 1e3 * warm.solve_time
+    out["ours_warm_iterations"] = warm.iterations
+    out["ours_knots"] = gait.n_knots
+
+    # --- Crocoddyl's own
+    x0 = np.concatenate([q0, np.zeros(rmodel.nv)])
+    gp = SimpleBipedGaitProblem(rmodel, right, left)
+    problem = gp.createWalkingProblem(x0, 0.6, 0.1, 0.03, 25, 2)
+    solver = crocoddyl.SolverFDDP(problem)
+    solver.th_stop = 1e-9
+    xs = [x0] * (problem.T + 1)
+    us = problem.quasiStatic([x0] * problem.T)
+    t = time.perf_counter()
+    ok = solver.solve(xs, us, max_iterations, False)
+    out["crocoddyl_cold_ms"] = 1e3 * (time.perf_counter() - t)
+    out["crocoddyl_cold_iterations"] = solver.iter
+    out["crocoddyl_cold_converged"] = bool(ok)
+    xs, us = list(solver.xs), list(solver.us)
+    t = time.perf_counter()
+    ok = solver.solve(xs, us, max_iterations, True)
+    out["crocoddyl_warm_ms"] = 1e3 * (time.perf_counter() - t)
+    out["crocoddyl_warm_iterations"] = solver.iter
+    out["crocoddyl_knots"] = problem.T
+    return out
+
+
+if __name__ == "__main__":
+    for key, value in bench_talos_legs().items():
+        print(f"{key}: {value}")

@@ -1,0 +1,71 @@
+"""Benchmark HRP2Walk-v0 env steps per second against Gymnasium's Humanoid-v5, in one run.
+
+Measures (same machine, same process, one core): HRP2Walk-v0 with random actions, HRP2Walk-v0
+with the inverse-dynamics expert choosing every action, and Humanoid-v5 with random actions;
+prints the ratios and writes them as JSON (``--out``).
+
+    python scripts/bench_env.py --steps 5000 --out bench.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import envs  # noqa: E402,F401  (registers HRP2Walk-v0)
+
+
+def steps_per_second(env, steps: int, policy, seed: int = 0) -> float:
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(policy())
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=5000, help="env steps per measurement")
+    parser.add_argument("--expert-steps", type=int, default=2000, help="env steps with the expert")
+    parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    args = parser.parse_args(argv)
+
+    hrp2 = gym.make("HRP2Walk-v0").unwrapped
+    humanoid = gym.make("Humanoid-v5").unwrapped
+    best = lambda f: max(f() for _ in range(args.repeats))  # noqa: E731
+    results = {
+        "hrp2_random_steps_per_s": best(lambda: steps_per_second(hrp2, args.steps, hrp2.action_space.sample)),
+        "hrp2_expert_steps_per_s": best(lambda: steps_per_second(hrp2, args.expert_steps, hrp2.expert_action)),
+        "humanoid_v5_random_steps_per_s": best(
+            lambda: steps_per_second(humanoid, args.steps, humanoid.action_space.sample)),
+    }
+    results["ratio_random_vs_humanoid"] = results["hrp2_random_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
+    results["ratio_expert_vs_humanoid"] = results["hrp2_expert_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
+    results["hrp2_control_dt_s"] = hrp2.dt
+    results["humanoid_control_dt_s"] = humanoid.dt
+    results["machine"] = platform.platform()
+    results["python"] = platform.python_version()
+    for key, value in results.items():
+        print(f"{key:34s} {value:.4g}" if isinstance(value, float) else f"{key:34s} {value}")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+    hrp2.close()
+    humanoid.close()
+    return results
+
+
+if __name__ == "__main__":
+    main()

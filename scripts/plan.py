@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Plan a walk of the HRP-2 legs with the ADMM consensus planner (or a baseline).
+
+    python scripts/plan.py --steps 3 --step-length 0.4 --out out/walk.npz --plots out/figures
+
+Prints one line per iteration (residuals and times), writes the WalkingReference (only once the
+plan has succeeded) and, with --plots, the paper's Figs. 2-4.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from envs import robot  # noqa: E402
+from planner.admm import METHODS, ADMMSettings, PlannerSettings, plan_walk  # noqa: E402
+from planner.errors import PlanningError  # noqa: E402
+from planner.gait import GaitParameters  # noqa: E402
+from planner.plots import write_figures  # noqa: E402
+
+DEFAULT = GaitParameters()
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, default=DEFAULT.n_steps, help="number of steps")
+    p.add_argument("--step-length", type=float, default=DEFAULT.step_length,
+                   help="swing-foot displacement of a full step [m] (first and last are halves)")
+    p.add_argument("--step-width", type=float, default=DEFAULT.step_width, help="sole spacing [m]")
+    p.add_argument("--step-height", type=float, default=DEFAULT.step_height, help="swing apex [m]")
+    p.add_argument("--single-support", type=float, default=DEFAULT.single_support, help="[s]")
+    p.add_argument("--double-support", type=float, default=DEFAULT.double_support, help="[s]")
+    p.add_argument("--dt", type=float, default=DEFAULT.dt, help="time step [s]")
+    p.add_argument("--max-iters", type=int, default=ADMMSettings().max_iterations,
+                   help="ADMM (or feedback) iterations")
+    p.add_argument("--method", choices=METHODS, default="admm")
+    p.add_argument("--dual-init", choices=("residual", "zero"), default="residual",
+                   help="initial dual: Algorithm 1 line 3, or zero (the section IV-D variant)")
+    p.add_argument("--out", type=Path, default=Path("out/walk.npz"), help="reference file (.npz)")
+    p.add_argument("--plots", type=Path, default=None, help="folder for the PNG figures")
+    p.add_argument("--compare", action="store_true",
+                   help="also run the two baselines and plot the comparison (with --plots)")
+    return p.parse_args(argv)
+
+
+def print_iteration(record) -> None:
+    print(f"[{record.iteration:2d}] primal {record.primal:.3e}  dual {record.dual:.3e}  "
+          f"CoM {1e3 * record.com:7.3f} mm  lin.mom {record.linear_momentum:.2e}  "
+          f"AM {record.angular_momentum:.2e}  force {record.force:.2e} N  "
+          f"t_c {1e3 * record.time_centroidal:6.1f} ms ({record.iterations_centroidal} it)  "
+          f"t_wb {1e3 * record.time_wholebody:6.1f} ms ({record.iterations_wholebody} it)", flush=True)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        gait = GaitParameters(n_steps=args.steps, step_length=args.step_length, step_width=args.step_width,
+                              step_height=args.step_height, single_support=args.single_support,
+                              double_support=args.double_support, dt=args.dt)
+        settings = PlannerSettings(admm=ADMMSettings(max_iterations=args.max_iters,
+                                                     dual_initialization=args.dual_init))
+        kwargs = dict(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
+                      right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(), gait=gait,
+                      settings=settings, sole_half_size=robot.SOLE_HALF_SIZE,
+                      robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+        print(f"planning {args.steps} steps of {args.step_length} m with {args.method}", flush=True)
+        result = plan_walk(method=args.method, callback=print_iteration, **kwargs)
+        baselines = {}
+        if args.compare:
+            for method in METHODS:
+                if method != args.method:
+                    print(f"baseline: {method}", flush=True)
+                    baselines[method] = plan_walk(method=method, callback=print_iteration, **kwargs)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except PlanningError as exc:
+        print(f"planning failed: {exc}", file=sys.stderr)
+        return 1
+    path = result.reference.save(args.out)
+    print(f"wrote {path} ({result.wall_time:.2f} s of planning)")
+    if args.plots is not None:
+        for figure in write_figures(result, args.plots, baselines or None):
+            print(f"wrote {figure}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
