@@ -1,0 +1,79 @@
+#!/usr/bin/env python3
+"""`make demo`: plan the default walk with ADMM, compare it with the baselines, walk it in MuJoCo.
+
+Writes under --out: the reference (walk.npz), the paper's Figs. 2-4 and the method comparison
+(PNG), the expert's rollout video (expert.mp4) and its tracking plot (expert_tracking.png).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from envs import robot  # noqa: E402
+from planner.admm import ConsensusPlanner, PlannerSettings  # noqa: E402
+from planner.gait import GaitParameters  # noqa: E402
+from planner.plots import write_figures  # noqa: E402
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("out/demo"))
+    parser.add_argument("--no-video", action="store_true", help="skip rendering the rollout")
+    parser.add_argument("--width", type=int, default=480)
+    parser.add_argument("--height", type=int, default=360)
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    from plan import print_iteration  # the same progress line as scripts/plan.py
+
+    planner = ConsensusPlanner(robot.load_pinocchio_model(), robot.LEFT_SOLE, robot.RIGHT_SOLE,
+                               robot.half_sitting_configuration(), GaitParameters(), PlannerSettings(),
+                               robot.SOLE_HALF_SIZE,
+                               robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+    print("== planning the default walk (3 steps of 0.40 m) with ADMM", flush=True)
+    result = planner.plan("admm", callback=print_iteration)
+    baselines = {}
+    for method in ("hierarchical", "feedback"):
+        print(f"== baseline: {method}", flush=True)
+        baselines[method] = planner.plan(method, callback=print_iteration)
+    reference_path = result.reference.save(args.out / "walk.npz")
+    figures = write_figures(result, args.out, baselines)
+
+    print("== the inverse-dynamics expert walks the plan in MuJoCo", flush=True)
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.rollout import expert_policy, plot_trajectory, rollout, write_video
+
+    start = time.perf_counter()
+    env = HRP2WalkEnv(reference=result.reference, render_mode=None if args.no_video else "rgb_array",
+                      width=args.width, height=args.height)
+    try:
+        trajectory = rollout(env, expert_policy(env), seed=0, render=not args.no_video)
+        fps = env.metadata["render_fps"]
+    finally:
+        env.close()
+    summary = trajectory.summary()
+    outputs = [reference_path, *figures, plot_trajectory(trajectory, args.out / "expert_tracking.png",
+                                                           title="ID expert on the ADMM plan")]
+    if not args.no_video:
+        outputs.append(write_video(trajectory.frames, args.out / "expert.mp4", fps=fps))
+    summary["rollout_wall_s"] = time.perf_counter() - start
+    summary["planning_wall_s"] = result.wall_time
+    summary["final_primal_residual"] = result.history[-1].primal
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    outputs.append(args.out / "summary.json")
+    print(f"expert: {'fell' if summary['terminated'] else 'walked to the end'}, "
+          f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm, "
+          f"final base error {100 * summary['final_base_error_m']:.2f} cm")
+    print(f"== done; outputs in {args.out.resolve()}:")
+    for path in outputs:
+        print(f"   {path}")
+    return 1 if summary["terminated"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
