@@ -75,12 +75,17 @@ puts ρ dt on its terminal model, which Crocoddyl does not multiply by dt). Swin
 contribute the constant ρ_λ/2 dt ‖w_ref‖², which is included in the reported ``cost``.
 
 Implementation (measured on the default walk, 190 intervals, 2 shared CPU cores: cold
-``solve_initial`` ~100 ms / 8 iterations, cold ``solve`` ~80-90 ms / 7-8 iterations, warm
-``solve`` ~30-45 ms / 2-3 iterations; IPOPT's linear algebra (MUMPS) dominates, the CasADi
-function evaluations are ~4-5 ms of a warm solve): one CasADi SX NLP built once per problem (all references, weights and the
+``solve_initial`` ~50-60 ms / 5 iterations, warm ``solve`` ~30-45 ms / 2-3 iterations, ~13 ms
+per IPOPT iteration; IPOPT's linear algebra (MUMPS) dominates, the CasADi function evaluations
+are ~4-6 ms of a warm solve; MUMPS pivot orders, scalings, the "span" cone form and IPOPT's
+NLP scaling were tried and are not faster): one CasADi SX NLP built once per problem (all references, weights and the
 initial/ADMM cost switch are parameters; boundary values and the fixed L are variable
-bounds), solved by IPOPT (MUMPS, exact Hessian). Re-solves are warm-started in primal and
-dual variables (``warm_start_init_point``) by a second IPOPT instance of the same NLP.
+bounds), solved by IPOPT (MUMPS, exact Hessian). One IPOPT instance, built in the
+constructor (~0.5-0.8 s of CasADi derivative generation, no longer paid inside the first
+solve), serves every solve with the warm-start options (``warm_start_init_point``, small
+``mu_init`` and bound pushes): re-solves start from the last primal-dual solution, cold solves
+from their primal guess with zero multipliers (the first solve then takes 5 iterations instead
+of 8 with IPOPT's default cold start, to the same optimum).
 """
 
 from __future__ import annotations
@@ -242,8 +247,9 @@ class CentroidalProblem:
                        float(self.com0[2] + settings.height_band_above * self.leg_length))
         self.final_midpoint = gait.footsteps[-1].mean(axis=0)
         self._build()
-        self._cold = None
-        self._warm = None
+        # one IPOPT instance, built here (~0.5-0.8 s, the CasADi derivative generation), for
+        # every solve: cold solves are started from the guess with zero multipliers
+        self._ipopt = ca.nlpsol("centroidal", "ipopt", self._nlp, self._options(True))
         self.last_solution: CentroidalSolution | None = None
 
     # ------------------------------------------------------------------ building
@@ -410,14 +416,9 @@ class CentroidalProblem:
                           "warm_start_mult_bound_push": s.warm_bound_push})
         return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
 
-    def _solver(self, warm: bool):
-        if warm:
-            if self._warm is None:
-                self._warm = ca.nlpsol("centroidal_warm", "ipopt", self._nlp, self._options(True))
-            return self._warm
-        if self._cold is None:
-            self._cold = ca.nlpsol("centroidal_cold", "ipopt", self._nlp, self._options(False))
-        return self._cold
+    def _solver(self, warm: bool = True):
+        """The IPOPT instance (the same for cold and warm solves; ``warm`` is kept for callers)."""
+        return self._ipopt
 
     # ------------------------------------------------------------------ packing
     def _pack_reference(self, reference: Consensus | None, s_init: float) -> tuple[np.ndarray, float]:
@@ -452,12 +453,13 @@ class CentroidalProblem:
         return x
 
     def _run(self, p: np.ndarray, const: float, lbx, ubx, x0, lam_x0=None, lam_g0=None) -> CentroidalSolution:
-        warm = lam_g0 is not None
-        solver = self._solver(warm)
-        args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg}
-        if warm:
-            args["lam_x0"] = lam_x0
-            args["lam_g0"] = lam_g0
+        solver = self._ipopt
+        if lam_x0 is None:  # cold: zero multipliers (the warm-start options push them off 0)
+            lam_x0 = np.zeros(self.nx)
+        if lam_g0 is None:
+            lam_g0 = np.zeros(self.lbg.size)
+        args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": self.lbg, "ubg": self.ubg,
+                "lam_x0": lam_x0, "lam_g0": lam_g0}
         start = time.perf_counter()
         out = solver(**args)
         elapsed = time.perf_counter() - start

@@ -29,6 +29,25 @@ missing impulse negligible (the Baumgarte damping of the contact absorbs what is
 Frames and units: wrenches are [force; torque] [N; N m] of each sole at the sole frame
 origin in world-aligned axes (the contact's LOCAL_WORLD_ALIGNED λ), order [left, right];
 momentum is pinocchio's h_g = A_g(q) v, [linear; angular] about the CoM in world axes.
+
+Cost per FDDP iteration (default walk, 190 knots, one core): ~35-40 ms, of which calc+calcDiff
+~25-30 ms, the backward pass ~6-7 ms and each line-search rollout ~3-5 ms; a knot's
+calc+calcDiff is ~80-110 µs, about half of it the contact dynamics and half the costs (the
+wrench-cone barrier, 17 rows per stance sole, and the wrench tracking being the dearest terms).
+Crocoddyl's own SimpleBipedGaitProblem on talos_legs costs about the same per knot. Two
+reductions with an identical cost function: the posture and velocity regularisations share one
+state residual, and tracking terms whose ρ is 0 (``reference=None``) are switched off rather
+than evaluated with weight 0 (cold solve without reference: calcDiff 26 -> 16 ms).
+
+Convergence (measured, not fixed here): the slow tail of a cold solve (38 iterations on the
+default walk, 165 on talos_legs) comes from the wrench-cone barrier; with
+``wrench_cone_weight=0`` the same solves take 15 and 24 iterations. The cone is active at the
+lift-off and touch-down knots (the optimum would pull on the ground there: up to -140 N without
+the cone), where the wrench sits at the apex of the cone with every barrier row near its kink,
+and FDDP's line search then rejects steps down to α = 0.002 while it raises its
+regularisation. Tried without a robust gain: a minimum normal force (1-50 N), other cone
+weights (1-1e3), FDDP's reg_min (1e-7..1e-3: 15-196 iterations, erratic), Crocoddyl's other
+solvers (DDP, BoxFDDP, Intro), smooth swing time laws, swing orientation tracking.
 """
 
 from __future__ import annotations
@@ -91,7 +110,14 @@ class WholeBodySettings:
     the dynamics defect is below ``feasibility_threshold``. Chosen here: Crocoddyl's
     default 1e-9 is not reached with the wrench-cone barriers (FDDP cycles between
     stop ~1e-9 and ~1e-3 around the touch-down knots, where the quadratic barrier's
-    Hessian switches), 1e-5 is reached in ~40 iterations cold."""
+    Hessian switches), 1e-5 is reached in ~40 iterations cold. The same value is FDDP's
+    ``th_grad``: a step is accepted whatever its cost change when the expected decrease
+    |∇| is below it, so that a re-solve from an already converged point returns after one
+    iteration instead of raising its regularisation until a noise-level step is accepted
+    (measured on the tracking solve of ADMM line 2: 0 iterations, ~40 ms, against 9, ~360 ms).
+    ``solver.stop`` depends on FDDP's regularisation at the time, so a point accepted with a
+    large regularisation may not pass the test again from the initial one (the cold solve
+    without reference re-solves in 16 more iterations)."""
     feasibility_threshold: float = 1e-6
     """Maximum dynamics defect [state-tangent norm] accepted for convergence (chosen here)."""
     threads: int = 1
@@ -117,6 +143,8 @@ class WholeBodySolution:
     """Wall time of the FDDP solve [s] (reference updates excluded)."""
     xs: list = field(repr=False)
     us: list = field(repr=False)
+    dynamics_defect: float = float("nan")
+    """FDDP's dynamics defect ‖f(x_k, u_k) ⊖ x_{k+1}‖ of the returned iterate (``ffeas``)."""
 
 
 @dataclass
@@ -127,6 +155,8 @@ class _KnotCosts:
     momentum: object
     wrenches: list  # [left, right] cost items or None for a swinging sole
     scale: float    # 1 for running knots, dt for the terminal knot
+    costs: object = None  # the knot's CostModelSum (to switch the tracking terms on and off)
+    wrench_names: tuple = (None, None)
 
 
 class WholeBodyProblem:
@@ -168,6 +198,7 @@ class WholeBodyProblem:
         self.problem.nthreads = settings.threads
         self.solver = crocoddyl.SolverFDDP(self.problem)
         self.solver.th_stop = settings.stop_threshold
+        self.solver.th_grad = settings.stop_threshold
         self._running_models = running
         self._contact_names = [
             [self._contact_name(side) if gait.contacts[k, side] else None for side in (LEFT, RIGHT)]
@@ -221,14 +252,14 @@ class WholeBodyProblem:
 
     def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float) -> None:
         s, nv = self.settings, self.model.nv
-        posture = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.ones(nv), np.zeros(nv)]),
+        # posture (weight on x ⊖ x0's configuration rows) and velocity (on its velocity rows)
+        # regularisations share one state residual: w_p/2 ‖q ⊖ q0‖² + w_v/2 ‖v‖² exactly,
+        # with a single state difference and Jacobian per knot instead of two.
+        state = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ActivationModelWeightedQuad(
+                np.r_[np.full(nv, s.posture_weight), np.full(nv, s.velocity_weight)]),
             crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
-        costs.addCost("posture", posture, s.posture_weight * scale)
-        velocity = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
-            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
-        costs.addCost("velocity", velocity, s.velocity_weight * scale)
+        costs.addCost("state_regularisation", state, scale)
         base = crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, np.eye(3), self.nu))
         costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
@@ -275,7 +306,8 @@ class WholeBodyProblem:
             self.state, self.actuation, self._contacts(active), costs, 0.0, True)
         model = crocoddyl.IntegratedActionModelEuler(dmodel, self.dt)
         self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
-                                      [costs.costs[n] if n else None for n in wrench_items], 1.0))
+                                      [costs.costs[n] if n else None for n in wrench_items], 1.0,
+                                      costs, tuple(wrench_items)))
         return model
 
     def _terminal_model(self) -> crocoddyl.IntegratedActionModelEuler:
@@ -286,7 +318,7 @@ class WholeBodyProblem:
             self.state, self.actuation, self._contacts(np.array([True, True])), costs, 0.0, True)
         model = crocoddyl.IntegratedActionModelEuler(dmodel, 0.0)
         self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
-                                      [None, None], self.dt))
+                                      [None, None], self.dt, costs, (None, None)))
         return model
 
     def _add_tracking(self, costs: crocoddyl.CostModelSum) -> None:
@@ -314,6 +346,7 @@ class WholeBodyProblem:
                 for wi in item.wrenches:
                     if wi is not None:
                         wi.weight = 0.0
+                self._switch(item, False, False, False)
             self._reference_active = False
             return
         if reference.n_knots != self.n_knots:
@@ -328,7 +361,19 @@ class WholeBodyProblem:
                 if wi is not None:
                     wi.weight = w.wrench
                     wi.cost.residual.reference = pin.Force(wrenches[k, side])
+            self._switch(item, w.com > 0, w.momentum > 0, w.wrench > 0)
         self._reference_active = True
+
+    @staticmethod
+    def _switch(item: _KnotCosts, com: bool, momentum: bool, wrench: bool) -> None:
+        """Zero-weight tracking terms are switched off (not evaluated: the centroidal-momentum
+        derivatives are among the dearest terms of a knot); same cost, less work."""
+        costs = item.costs
+        costs.changeCostStatus("com_track", com)
+        costs.changeCostStatus("momentum_track", momentum)
+        for name in item.wrench_names:
+            if name is not None:
+                costs.changeCostStatus(name, wrench)
 
     def reset(self) -> None:
         """Forget the last solution: the next solve without ``warm_start`` starts cold."""
@@ -373,12 +418,12 @@ class WholeBodyProblem:
                 f"(threshold {self.settings.stop_threshold:.1e}), dynamics defect = {ffeas:.3e} "
                 f"(threshold {self.settings.feasibility_threshold:.1e})",
                 subproblem="wholebody")
-        solution = self._extract(solve_time, converged)
+        solution = self._extract(solve_time, converged, ffeas)
         self.last_solution = solution
         self._last_feasible = ffeas <= self.settings.feasibility_threshold
         return solution
 
-    def _extract(self, solve_time: float, converged: bool) -> WholeBodySolution:
+    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan")) -> WholeBodySolution:
         model, data, nq = self.model, self.data, self.model.nq
         xs = [np.array(x) for x in self.solver.xs]
         us = [np.array(u) for u in self.solver.us]
@@ -398,7 +443,7 @@ class WholeBodyProblem:
             momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
         return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
                                  float(self.solver.cost), int(self.solver.iter), converged,
-                                 solve_time, xs, us)
+                                 solve_time, xs, us, ffeas)
 
     # ------------------------------------------------------------------ checks
     def dynamics_defects(self, solution: WholeBodySolution) -> float:

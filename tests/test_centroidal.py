@@ -102,7 +102,9 @@ def test_warm_resolve_on_its_own_consensus_reproduces_it(problem, initial):
     problem.reset()
     cold = problem.solve(reference)  # no previous solution: cold, from the reference
     assert np.abs(cold.com - initial.com).max() < 1e-5
-    assert warm.iterations < cold.iterations
+    # the cold start (primal guess packed from the reference, zero multipliers) goes through the
+    # same IPOPT instance as warm starts: from its own optimum it is as cheap as a warm start
+    assert cold.iterations <= 3 and warm.iterations <= 3
     again = problem.solve(reference)  # reuses the last solution
     assert again.iterations <= 2
 

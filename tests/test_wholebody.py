@@ -127,6 +127,22 @@ def test_warm_resolve_is_cheaper_and_com_reference_pulls(walk):
     problem.set_reference(None, ConsensusWeights())
 
 
+def test_zero_weight_tracking_terms_are_off_and_come_back(walk):
+    problem, sol = walk
+    knot = problem._knots[90]
+    problem.set_reference(None)
+    assert not knot.costs.costs["com_track"].active and not knot.costs.costs["momentum_track"].active
+    problem.set_reference(sol.consensus, ConsensusWeights())
+    assert knot.costs.costs["com_track"].active and knot.costs.costs["momentum_track"].active
+    # at its own consensus the tracking terms cost nothing: same total as with them off
+    problem.problem.calc(sol.xs, sol.us)
+    on = problem.problem.runningDatas[90].cost
+    problem.set_reference(None)
+    problem.problem.calc(sol.xs, sol.us)
+    off = problem.problem.runningDatas[90].cost
+    assert on == pytest.approx(off, rel=1e-9, abs=1e-12)
+
+
 def test_non_convergence_raises():
     model, q0, gait = _setup()
     problem = WholeBodyProblem(model, gait, LEFT_SOLE, RIGHT_SOLE, q0)
