@@ -48,6 +48,19 @@ and FDDP's line search then rejects steps down to α = 0.002 while it raises its
 regularisation. Tried without a robust gain: a minimum normal force (1-50 N), other cone
 weights (1-1e3), FDDP's reg_min (1e-7..1e-3: 15-196 iterations, erratic), Crocoddyl's other
 solvers (DDP, BoxFDDP, Intro), smooth swing time laws, swing orientation tracking.
+Second round (measured, default walk / talos_legs cold without reference, 38 / 165 before):
+a C² softplus-squared barrier (``wrench_cone_smoothing``, opt-in) gives 24-27 / 79->200+
+iterations (β 0.2-2 N): it removes the default walk's kink cycling (regularisation stays at
+its minimum, monotone descent, solution strictly inside the cone) but not talos_legs', whose
+single supports ride the CoP edge throughout (2 double-support knots leave no time to shift
+the CoM) and whose line search then cuts to α ~ 1/16 at minimum regularisation; the first
+tracking solve is unchanged (11: the cone is inactive there). A force regularisation toward a
+nominal weight share (step or ramped over double supports, 1e-5..1e-2): 14-100 / 79-200,
+erratic, and it biases the wrenches. FDDP th_acceptStep 0.01/0.3, reg factors 3, th_stepInc
+0.5, velocity weight 1e-2/1e-3, control weight 1e-2, Baumgarte [0, 30]/[0, 100]: 24-100,
+erratic. Crocoddyl's SimpleBipedGaitProblem converges in 14 under a far stronger
+regularisation (CoM tracking 1e6, base orientation 2.5e6, velocity 1e3), not comparable with
+the paper's 1e-6 posture / 20 base-orientation weights.
 """
 
 from __future__ import annotations
@@ -97,6 +110,18 @@ class WholeBodySettings:
     (HRP-2's soles by default, as envs/robot.py SOLE_HALF_SIZE; the planner does not import envs)."""
     wrench_cone_facets: int = 4
     """Facets of the friction pyramid (inner approximation) (chosen here)."""
+    wrench_cone_smoothing: float = 0.0
+    """Width β [N, or N m on the torque rows] of a smooth (C²) barrier on the cone rows in place
+    of Crocoddyl's piecewise-quadratic ``ActivationModelQuadraticBarrier``; 0 (default) keeps the
+    quadratic barrier. Each row's violation d (d > 0 outside the cone) costs
+    ½ β² softplus(d/β)², ≈ ½ d² outside (as the quadratic barrier), decaying like ½ β² e^{2d/β}
+    inside, so the solution stays strictly inside the cone. Chosen here, opt-in: it is a Python
+    activation (+~5 ms per FDDP iteration on the default walk, ~260 calls per calc/calcDiff).
+    Measured (β = 1 N): default walk cold solve without reference 38 -> 24 iterations, FDDP's
+    regularisation staying at its minimum throughout (no kink cycling), cost 2.3447 vs 2.3476,
+    min stance fz 63 N vs 2 N; first tracking solve unchanged (11 iterations: the cone is
+    inactive there); talos_legs worse (> 200 iterations vs 165: its single supports ride the
+    CoP edge and the line search cuts to α ~ 1/16 at minimum regularisation)."""
     min_normal_force: float = 0.0
     """Lower bound of each stance sole's normal force in its cone [N] (chosen here)."""
     baumgarte_gains: tuple[float, float] = (0.0, 50.0)
@@ -145,6 +170,31 @@ class WholeBodySolution:
     us: list = field(repr=False)
     dynamics_defect: float = float("nan")
     """FDDP's dynamics defect ‖f(x_k, u_k) ⊖ x_{k+1}‖ of the returned iterate (``ffeas``)."""
+
+
+class _SmoothBarrier(crocoddyl.ActivationModelAbstract):
+    """Σ_i ½ β² softplus(d_i/β)², d_i = r_i − ub_i (or lb_i − r_i): a C² one-sided barrier
+    (see ``WholeBodySettings.wrench_cone_smoothing``); each row has one finite bound."""
+
+    def __init__(self, lb, ub, beta):
+        lb, ub = np.asarray(lb, float), np.asarray(ub, float)
+        crocoddyl.ActivationModelAbstract.__init__(self, len(lb))
+        upper = np.isfinite(ub)
+        self.sign = np.where(upper, 1.0, -1.0)
+        self.bound = np.where(upper, ub, lb)
+        self.beta = float(beta)
+
+    def calc(self, data, r):
+        x = self.sign * (r - self.bound) / self.beta
+        sp = np.logaddexp(0.0, x)
+        data.a_value = 0.5 * self.beta ** 2 * float(sp @ sp)
+
+    def calcDiff(self, data, r):
+        x = self.sign * (r - self.bound) / self.beta
+        sp = np.logaddexp(0.0, x)
+        sg = 0.5 * (1.0 + np.tanh(0.5 * x))
+        data.Ar[:] = self.sign * self.beta * sp * sg
+        data.Arr = np.diag(sg * sg + sp * sg * (1.0 - sg))
 
 
 @dataclass
@@ -279,8 +329,10 @@ class WholeBodyProblem:
             if active[side]:
                 cone = crocoddyl.WrenchCone(np.eye(3), s.friction_coefficient, np.array([2 * hx, 2 * hy]),
                                             s.wrench_cone_facets, True, s.min_normal_force)
+                act = (_SmoothBarrier(cone.lb, cone.ub, s.wrench_cone_smoothing) if s.wrench_cone_smoothing > 0
+                       else crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)))
                 cone_cost = crocoddyl.CostModelResidual(
-                    self.state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
+                    self.state, act,
                     crocoddyl.ResidualModelContactWrenchCone(self.state, fid, cone, self.nu, True))
                 costs.addCost(f"{name}_wrench_cone", cone_cost, s.wrench_cone_weight)
                 force = crocoddyl.CostModelResidual(

@@ -153,3 +153,39 @@ def test_non_convergence_raises():
     assert not partial.converged and partial.iterations <= 2
     with pytest.raises(ValueError):
         problem.set_reference(Consensus.zeros(gait.n_knots - 1))
+
+
+def test_smooth_cone_barrier_derivatives_and_limits():
+    """The opt-in C² cone barrier: exact gradient/Hessian, ≈ ½ d² outside, ≈ 0 deep inside."""
+    from planner.wholebody import _SmoothBarrier
+    cone = crocoddyl.WrenchCone(np.eye(3), 0.7, 2 * np.array(SOLE_HALF_SIZE), 4, True)
+    act = _SmoothBarrier(cone.lb, cone.ub, 1.0)
+    data = act.createData()
+    rng = np.random.default_rng(0)
+    r = rng.normal(scale=3.0, size=17)
+    act.calc(data, r)
+    act.calcDiff(data, r)
+    grad, hess = np.array(data.Ar), np.array(data.Arr)
+    eps = 1e-6
+    for i in range(17):
+        e = np.zeros(17)
+        e[i] = eps
+        act.calc(data, r + e)
+        up = data.a_value
+        act.calcDiff(data, r + e)
+        g_up = np.array(data.Ar)
+        act.calc(data, r - e)
+        down = data.a_value
+        assert (up - down) / (2 * eps) == pytest.approx(grad[i], rel=1e-5, abs=1e-7)
+        np.testing.assert_allclose((g_up - grad)[i] / eps, hess[i, i], rtol=1e-4, atol=1e-5)
+    # a wrench well inside the cone costs ~0; a violation d costs ~½ d²
+    inside = np.array([0.0, 0.0, 300.0, 0.0, 0.0, 0.0])
+    act.calc(data, cone.A @ inside)
+    assert data.a_value < 1e-12
+    outside = inside.copy()
+    outside[2] = -20.0
+    act.calc(data, cone.A @ outside)
+    quad = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub))
+    qd = quad.createData()
+    quad.calc(qd, cone.A @ outside)
+    assert data.a_value == pytest.approx(qd.a_value, rel=1e-2)
