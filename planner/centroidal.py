@@ -34,6 +34,9 @@ Constraints
   ``crocoddyl.WrenchCone(I₃, μ, [2 hx, 2 hy], 4, True)`` (the whole-body side uses the same):
   unilaterality f_z ≥ 0, the inner friction pyramid, the CoP inside the sole rectangle
   (|τ_x| ≤ hy f_z, |τ_y| ≤ hx f_z) and the yaw-torque bounds. Infinite bounds are skipped.
+  Default ``cone_form="mixed"``: the wrench decision variables are y = T w, T six independent
+  rows of A, so those rows are variable bounds on y and the other 11 rows stay inequality rows
+  A_R T⁻¹ y (the same polytope; solutions are reported as wrenches w = T⁻¹ y).
 - Boundary: c_0 = com0, h_0 = 0, L_0 = 0 (the walk starts at rest); h_N = 0, L_N = 0 and
   c_N xy = midpoint of the final footsteps (the walk ends at rest over the final support).
   All boundary conditions are simple variable bounds.
@@ -74,17 +77,22 @@ All knots are treated alike, the terminal knot N included (weight ρ dt; the who
 puts ρ dt on its terminal model, which Crocoddyl does not multiply by dt). Swinging soles
 contribute the constant ρ_λ/2 dt ‖w_ref‖², which is included in the reported ``cost``.
 
-Implementation (measured on the default walk, 190 intervals, 2 shared CPU cores: cold
-``solve_initial`` ~50-60 ms / 5 iterations, warm ``solve`` ~30-45 ms / 2-3 iterations, ~13 ms
-per IPOPT iteration; IPOPT's linear algebra (MUMPS) dominates, the CasADi function evaluations
-are ~4-6 ms of a warm solve; MUMPS pivot orders, scalings, the "span" cone form and IPOPT's
-NLP scaling were tried and are not faster): one CasADi SX NLP built once per problem (all references, weights and the
+Implementation (measured on the default walk, 190 intervals, 2 shared CPU cores, replaying the
+9 ADMM re-solves of a default plan: cold ``solve_initial`` ~45 ms / 4 iterations, warm ``solve``
+~27 ms / 2 iterations (3 on the first three ADMM re-solves), mean ~29-32 ms; before the
+"mixed" cone form and ``warm_mu_init`` 1e-9 it was ~54-62 ms / 5 and ~38-42 ms / 3. A warm
+solve is ~9 ms of MUMPS symbolic analysis (redone on every IPOPT call) plus ~8 ms per
+iteration; the CasADi function evaluations are ~4 ms. Tried and not faster: MUMPS pivot orders
+and scalings, SPRAL, the "span" cone form, IPOPT's NLP scaling, ``bound_relax_factor`` 0,
+``honor_original_bounds`` no; FATROP (stage-wise form, casadi 3.8 / fatrop 1.1.8: ~5 ms per
+iteration but no dual warm start, 10-13 iterations per warm solve, ~50 ms); CasADi's
+``sqpmethod`` with qrqp (far slower on the 4,420-row QP)): one CasADi SX NLP built once per problem (all references, weights and the
 initial/ADMM cost switch are parameters; boundary values and the fixed L are variable
 bounds), solved by IPOPT (MUMPS, exact Hessian). One IPOPT instance, built in the
 constructor (~0.5-0.8 s of CasADi derivative generation, no longer paid inside the first
 solve), serves every solve with the warm-start options (``warm_start_init_point``, small
 ``mu_init`` and bound pushes): re-solves start from the last primal-dual solution, cold solves
-from their primal guess with zero multipliers (the first solve then takes 5 iterations instead
+from their primal guess with zero multipliers (the first solve then takes 4 iterations instead
 of 8 with IPOPT's default cold start, to the same optimum).
 """
 
@@ -132,16 +140,20 @@ class CentroidalSettings:
     """z_min = com0_z − height_band_below · leg_length."""
     height_band_above: float = 0.10
     """z_max = com0_z + height_band_above · leg_length."""
-    cone_form: str = "face"
-    """How K is imposed: "face", lb ≤ A w ≤ ub on 6-D wrench variables; "span", each wrench is
-    G β with β ≥ 0 the 16 pyramid-edge intensities at the sole corners (same polytope,
-    bounds instead of inequality rows: a smaller KKT system)."""
+    cone_form: str = "mixed"
+    """How K is imposed: "face", lb ≤ A w ≤ ub on 6-D wrench variables; "mixed" (default), the
+    same rows, but the wrench variables are y = T w with T six independent rows of A, so that
+    those six rows are simple bounds on y and only the other 11 are inequality rows (the same
+    polytope and optimum, a smaller KKT system: 2,860 instead of 4,420 inequality rows on the
+    default walk); "span", each wrench is G β with β ≥ 0 the 16 pyramid-edge intensities at
+    the sole corners (same polytope, bounds instead of inequality rows, but more variables)."""
     tolerance: float = 1e-8
     """IPOPT ``tol``."""
     max_iterations: int = 200
     """IPOPT ``max_iter``."""
-    warm_mu_init: float = 1e-6
-    """IPOPT ``mu_init`` of warm-started solves."""
+    warm_mu_init: float = 1e-9
+    """IPOPT ``mu_init`` of warm-started solves (1e-9: a warm ALM solve converges in 2 IPOPT
+    iterations instead of 3 with 1e-6, which spent one iteration on a barrier update)."""
     warm_bound_push: float = 1e-9
     """IPOPT ``warm_start_bound_push`` / ``warm_start_mult_bound_push`` (and slack variants)."""
 
@@ -232,11 +244,14 @@ class CentroidalProblem:
         self.cone_A = np.array(cone.A)
         self.cone_lb = np.array(cone.lb)
         self.cone_ub = np.array(cone.ub)
-        if settings.cone_form not in ("face", "span"):
-            raise ValueError(f"settings.cone_form must be 'face' or 'span', got {settings.cone_form!r}")
+        if settings.cone_form not in ("face", "span", "mixed"):
+            raise ValueError("settings.cone_form must be 'face', 'mixed' or 'span', "
+                             f"got {settings.cone_form!r}")
         self.span = settings.cone_form == "span"
+        self.mixed = settings.cone_form == "mixed"
         self.G = self._span_generators()
         self._G_pinv = np.linalg.pinv(self.G)
+        self._mixed_basis()
         p0 = gait.sole_positions[0]
         d0 = float(max(np.linalg.norm(self.com0 - p0[i]) for i in range(2)))
         self.reach = (d0 - settings.flexion_margin * self.leg_length,
@@ -270,6 +285,27 @@ class CentroidalProblem:
                     cols.append(np.r_[u, np.cross(corner, u)])
         return np.array(cols).T
 
+    def _mixed_basis(self) -> None:
+        """The "mixed" cone form: T (6 × 6), six rows of A that are invertible together.
+
+        The wrench variables are y = T w: those rows become the bounds lb_T ≤ y ≤ ub_T and the
+        other rows A_R T⁻¹ y stay inequality rows. Rows: fx, fy friction (+ facets), f_z ≥ 0,
+        the +x / +y CoP rows and the first yaw row (T is block triangular, hence invertible).
+        """
+        finite = [r for r in range(self.cone_A.shape[0])
+                  if np.isfinite(self.cone_lb[r]) or np.isfinite(self.cone_ub[r])]
+        A = self.cone_A
+        chosen = []
+        for r in finite:  # greedy: keep a row if it raises the rank (deterministic order)
+            if len(chosen) < 6 and np.linalg.matrix_rank(A[chosen + [r]], tol=1e-9) == len(chosen) + 1:
+                chosen.append(r)
+        if len(chosen) != 6:
+            raise ValueError("the wrench cone has fewer than 6 independent rows")
+        self._T = A[chosen]
+        self._T_inv = np.linalg.inv(self._T)
+        self._T_rows = chosen
+        self._R_rows = [r for r in finite if r not in chosen]
+
     def _build(self) -> None:
         n, dt, m = self.n, self.dt, self.mass
         contacts = self.gait.contacts
@@ -301,9 +337,14 @@ class CentroidalProblem:
                         if self.span:
                             beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
                             w[k, i] = ca.mtimes(ca.DM(self.G), beta)
+                        elif self.mixed:
+                            y, iw[k, i] = new(f"y{k}_{i}", 6)
+                            w[k, i] = ca.mtimes(ca.DM(self._T_inv), y)
                         else:
                             w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
         x = ca.vertcat(*blocks)
+        if self.mixed:  # the y variables themselves (the cone rows are linear in them)
+            self._y = {key: x[idx] for key, idx in iw.items()}
         self.nx = offset
         self.ic, self.ih, self.iL, self.iw = ic, ih, iL, iw
         self.stance = sorted(iw)  # (k, i) of every wrench variable
@@ -337,8 +378,11 @@ class CentroidalProblem:
         ndyn = 9 * n
         lbg += [0.0] * ndyn
         ubg += [0.0] * ndyn
+        if self.mixed:
+            rows = self._R_rows
+            A = ca.DM(self.cone_A[rows] @ self._T_inv)
         for key in self.stance if not self.span else ():
-            g_cone.append(ca.mtimes(A, w[key]))
+            g_cone.append(ca.mtimes(A, self._y[key] if self.mixed else w[key]))
             lbg += list(self.cone_lb[rows])
             ubg += list(self.cone_ub[rows])
         g = ca.vertcat(*g_dyn, *g_cone)
@@ -387,6 +431,10 @@ class CentroidalProblem:
         if self.span:
             for idx in iw.values():
                 lbx[idx] = 0.0
+        if self.mixed:
+            for idx in iw.values():
+                lbx[idx] = self.cone_lb[self._T_rows]
+                ubx[idx] = self.cone_ub[self._T_rows]
         self._lbx, self._ubx = lbx, ubx
         x0 = np.zeros(self.nx)
         for k in range(n + 1):
@@ -398,6 +446,8 @@ class CentroidalProblem:
 
     def _wrench_to_x(self, wrench: np.ndarray) -> np.ndarray:
         """Decision variables of a wrench (span form: a non-negative least-norm guess)."""
+        if self.mixed:
+            return self._T @ np.asarray(wrench, dtype=float)
         if not self.span:
             return np.asarray(wrench, dtype=float)
         beta = np.maximum(self._G_pinv @ wrench, 0.0)
@@ -440,7 +490,7 @@ class CentroidalProblem:
         momentum = np.concatenate([x[self.ih], x[self.iL]], axis=1)
         wrenches = np.zeros((self.n, 2, 6))
         for (k, i), idx in self.iw.items():
-            wrenches[k, i] = self.G @ x[idx] if self.span else x[idx]
+            wrenches[k, i] = self.G @ x[idx] if self.span else self._T_inv @ x[idx] if self.mixed else x[idx]
         return com, momentum, wrenches
 
     def _pack_x(self, com, momentum, wrenches) -> np.ndarray:

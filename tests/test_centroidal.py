@@ -175,3 +175,18 @@ def test_span_form_generators_lie_in_the_face_form_cone(problem):
     Ag = A @ problem.G
     assert problem.G.shape == (6, 16)
     assert np.all(Ag <= ub[:, None] + 1e-12) and np.all(Ag >= lb[:, None] - 1e-12)
+
+
+def test_mixed_form_splits_the_face_rows_into_bounds_and_rows(problem):
+    # the default cone_form="mixed": y = T w, T six independent rows of A (variable bounds),
+    # the other rows stay inequality rows; together they are exactly the finite rows of A
+    A, lb, ub = problem.cone_A, problem.cone_lb, problem.cone_ub
+    finite = [r for r in range(A.shape[0]) if np.isfinite(lb[r]) or np.isfinite(ub[r])]
+    assert problem.settings.cone_form == "mixed"
+    assert sorted(problem._T_rows + problem._R_rows) == finite and len(problem._T_rows) == 6
+    np.testing.assert_allclose(problem._T, A[problem._T_rows])
+    assert np.linalg.cond(problem._T) < 1e3
+    w = np.random.default_rng(0).normal(size=6)
+    np.testing.assert_allclose(problem._unpack(problem._pack_x(
+        np.zeros((problem.n + 1, 3)), np.zeros((problem.n + 1, 6)),
+        np.broadcast_to(w, (problem.n, 2, 6))))[2][problem.stance[0]], w, atol=1e-12)
