@@ -1,18 +1,14 @@
-"""Where the env's default walking reference comes from, and simple references for development.
+"""Where the env's default walking reference comes from, and a standing reference for tests.
 
 ``gym.make("HRP2Walk-v0")`` never plans: it loads the small shipped file
 ``envs/assets/default_walk.npz`` (:func:`default_reference_path`, :func:`load_default_reference`).
-That file is regenerated offline by the planner; until the ADMM planner ships it, it is made by
-:func:`kinematic_walking_reference` (``python -m envs.default_reference``).
+That file is the ADMM consensus plan (``planner.admm.plan_walk``) of the default gait (3 steps of
+0.40 m, 190 intervals of 20 ms), made offline by ``scripts/make_default_reference.py``;
+``tests/test_env.py`` re-plans it and checks that the shipped file is up to date.
+The env itself never imports the planner's solvers (only ``planner.reference``/``errors``/``gait``).
 
-Two references are built here without the planner:
-
-- :func:`standing_reference`: half-sitting held still, gravity-compensating torques, half the
-  weight on each sole;
-- :func:`kinematic_walking_reference`: the gait's footsteps and swing arcs, a CoM trajectory from
-  a ZMP least-squares fit (cart-table model) and inverse kinematics at each knot; velocities by
-  finite differences and torques/wrenches by contact inverse dynamics, so the reference is
-  dynamically consistent on the floating-base rows.
+:func:`standing_reference` builds, without the planner, half-sitting held still with
+gravity-compensating torques and half the weight on each sole (contact inverse dynamics).
 """
 
 from __future__ import annotations
@@ -23,14 +19,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from envs.robot import (ASSETS, SOLE_FRAMES, half_sitting_configuration, leg_length,
-                        load_pinocchio_model, robot_sha256)
+from envs.robot import ASSETS, SOLE_FRAMES, half_sitting_configuration, load_pinocchio_model, robot_sha256
 from planner.errors import ReferenceFileError
-from planner.gait import GaitParameters, build_gait
 from planner.reference import WalkingReference
 
 DEFAULT_REFERENCE = ASSETS / "default_walk.npz"
-GRAVITY = 9.81
 
 
 def default_reference_path() -> Path:
@@ -101,145 +94,18 @@ def standing_reference(duration: float = 2.0, dt: float = 0.02) -> WalkingRefere
         meta=_meta("standing_reference", duration=duration, dt=dt))
 
 
-def _zmp_reference(gait) -> np.ndarray:
-    """(N+1, 2) ZMP path: stance-sole centre in single support, linear blends in double support."""
-    n = gait.n_knots
-    zmp = np.zeros((n + 1, 2))
-    mid0 = gait.footsteps[0, :, :2].mean(axis=0)
-    centres = [mid0]
-    for phase in gait.phases:
-        if phase.swing_side is not None:
-            stance = 1 - phase.swing_side
-            centres.append(gait.sole_positions[phase.start, stance, :2])
-    centres.append(gait.footsteps[-1, :, :2].mean(axis=0))
-    ci = 0
-    for phase in gait.phases:
-        length = phase.stop - phase.start
-        for kk in range(phase.start, phase.stop):
-            if phase.swing_side is None:
-                s = (kk - phase.start) / length
-                s = 0.5 - 0.5 * np.cos(np.pi * s)
-                zmp[kk] = (1 - s) * centres[ci] + s * centres[ci + 1]
-            else:
-                zmp[kk] = centres[ci]
-        if phase.swing_side is None:
-            ci += 1
-    zmp[n] = centres[-1]
-    return zmp
-
-
-def _com_from_zmp(zmp: np.ndarray, height: float, dt: float, smooth: float = 1e-7) -> np.ndarray:
-    """CoM xy (N+1, 2) whose cart-table ZMP c - h/g c̈ fits ``zmp``, starting and ending at rest."""
-    n1 = zmp.shape[0]
-    D2 = np.zeros((n1, n1))
-    for k in range(1, n1 - 1):
-        D2[k, k - 1:k + 2] = [1, -2, 1]
-    D2 /= dt * dt
-    P = np.eye(n1) - height / GRAVITY * D2
-    D3 = np.diff(np.eye(n1), 3, axis=0) / dt ** 3
-    big = 1e4
-    E = np.zeros((4, n1))
-    E[0, 0] = E[1, 1] = E[2, -1] = E[3, -2] = big
-    lhs = np.vstack([P, np.sqrt(smooth) * D3, E])
-    out = np.zeros((n1, 2))
-    for d in range(2):
-        rhs = np.concatenate([zmp[:, d], np.zeros(D3.shape[0]),
-                              big * np.array([zmp[0, d], zmp[0, d], zmp[-1, d], zmp[-1, d]])])
-        out[:, d] = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-    return out
-
-
-def _ik(model, data, q, com_target, sole_targets, iters: int = 30) -> np.ndarray:
-    ids = [model.getFrameId(name) for name in SOLE_FRAMES]
-    for _ in range(iters):
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        com = pin.centerOfMass(model, data, q, False)
-        Jc = pin.jacobianCenterOfMass(model, data, q, False)
-        rows, errs = [], []
-        for fid, target in zip(ids, sole_targets):
-            target_se3 = pin.SE3(np.eye(3), target)
-            err = pin.log6(data.oMf[fid].actInv(target_se3)).vector
-            rows.append(pin.getFrameJacobian(model, data, fid, pin.LOCAL))
-            errs.append(err)
-        rows.append(Jc)
-        errs.append(com_target - com)
-        base_rot = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
-        Jb = np.zeros((3, model.nv))
-        Jb[:, 3:6] = np.eye(3)
-        rows.append(Jb)
-        errs.append(pin.log3(base_rot.T))
-        J = np.vstack(rows)
-        e = np.concatenate(errs)
-        if np.linalg.norm(e) < 1e-10:
-            break
-        dq = np.linalg.solve(J.T @ J + 1e-10 * np.eye(model.nv), J.T @ e)
-        q = pin.integrate(model, q, dq)
-    return q
-
-
-def kinematic_walking_reference(params: GaitParameters = GaitParameters()) -> WalkingReference:
-    """A walk made without the planner: ZMP-fitted CoM, IK per knot, contact inverse dynamics."""
-    model = load_pinocchio_model()
-    data = model.createData()
-    q0 = half_sitting_configuration()
-    soles0 = _sole_positions(model, data, q0)
-    start = soles0.mean(axis=0)
-    start[2] = 0.0
-    gait = build_gait(params, leg_length=leg_length(model), start=start)
-    com0 = pin.centerOfMass(model, data, q0)
-    height = float(com0[2])
-    dt, n = gait.dt, gait.n_knots
-    zmp = _zmp_reference(gait)
-    com_xy = _com_from_zmp(zmp, height, dt)
-    com_xy += com0[:2] - com_xy[0]
-    sole_targets = gait.sole_positions.copy()
-    sole_targets[..., 2] += soles0[0, 2]
-    qs = np.zeros((n + 1, model.nq))
-    q = q0.copy()
-    for k in range(n + 1):
-        q = _ik(model, data, q, np.array([*com_xy[k], height]), sole_targets[k])
-        qs[k] = q
-    vs = np.zeros((n + 1, model.nv))
-    for k in range(1, n):
-        vs[k] = pin.difference(model, qs[k - 1], qs[k + 1]) / (2 * dt)
-    accs = np.diff(vs, axis=0) / dt
-    taus = np.zeros((n, model.nv - 6))
-    wrenches = np.zeros((n, 2, 6))
-    for k in range(n):
-        left = np.asarray(sole_targets[k, 0, :2])
-        right = np.asarray(sole_targets[k, 1, :2])
-        span = right - left
-        share = 1.0 - float(np.clip(np.dot(zmp[k] - left, span) / np.dot(span, span), 0, 1))
-        taus[k], wrenches[k] = contact_inverse_dynamics(model, data, qs[k], vs[k], accs[k],
-                                                        gait.contacts[k], share)
-    com = np.zeros((n + 1, 3))
-    momentum = np.zeros((n + 1, 6))
-    for k in range(n + 1):
-        com[k] = pin.centerOfMass(model, data, qs[k])
-        pin.computeCentroidalMomentum(model, data, qs[k], vs[k])
-        momentum[k] = data.hg.vector
-    soles = np.zeros((n + 1, 2, 3))
-    for k in range(n + 1):
-        soles[k] = _sole_positions(model, data, qs[k])
-    return WalkingReference(
-        t=gait.t.copy(), q=qs, v=vs, tau=taus, contacts=gait.contacts.copy(), wrenches=wrenches,
-        com=com, momentum=momentum, centroidal_com=com.copy(), centroidal_momentum=momentum.copy(),
-        centroidal_wrenches=wrenches.copy(), footsteps=gait.footsteps.copy(), sole_positions=soles,
-        meta=_meta("kinematic_walking_reference", gait=params.to_dict()))
-
-
 def main(argv=None) -> None:
-    parser = argparse.ArgumentParser(description="(Re)make the default walk without the planner.")
-    parser.add_argument("--out", type=Path, default=DEFAULT_REFERENCE)
-    parser.add_argument("--standing", action="store_true", help="a standing reference instead")
+    parser = argparse.ArgumentParser(description="Write a standing reference (the default walk is "
+                                     "made by scripts/make_default_reference.py).")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--duration", type=float, default=2.0, help="[s]")
     args = parser.parse_args(argv)
-    ref = standing_reference() if args.standing else kinematic_walking_reference()
+    ref = standing_reference(args.duration)
     print(f"wrote {ref.save(args.out)}: {ref.n_knots} knots, {ref.duration:.2f} s")
 
 
 __all__ = ["ReferenceFileError", "default_reference_path", "load_default_reference",
-           "standing_reference", "kinematic_walking_reference", "contact_inverse_dynamics"]
+           "standing_reference", "contact_inverse_dynamics"]
 
 if __name__ == "__main__":
     main()

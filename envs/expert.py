@@ -1,40 +1,66 @@
 """Inverse-dynamics (ID) expert: tracks a :class:`~planner.reference.WalkingReference` in MuJoCo.
 
 Each call reads the simulator state, converts it to Pinocchio's convention
-(:func:`envs.robot.mj_to_pin`) and solves one small dense QP (``proxsuite.proxqp.dense``)
+(:func:`envs.robot.mj_to_pin`) and solves one small QP
 
-    min_{a, f}   ‖W_q (a − a*)‖² + w_com ‖J_c a + J̇_c v − c̈*‖² + w_sw ‖J_s a + J̇_s v − ẍ*_s‖²
+    min_{a, f}   ‖W_q (a − a*)‖² + w_com ‖J_c a + J̇_c v − c̈*‖² + w_sw Σ_swing ‖J_s a + J̇_s v − ẍ*_s‖²
                  + w_f ‖f − f_ref‖² + w_τ ‖τ(a, f) − τ_ref‖²
     s.t.         M_b a + h_b = Σ_i J_{i,b}ᵀ f_i                  (floating-base rows, 6)
                  J_i a + J̇_i v = −K_c J_i v                       (each stance sole, 6)
                  f_i = 0                                          (each swinging sole, 6)
-                 A_cone R_iᵀ f_i ≤ 0, f_z ≥ 0                     (friction pyramid + CoP, 17 rows each)
+                 A_cone (R_iᵀ f_i) ∈ [lb, ub]                     (friction pyramid + CoP + yaw, 17 rows each)
                  −τ_max ≤ τ(a, f) = M_j a + h_j − Σ_i J_{i,j}ᵀ f_i ≤ τ_max
 
 with variables a ∈ R¹⁸ (generalised acceleration) and f = [f_left; f_right] ∈ R¹² (contact
 wrenches [force; torque] at the sole origins, world-aligned axes, the reference's convention);
-the torques τ are eliminated. The desired quantities are the reference's feed-forward plus
-PD feedback:
+the torques τ are eliminated.
 
-- a* = a_ref + K_p ⊖(q_ref, q) + K_d (v_ref − v), where a_ref is the finite difference of the
-  reference velocity over the current knot interval and ⊖ is ``pin.difference``;
-- c̈* = c̈_ref + K_p,com (c_ref − c) + K_d,com (ċ_ref − ċ) for the centre of mass;
-- ẍ*_s for a swinging sole: position and orientation PD towards the reference's sole placement.
+Desired quantities = the reference's feed-forward + PD feedback, all taken from the **planned
+motion itself** (q, v and a_k = (v_{k+1} − v_k)/dt of the reference), so that the tasks agree
+with each other when the robot is on the plan:
 
-Stance/swing comes from the reference's contact flags at the current time. The QP's sparsity
-structure never changes (both soles always have wrench variables, the swinging one's are fixed
-to zero), so it is built once and only its matrices are updated.
+- a* = a_k + K_p ⊖(q_ref, q) + K_d (v_ref − v) (⊖ = ``pin.difference``);
+- c̈* = c̈_ref + K_p,com (c_ref − c) + K_d,com (ċ_ref − ċ), with ċ_ref = J_c(q_ref) v_ref and
+  c̈_ref = (ċ_{k+1} − ċ_k)/dt;
+- ẍ*_s for a swinging sole: the planned sole's acceleration J_s a_k + J̇_s v_k at the knot plus a
+  pose PD towards the planned sole placement FK(q_ref) (position and orientation) and velocity.
+
+  The swing task used to servo the *nominal gait* arc (``sole_positions``) with no feed-forward
+  acceleration: the plan's swing foot does not follow that arc exactly (the whole-body OCP
+  only approximately tracks it), so after every lift-off the QP traded stance-foot force for
+  swing-foot tracking, braking the body by ~50 N for ~0.15 s: 3 cm CoM lag in every single
+  support (1.7-1.9 cm CoM RMS). With plan-consistent swing targets the RMS is 0.3-0.5 cm at a
+  10 ms control step.
+
+Gains: K_p,joint = 200 /s² and w_com = 30 (were 400 and 10). The torques are held over the
+control step; with the stiffer posture servo the error grew quickly with the step (CoM RMS
+1.2 cm at 20 ms, some falls at 30 ms). With these the CoM RMS stays <= ~0.5 cm up to a 40 ms
+step (most episodes fall at 48 ms).
+
+Stance/swing comes from the reference's contact flags at the current time. The sizes never
+change (both soles always have wrench variables; a swinging one's are fixed to zero).
+
+Solving: the equality-constrained QP is solved first by one dense KKT solve (LAPACK). That is
+the QP's exact optimum whenever it satisfies the inequalities (convex problem), which is the
+case at almost every step of a walk (the planned wrenches are well inside their cones). Only
+otherwise (10-20 % of the steps at a 40 ms control step, mostly around touch-down, often with
+many cone rows active at once) the full QP is solved with ``proxsuite.proxqp.dense``,
+warm-started from the KKT solution (the proxsuite object is built once and only updated, its
+sizes never change, so contact switches need no new solver). A primal-dual active-set loop on
+the KKT system was tried instead and settled only ~40 % of those steps (degenerate cone rows).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 import proxsuite
+from scipy.linalg import lapack
 
-from envs.robot import SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, mj_to_pin, torque_limits
+from envs.robot import SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
 _BIG = 1e20
@@ -68,9 +94,9 @@ def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.nda
 
 @dataclass
 class ExpertGains:
-    """Gains and weights of the ID expert (SI units; K_d = 2 √K_p unless set)."""
+    """Gains and weights of the ID expert (SI units; K_d = 2 √K_p)."""
 
-    kp_joint: float = 400.0
+    kp_joint: float = 200.0
     """Joint configuration stiffness [1/s²]."""
     kp_base: float = 100.0
     """Base pose stiffness [1/s²] (position and orientation)."""
@@ -82,7 +108,7 @@ class ExpertGains:
     """Stance-sole velocity damping in the contact constraint [1/s]."""
     w_joint: float = 1.0
     w_base: float = 1.0
-    w_com: float = 10.0
+    w_com: float = 30.0
     w_swing: float = 10.0
     w_wrench: float = 1e-4
     w_torque: float = 1e-5
@@ -100,209 +126,323 @@ class InverseDynamicsController:
 
     Call :meth:`torques` (``[N m]``) or :meth:`action` (normalised by the torque limits, in
     [-1, 1]) with MuJoCo's ``qpos``, ``qvel`` and the reference time ``t`` [s].
+    ``qp_calls`` counts the steps whose equality-only optimum violated an inequality (solved by
+    proxsuite), ``failures`` those where proxsuite did not converge (its last iterate is used).
     """
 
     def __init__(self, reference: WalkingReference, gains: ExpertGains | None = None,
                  model: pin.Model | None = None):
         self.model = model if model is not None else load_pinocchio_model()
         self.data = self.model.createData()
-        self.gains = gains or ExpertGains()
+        self.gains = g = gains or ExpertGains()
         self.tau_max = torque_limits()
         self.sole_ids = [self.model.getFrameId(name) for name in SOLE_FRAMES]
         nv = self.model.nv
         self.nv, self.nj = nv, nv - 6
-        self.n = nv + 12
+        self.n = n = nv + 12
         self.n_eq = 6 + 12
-        self.cone_a, self.cone_lb, self.cone_ub = wrench_cone(self.gains.friction)
-        nc = self.cone_a.shape[0]
+        self.cone_a, self.cone_lb, self.cone_ub = wrench_cone(g.friction)
+        self._nc = nc = self.cone_a.shape[0]
         self.n_in = 2 * nc + self.nj
-        self.qp = self._new_qp()
         self.failures = 0
-        self._contacts = None
-        self._initialised = False
-        self._A = np.zeros((self.n_eq, self.n))
-        self._b = np.zeros(self.n_eq)
-        self._C = np.zeros((self.n_in, self.n))
-        self._l = np.zeros(self.n_in)
-        self._u = np.zeros(self.n_in)
-        self._zeros = np.zeros(nv)
+        self.qp_calls = 0
         self.last_solution = None
-        self._jac_f = np.zeros((12, nv))
-        self._T = np.zeros((self.nj, self.n))
-        self._eye6 = np.eye(6)
-        g = self.gains
-        self._kp = np.full(nv, g.kp_joint)
-        self._kp[:6] = g.kp_base
-        self._kd = 2.0 * np.sqrt(self._kp)
-        self._w = np.full(nv, g.w_joint)
-        self._w[:6] = g.w_base
+        self._zeros = np.zeros(nv)
+        il = np.tril_indices(nv, -1)
+        self._lower = np.ravel_multi_index(il, (nv, nv))
+        self._upper = np.ravel_multi_index(il[::-1], (nv, nv))
+        kp = np.full(nv, g.kp_joint)
+        kp[:6] = g.kp_base
+        self._kp, self._kd = kp, 2.0 * np.sqrt(kp)
         self._kd_com = 2.0 * np.sqrt(g.kp_com)
         self._kd_swing = 2.0 * np.sqrt(g.kp_swing)
-        self._H0 = np.zeros((self.n, self.n))
-        self._H0[:nv, :nv] = np.diag(self._w)
-        self._H0[nv:, nv:] = g.w_wrench * np.eye(12)
+        w = np.full(nv, g.w_joint)
+        w[:6] = g.w_base
+
+        # weighted task stack S x ≈ r: H = SᵀS, g = −Sᵀr (rows: posture, wrench, CoM, swing L,
+        # swing R, torque)
+        self._r_post = slice(0, nv)
+        self._r_wr = slice(nv, nv + 12)
+        self._r_com = slice(nv + 12, nv + 15)
+        self._r_sw = [slice(nv + 15, nv + 21), slice(nv + 21, nv + 27)]
+        self._r_tau = slice(nv + 27, nv + 27 + self.nj)
+        m = nv + 27 + self.nj
+        self._S = np.zeros((m, n))
+        self._r = np.zeros(m)
+        self._sw_post = np.sqrt(w)
+        self._S[:nv, :nv] = np.diag(self._sw_post)
+        self._S[nv:nv + 12, nv:] = np.sqrt(g.w_wrench) * np.eye(12)
+        self._s_com = np.sqrt(g.w_com)
+        self._s_sw = np.sqrt(g.w_swing)
+        self._s_tau = np.sqrt(g.w_torque)
+
+        # KKT system [H Aᵀ; A 0] [x; y] = [−g; b]
+        self._K = np.zeros((n + self.n_eq, n + self.n_eq))
+        self._rhs = np.zeros(n + self.n_eq)
+        self._A = self._K[n:, :n]  # views into K
+        self._b = self._rhs[n:]
+        self._C = np.zeros((self.n_in, n))
+        self._l = np.zeros(self.n_in)
+        self._u = np.zeros(self.n_in)
+        self._jac_f = np.zeros((12, nv))
+        self._T = np.zeros((self.nj, n))
+        self._A_swing = np.zeros((2, 6, n))
+        for i in range(2):
+            self._A_swing[i, :, nv + 6 * i:nv + 6 * i + 6] = np.eye(6)
+        self._rots = [np.eye(3), np.eye(3)]
+        self._w6 = np.zeros(6)
+        self._s_wr = np.sqrt(g.w_wrench)
+        self._qp = None
+        self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
 
     def _new_qp(self):
         qp = proxsuite.proxqp.dense.QP(self.n, self.n_eq, self.n_in)
         qp.settings.eps_abs = 1e-6
         qp.settings.verbose = False
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
         return qp
 
     # ----------------------------------------------------------------- reference
     def set_reference(self, reference: WalkingReference) -> None:
-        """Track another reference (precomputes its finite-difference accelerations)."""
+        """Track another reference: precomputes per knot the accelerations a_k, the CoM
+        velocity and the soles' planned placements, velocities and accelerations (~2 ms; cached
+        per reference object, so switching back and forth is free)."""
+        cached = self._tables.get(id(reference))
+        if cached is not None and cached[0] is reference:
+            self.__dict__.update(cached[1])
+            return
+        before = set(self.__dict__)
+        self._compute_tables(reference)
+        keys = (set(self.__dict__) - before) | {"reference", "_t0", "_dt", "_nk", "_uniform", "_tt",
+                                                "_q", "_v", "_tau", "_wrenches", "_contacts",
+                                                "_a_ref", "_com", "_vcom", "_acom", "_sole_pos",
+                                                "_sole_rot", "_sole_vel", "_sole_acc",
+                                                "_sole_omega"}
+        if len(self._tables) >= 16:
+            self._tables.clear()
+        self._tables[id(reference)] = (reference, {key: self.__dict__[key] for key in keys})
+
+    def _compute_tables(self, reference: WalkingReference) -> None:
+        model, data = self.model, self.data
         self.reference = reference
-        self._q = np.asarray(reference.q, dtype=float).copy()
-        for k in range(1, len(self._q)):  # quaternion hemisphere continuity for the nlerp
-            if self._q[k, 3:7] @ self._q[k - 1, 3:7] < 0:
-                self._q[k, 3:7] *= -1
-        self._v = np.asarray(reference.v, dtype=float)
-        self._com = np.asarray(reference.com, dtype=float)
-        self._soles = np.asarray(reference.sole_positions, dtype=float)
-        self._contacts = None
-        dt = np.diff(reference.t)
-        self._a_ref = np.diff(reference.v, axis=0) / dt[:, None]
-        dcom = np.diff(reference.com, axis=0) / dt[:, None]
-        self._com_vel = np.vstack([dcom, np.zeros((1, 3))])
-        self._com_acc = np.vstack([np.diff(self._com_vel, axis=0) / dt[:, None], np.zeros((1, 3))])
-        dsole = np.diff(reference.sole_positions, axis=0) / dt[:, None, None]
-        self._sole_vel = np.concatenate([dsole, np.zeros((1, 2, 3))])
+        t = np.asarray(reference.t, dtype=float)
+        self._t0, self._dt, self._nk = float(t[0]), float(t[1] - t[0]), len(t) - 1
+        self._uniform = bool(np.all(np.abs(np.diff(t) - self._dt) < 1e-9))
+        self._tt = t
+        q = np.asarray(reference.q, dtype=float).copy()
+        for k in range(1, len(q)):  # quaternion hemisphere continuity for the nlerp
+            if q[k, 3:7] @ q[k - 1, 3:7] < 0:
+                q[k, 3:7] *= -1
+        v = np.asarray(reference.v, dtype=float)
+        self._q, self._v = q, v
+        self._tau = np.asarray(reference.tau, dtype=float)
+        self._wrenches = np.asarray(reference.wrenches, dtype=float).reshape(-1, 12)
+        self._contacts = np.asarray(reference.contacts, dtype=bool)
+        dt = np.diff(t)
+        n1 = len(t)
+        a = np.zeros((n1, model.nv))
+        a[:-1] = np.diff(v, axis=0) / dt[:, None]
+        self._a_ref = a
+        com = np.zeros((n1, 3))
+        vcom = np.zeros((n1, 3))
+        pos = np.zeros((n1, 2, 3))
+        rot = np.zeros((n1, 2, 3, 3))
+        vel = np.zeros((n1, 2, 6))
+        acc = np.zeros((n1, 2, 6))
+        for k in range(n1):
+            com[k] = pin.centerOfMass(model, data, q[k], v[k])
+            vcom[k] = data.vcom[0]
+            pin.forwardKinematics(model, data, q[k], v[k], a[k])
+            pin.updateFramePlacements(model, data)
+            for i, fid in enumerate(self.sole_ids):
+                pos[k, i] = data.oMf[fid].translation
+                rot[k, i] = data.oMf[fid].rotation
+                vel[k, i] = pin.getFrameVelocity(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+                acc[k, i] = pin.getFrameClassicalAcceleration(model, data, fid,
+                                                              pin.LOCAL_WORLD_ALIGNED).vector
+        self._com, self._vcom = com, vcom
+        self._acom = np.zeros((n1, 3))
+        self._acom[:-1] = np.diff(vcom, axis=0) / dt[:, None]
+        self._sole_pos, self._sole_rot, self._sole_vel, self._sole_acc = pos, rot, vel, acc
+        # relative rotation over each interval, for the interpolation R_k exp(s ω_k)
+        self._sole_omega = np.zeros((n1, 2, 3))
+        for k in range(n1 - 1):
+            for i in range(2):
+                self._sole_omega[k, i] = pin.log3(rot[k, i].T @ rot[k + 1, i])
 
     def reset(self) -> None:
-        """Forget the QP's warm start (call at the start of an episode: results then depend on
-        the state only, so episodes are reproducible)."""
-        self.qp = self._new_qp()
-        self._initialised = False
-        self._contacts = None
+        """Forget solver state (results depend on the state only, so episodes are reproducible)."""
+        self._qp = None
 
     def _knot(self, t: float) -> tuple[int, float]:
-        tt = self.reference.t
-        k = min(max(int(np.searchsorted(tt, t, side="right")) - 1, 0), len(tt) - 2)
-        return k, (t - tt[k]) / (tt[k + 1] - tt[k])
+        if self._uniform:
+            k = int((t - self._t0) / self._dt + 1e-9)
+        else:
+            k = int(np.searchsorted(self._tt, t, side="right")) - 1
+        k = min(max(k, 0), self._nk - 1)
+        return k, (t - self._tt[k]) / (self._tt[k + 1] - self._tt[k])
 
     # ----------------------------------------------------------------- control
     def action(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) normalised torques τ / τ_max, clipped to [-1, 1]."""
-        return np.clip(self.torques(qpos, qvel, t) / self.tau_max, -1.0, 1.0)
+        return (self.torques(qpos, qvel, t) / self.tau_max).clip(-1.0, 1.0)
 
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
-        q, v = mj_to_pin(qpos, qvel)
+        # MuJoCo -> Pinocchio (envs.robot.mj_to_pin, inlined for speed)
+        q = np.empty(19)
+        q[:3] = qpos[:3]
+        q[3:6] = qpos[4:7]
+        q[6] = qpos[3]
+        q[7:] = qpos[7:]
+        w, x, y, z = qpos[3:7] / math.sqrt(qpos[3:7] @ qpos[3:7])
+        # Rᵀ (world linear velocity): base-frame linear velocity
+        rt = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
+                       [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)],
+                       [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)]])
+        v = qvel.copy()
+        v[:3] = rt @ qvel[:3]
         return self.torques_pin(q, v, t)
-
-    def _sample(self, t: float):
-        """Reference at ``t``: q (nlerp on the quaternion), v, tau, contacts, wrenches, soles, com."""
-        ref = self.reference
-        k, s = self._knot(t)
-        q = self._q[k] + s * (self._q[k + 1] - self._q[k])
-        quat = q[3:7]
-        quat /= np.sqrt(quat @ quat)
-        v = self._v[k] + s * (self._v[k + 1] - self._v[k])
-        com = self._com[k] + s * (self._com[k + 1] - self._com[k])
-        soles = self._soles[k] + s * (self._soles[k + 1] - self._soles[k])
-        contacts = ref.contacts[k + 1] if s >= 1.0 else ref.contacts[k]
-        return k, q, v, ref.tau[k], contacts, ref.wrenches[k], com, soles
 
     def torques_pin(self, q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from a Pinocchio state (q, v)."""
-        g, model, data, nv = self.gains, self.model, self.data, self.nv
-        ref = self.reference
-        t = min(max(float(t), ref.t[0]), ref.t[-1])
-        k, q_ref, v_ref, tau_ref, contacts, wrenches_ref, com_ref, soles_ref = self._sample(t)
+        g, model, data, nv, n = self.gains, self.model, self.data, self.nv, self.n
+        tt = self._tt
+        t = min(max(float(t), tt[0]), tt[-1])
+        k, s = self._knot(t)
+        k1 = k + 1
+        q_ref = self._q[k] + s * (self._q[k1] - self._q[k])
+        q_ref[3:7] /= math.sqrt(q_ref[3:7] @ q_ref[3:7])
+        v_ref = self._v[k] + s * (self._v[k1] - self._v[k])
+        contacts = self._contacts[k1] if s >= 1.0 else self._contacts[k]
 
-        pin.forwardKinematics(model, data, q, v, self._zeros)
         pin.computeJointJacobians(model, data, q)
+        pin.forwardKinematics(model, data, q, v, self._zeros)
         pin.updateFramePlacements(model, data)
         M = pin.crba(model, data, q)
-        M = np.triu(M)
-        M = M + M.T - np.diag(np.diag(M))
+        Mf = M.reshape(-1)
+        Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
         h = pin.nonLinearEffects(model, data, q, v)
-        com = pin.centerOfMass(model, data, q, v, self._zeros)
-        com_vel = data.vcom[0]
-        com_drift = data.acom[0]
+        com = pin.centerOfMass(model, data, q, v, self._zeros, False)
         J_com = pin.jacobianCenterOfMass(model, data, q, False)
 
-        # desired generalised acceleration, cost on x = [a; f]
-        a_des = self._a_ref[k] + self._kp * pin.difference(model, q, q_ref) + self._kd * (v_ref - v)
-        H = self._H0.copy()
-        c = np.zeros(self.n)
-        c[:nv] = -self._w * a_des
-        com_des = self._com_acc[k] + g.kp_com * (com_ref - com) \
-            + self._kd_com * (self._com_vel[k] - com_vel)
-        Haa = H[:nv, :nv]
-        Haa += g.w_com * (J_com.T @ J_com)
-        c[:nv] += g.w_com * (J_com.T @ (com_drift - com_des))
+        S, r, K, rhs, A, b = self._S, self._r, self._K, self._rhs, self._A, self._b
+        # posture task
+        r[:nv] = self._sw_post * (self._a_ref[k] + self._kp * pin.difference(model, q, q_ref)
+                                  + self._kd * (v_ref - v))
+        r[self._r_wr] = self._s_wr * self._wrenches[k]
+        # CoM task
+        com_ref = self._com[k] + s * (self._com[k1] - self._com[k])
+        vcom_ref = self._vcom[k] + s * (self._vcom[k1] - self._vcom[k])
+        c_des = self._acom[k] + g.kp_com * (com_ref - com) + self._kd_com * (vcom_ref - J_com @ v)
+        S[self._r_com, :nv] = self._s_com * J_com
+        r[self._r_com] = self._s_com * (c_des - data.acom[0])
 
-        A, b, C, lo, up = self._A, self._b, self._C, self._l, self._u
         A[:6, :nv] = M[:6]
         b[:6] = -h[:6]
-        nc = self.cone_a.shape[0]
         jac_f = self._jac_f
+        rots = self._rots
         for i, fid in enumerate(self.sole_ids):
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             jac_f[6 * i:6 * i + 6] = J
             drift = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-            fcols = slice(nv + 6 * i, nv + 6 * i + 6)
-            A[:6, fcols] = -J[:, :6].T
+            c0 = nv + 6 * i
             rows = slice(6 + 6 * i, 12 + 6 * i)
-            R = data.oMf[fid].rotation
-            cone_rows = slice(nc * i, nc * (i + 1))
-            A[rows] = 0.0
+            sw = self._r_sw[i]
+            oMf = data.oMf[fid]
+            R = oMf.rotation
+            rots[i] = R
             if contacts[i]:
                 A[rows, :nv] = J
+                A[rows, nv:] = 0.0
                 b[rows] = -drift - g.kd_contact * (J @ v)
-                C[cone_rows, fcols.start:fcols.start + 3] = self.cone_a[:, :3] @ R.T
-                C[cone_rows, fcols.start + 3:fcols.start + 6] = self.cone_a[:, 3:] @ R.T
-                lo[cone_rows] = self.cone_lb
-                up[cone_rows] = self.cone_ub
+                S[sw, :nv] = 0.0
+                r[sw] = 0.0
             else:
-                A[rows, fcols] = self._eye6
+                A[rows] = self._A_swing[i]
                 b[rows] = 0.0
-                C[cone_rows] = 0.0
-                lo[cone_rows] = -_BIG
-                up[cone_rows] = _BIG
-                # swing-sole placement task
-                twist = J @ v
-                acc = np.empty(6)
-                acc[:3] = g.kp_swing * (soles_ref[i] - data.oMf[fid].translation) \
-                    + self._kd_swing * (self._sole_vel[k, i] - twist[:3])
-                acc[3:] = -g.kp_swing * pin.log3(R) - self._kd_swing * twist[3:]
-                Haa += g.w_swing * (J.T @ J)
-                c[:nv] += g.w_swing * (J.T @ (drift - acc))
-            c[fcols] = -g.w_wrench * wrenches_ref[i]
+                # swing-sole task: planned sole motion + pose PD
+                p_ref = self._sole_pos[k, i] + s * (self._sole_pos[k1, i] - self._sole_pos[k, i])
+                R_ref = self._sole_rot[k, i] @ pin.exp3(s * self._sole_omega[k, i])
+                vel_ref = self._sole_vel[k, i] + s * (self._sole_vel[k1, i] - self._sole_vel[k, i])
+                acc = self._sole_acc[k, i] + self._kd_swing * (vel_ref - J @ v)
+                acc[:3] += g.kp_swing * (p_ref - oMf.translation)
+                acc[3:] += g.kp_swing * pin.log3(R_ref @ R.T)
+                S[sw, :nv] = self._s_sw * J
+                r[sw] = self._s_sw * (acc - drift)
+        A[:6, nv:] = -jac_f[:, :6].T
 
-        # torques tau = T x + t0
+        # torques tau = T x + t0 with T = [M_j, -J_f,jᵀ]
         T = self._T
         T[:, :nv] = M[6:]
         T[:, nv:] = -jac_f[:, 6:].T
+        S[self._r_tau] = self._s_tau * T
         t0 = h[6:]
-        H += g.w_torque * (T.T @ T)
-        c += g.w_torque * (T.T @ (t0 - tau_ref))
+        r[self._r_tau] = self._s_tau * (self._tau[k] - t0)
+
+        St = S.T
+        K[:n, :n] = St @ S
+        K[:n, n:] = A.T
+        rhs[:n] = St @ r
+        _, _, x_y, info = lapack.dgesv(K, rhs)
+        x = x_y[:n]
+        tau = T @ x + t0
+        if info != 0 or not self._feasible(x, tau, contacts):
+            x = self._solve_qp(x_y, T, t0, contacts)
+            tau = T @ x + t0
+        if not math.isfinite(x.sum()):
+            return self._tau[k].clip(-self.tau_max, self.tau_max)
+        self.last_solution = x
+        return tau.clip(-self.tau_max, self.tau_max)
+
+    def _feasible(self, x: np.ndarray, tau: np.ndarray, contacts, tol: float = 1e-9) -> bool:
+        """Whether the KKT solution satisfies the torque limits and the stance soles' cones."""
+        if (np.abs(tau) - self.tau_max).max() > 0.0:
+            return False
+        nv = self.nv
+        for i in range(2):
+            if contacts[i]:
+                R = self._rots[i]
+                w = self._w6
+                w[:3] = x[nv + 6 * i:nv + 6 * i + 3] @ R  # Rᵀ f: sole frame
+                w[3:] = x[nv + 6 * i + 3:nv + 6 * i + 6] @ R
+                cw = self.cone_a @ w
+                if (cw - self.cone_ub).max() > tol or (self.cone_lb - cw).max() > tol:
+                    return False
+        return True
+
+    def _solve_qp(self, x_y, T, t0, contacts) -> np.ndarray:
+        """The full QP (inequalities) with proxsuite, warm-started from the KKT solution."""
+        n, nv, nc = self.n, self.nv, self._nc
+        C, lo, up = self._C, self._l, self._u
+        for i in range(2):
+            rows = slice(nc * i, nc * (i + 1))
+            c0 = nv + 6 * i
+            if contacts[i]:
+                R = self._rots[i]
+                C[rows, c0:c0 + 3] = self.cone_a[:, :3] @ R.T
+                C[rows, c0 + 3:c0 + 6] = self.cone_a[:, 3:] @ R.T
+                lo[rows] = self.cone_lb
+                up[rows] = self.cone_ub
+            else:
+                C[rows] = 0.0
+                lo[rows] = -_BIG
+                up[rows] = _BIG
         C[2 * nc:] = T
         lo[2 * nc:] = -self.tau_max - t0
         up[2 * nc:] = self.tau_max - t0
-
-        switched = self._contacts is not None and bool(np.any(self._contacts != contacts))
-        self._contacts = np.array(contacts, dtype=bool)
-        if switched:  # the active set changes: a warm start from the last result stalls
-            self.qp = self._new_qp()
-            self._initialised = False
-        if not self._initialised:
-            self.qp.init(H, c, A, b, C, lo, up)
-            self._initialised = True
+        self.qp_calls += 1
+        H = self._K[:n, :n]
+        gvec = -self._rhs[:n]
+        A, b = self._A, self._b
+        if self._qp is None:
+            self._qp = self._new_qp()
+            self._qp.init(H, gvec, A, b, C, lo, up)
         else:
-            self.qp.update(H, c, A, b, C, lo, up)
-        self.qp.solve()
-        if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
-            # retry from scratch
+            self._qp.update(H, gvec, A, b, C, lo, up)
+        self._qp.solve(x_y[:n], x_y[n:], np.zeros(self.n_in))
+        if self._qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
             self.failures += 1
-            self.qp = self._new_qp()
-            self.qp.init(H, c, A, b, C, lo, up)
-            self.qp.solve()
-        x = self.qp.results.x
-        if not np.all(np.isfinite(x)):
-            return np.clip(tau_ref, -self.tau_max, self.tau_max)
-        self.last_solution = x.copy()
-        return np.clip(T @ x + t0, -self.tau_max, self.tau_max)
+        return self._qp.results.x.copy()
+

@@ -70,6 +70,13 @@ class _Track:
         self.soles = np.asarray(reference.sole_positions, dtype=float)
         self.contacts = np.asarray(reference.contacts, dtype=bool)
         self.n = len(self.t) - 1
+        # observation preview rows per knot: joints (12), CoM (3), soles (6), padded with the
+        # last knot so that rows k+1..k+N_PREVIEW always exist
+        pre = np.concatenate([self.joints, self.com, self.soles.reshape(-1, 6)], axis=1)
+        self.preview = np.vstack([pre, np.repeat(pre[-1:], N_PREVIEW, axis=0)])
+        # everything the reward interpolates, in one table (one lerp per step)
+        self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
+                                      self.joint_vel, self.base_pos], axis=1)
 
     def index(self, time: float) -> tuple[int, float]:
         k = int(time / self.dt + 1e-9)
@@ -84,16 +91,19 @@ class HRP2WalkEnv(gym.Env):
     """HRP-2's legs (12 torque-controlled joints, 58 kg) walking on flat ground in MuJoCo.
 
     The robot must track a :class:`~planner.reference.WalkingReference` (by default the shipped
-    walk of 3 steps of 0.40 m, ``envs/assets/default_walk.npz``). The reward is DeepMimic-style
+    ADMM plan of 3 steps of 0.40 m, ``envs/assets/default_walk.npz``, made by
+    ``scripts/make_default_reference.py``; the env only loads it). The reward is DeepMimic-style
     imitation; an inverse-dynamics expert (:meth:`expert_action`) that walks the reference is
     available for imitation learning, residual learning or as a baseline.
 
     ## Simulation
 
-    Physics step 2 ms (implicit-fast integrator); one env step is ``frame_skip`` physics steps
-    (default 5, a 10 ms control step: the ID expert acting once per env step walks the default
-    reference 20/20 with ~3 mm CoM error; at 20 ms it still walks 20/20 with up to ~2 cm CoM
-    error, at 30 ms it stays up with ~4 cm, at 40 ms it falls). The episode starts at reference
+    Physics step 4 ms (``timestep``, implicit-fast integrator); one env step is ``frame_skip``
+    physics steps (default 10: a **40 ms control step**, two knots of the planner's 20 ms grid).
+    That is the longest step at which the ID expert, acting once per env step, walks ADMM plans
+    (3 steps of 0.40 m; 4 of 0.30 m; 0.6 s single / 0.1 s double support) 20/20 with reset noise:
+    worst CoM RMS ~0.5 cm, final base error ~0.6 cm (with 2 ms physics the same); at 20 ms and
+    10 ms control ~0.25 cm; at 48 ms it falls in most episodes. The episode starts at reference
     time 0 in the reference's initial state (joint angles and velocities perturbed by
     ``reset_noise_scale``, the lowest sole put on the floor).
 
@@ -164,8 +174,8 @@ class HRP2WalkEnv(gym.Env):
     | ``reference``        | default walk | a ``WalkingReference``, a path to one ``.npz``, or a   |
     |                      |              | folder of ``.npz`` (one drawn per reset with           |
     |                      |              | ``np_random``); robot SHA-256 checked                  |
-    | ``frame_skip``       | 5            | physics steps (2 ms) per env step                      |
-    | ``timestep``         | 0.002        | physics step [s]                                       |
+    | ``frame_skip``       | 10           | physics steps per env step                             |
+    | ``timestep``         | 0.004        | physics step [s]                                       |
     | ``reset_noise_scale``| 0.01         | uniform noise ±scale on joint angles [rad] and all     |
     |                      |              | velocities [rad/s, m/s] at reset                       |
     | ``action_mode``      | ``"torque"`` | ``"torque"``, ``"residual"`` or ``"pd"``               |
@@ -182,10 +192,10 @@ class HRP2WalkEnv(gym.Env):
     step needs its own substep loop for the ``"pd"`` mode.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
 
     def __init__(self, reference: WalkingReference | str | os.PathLike | None = None,
-                 frame_skip: int = 5, timestep: float = 0.002, reset_noise_scale: float = 0.01,
+                 frame_skip: int = 10, timestep: float = 0.004, reset_noise_scale: float = 0.01,
                  action_mode: str = "torque", reward_weights: RewardWeights | dict | None = None,
                  max_episode_steps: int | None = None, min_base_height: float = 0.45,
                  max_tilt: float = 0.6, render_mode: str | None = None, width: int = 640,
@@ -228,9 +238,13 @@ class HRP2WalkEnv(gym.Env):
                             for s in SOLE_FRAMES]
         self._floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
         allowed = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SOLE_GEOMS]
-        self._bad_geom = np.ones(self.model.ngeom, dtype=bool)
-        self._bad_geom[allowed] = False
-        self._bad_geom[self._floor] = False
+        bad_geom = np.ones(self.model.ngeom, dtype=bool)
+        bad_geom[allowed] = False
+        bad_geom[self._floor] = False
+        # _bad_pair[g1, g2]: a contact between these geoms is a fall (non-sole geom on the floor)
+        self._bad_pair = np.zeros((self.model.ngeom, self.model.ngeom), dtype=bool)
+        self._bad_pair[bad_geom, self._floor] = True
+        self._bad_pair[self._floor, bad_geom] = True
         self._joint_qpos = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
             self.model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES])
         assert np.array_equal(self._joint_qpos, np.arange(7, 7 + NJ)), "joint order"
@@ -312,8 +326,7 @@ class HRP2WalkEnv(gym.Env):
         self._steps = 0
         if self._expert is not None:
             self._expert.reset()
-        obs = self._get_obs()
-        info = self._get_info_and_reward()[1]
+        obs, _, info = self._observe()
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -322,9 +335,9 @@ class HRP2WalkEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (NJ,):
             raise ValueError(f"action must have shape ({NJ},), got shape {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not math.isfinite(action.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
             raise ValueError(f"action must be finite, got {action}")
-        return np.clip(action, -1.0, 1.0)
+        return action.clip(-1.0, 1.0)
 
     def step(self, action):
         action = self._check_action(action)
@@ -348,8 +361,7 @@ class HRP2WalkEnv(gym.Env):
         mujoco.mj_comPos(m, d)
         self.time += self.dt
         self._steps += 1
-        obs = self._get_obs()
-        reward, info = self._get_info_and_reward()
+        obs, reward, info = self._observe()
         terminated = info["fell"]
         truncated = (self.time >= self.track.duration - 1e-9) or (
             self.max_episode_steps is not None and self._steps >= self.max_episode_steps)
@@ -376,9 +388,15 @@ class HRP2WalkEnv(gym.Env):
         rot = d.xmat[self._base_id].reshape(3, 3)
         return d.qpos[:3], rot
 
-    def _get_obs(self) -> np.ndarray:
-        d, tr = self.data, self.track
+    def _observe(self) -> tuple[np.ndarray, float, dict[str, Any]]:
+        """Observation, reward and info of the current state (one reference lookup)."""
+        k, s = self.track.index(self.time)
         pos, rot = self._base()
+        reward, info = self._get_info_and_reward(k, s, pos, rot)
+        return self._get_obs(k, pos, rot), reward, info
+
+    def _get_obs(self, k: int, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        d, tr = self.data, self.track
         obs = np.empty(self.observation_space.shape[0])
         obs[0] = pos[2]
         obs[1:4] = -rot[2]  # world -z in base frame: rot.T @ (0, 0, -1)
@@ -390,34 +408,29 @@ class HRP2WalkEnv(gym.Env):
         obs[34] = np.sin(phase)
         obs[35] = np.cos(phase)
         obs[36] = tr.duration - self.time
-        k, _ = tr.index(self.time)
         obs[37:39] = tr.contacts[min(int(round(self.time / tr.dt)), tr.n)]
-        idx = np.minimum(np.arange(k + 1, k + 1 + N_PREVIEW), tr.n)
-        preview = np.empty((N_PREVIEW, NJ + 9))
-        preview[:, :NJ] = tr.joints[idx] - d.qpos[7:]
-        preview[:, NJ:NJ + 3] = (tr.com[idx] - pos) @ rot
-        preview[:, NJ + 3:] = ((tr.soles[idx] - pos) @ rot).reshape(N_PREVIEW, 6)
+        preview = tr.preview[k + 1:k + 1 + N_PREVIEW].copy()  # (N_PREVIEW, 21)
+        preview[:, :NJ] -= d.qpos[7:]
+        points = preview[:, NJ:].reshape(3 * N_PREVIEW, 3)  # CoM, left sole, right sole
+        preview[:, NJ:] = ((points - pos) @ rot).reshape(N_PREVIEW, 9)
         obs[39:] = preview.ravel()
         return obs
 
-    def _get_info_and_reward(self) -> tuple[float, dict[str, Any]]:
-        d, tr, w = self.data, self.track, self.reward_weights
-        k, s = tr.index(self.time)
-        pos, rot = self._base()
-        lerp = tr.lerp
+    def _get_info_and_reward(self, k: int, s: float, pos: np.ndarray, rot: np.ndarray
+                             ) -> tuple[float, dict[str, Any]]:
+        d, tr = self.data, self.track
+        ref = tr.lerp(tr.packed, k, s)
+        com_ref, soles_ref, quat_ref = ref[0:3], ref[3:9].reshape(2, 3), ref[9:13]
         com = d.subtree_com[self._base_id].copy()
         soles = d.site_xpos[self._sole_sites]
-        com_ref = lerp(tr.com, k, s)
-        soles_ref = lerp(tr.soles, k, s)
-        quat_ref = lerp(tr.quat, k, s)
-        e = d.qpos[7:] - lerp(tr.joints, k, s)
+        e = d.qpos[7:] - ref[13:25]
         joint_err2 = float(e @ e)
-        e = d.qvel[6:] - lerp(tr.joint_vel, k, s)
+        e = d.qvel[6:] - ref[25:37]
         vel_err2 = float(e @ e)
         e = com - com_ref
         com_err2 = float(e @ e)
         e = soles - soles_ref
-        sole_err = np.sqrt(np.einsum("ij,ij->i", e, e))
+        sole_err = np.sqrt((e * e).sum(axis=1))
         dot = abs(float(quat_ref @ d.qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
         angle = 2.0 * math.acos(min(dot, 1.0))
         errors = (joint_err2, vel_err2, com_err2, float(sole_err @ sole_err), angle * angle)
@@ -427,11 +440,11 @@ class HRP2WalkEnv(gym.Env):
             value = weight * math.exp(-sharpness * err2)
             info["reward_" + term] = value
             reward += value
-        base_ref = lerp(tr.base_pos, k, s)
+        base_ref = ref[37:40]
         e = pos - base_ref
         tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
         info.update(
-            com_error_m=math.sqrt(com_err2), sole_error_m=float(sole_err.mean()),
+            com_error_m=math.sqrt(com_err2), sole_error_m=0.5 * float(sole_err[0] + sole_err[1]),
             joint_error_rad=math.sqrt(joint_err2 / NJ), base_orientation_error_rad=angle,
             base_position_error_m=math.sqrt(float(e @ e)),
             com=com, com_ref=com_ref, soles=soles.copy(), soles_ref=soles_ref,
@@ -444,8 +457,7 @@ class HRP2WalkEnv(gym.Env):
         if d.ncon == 0:
             return False
         geoms = d.contact.geom[:d.ncon]
-        return bool(np.any(self._bad_geom[geoms[:, 0]] & (geoms[:, 1] == self._floor))
-                    or np.any(self._bad_geom[geoms[:, 1]] & (geoms[:, 0] == self._floor)))
+        return bool(self._bad_pair[geoms[:, 0], geoms[:, 1]].any())
 
     # ------------------------------------------------------------------ rendering
     def _tracking_camera(self) -> mujoco.MjvCamera:

@@ -221,8 +221,18 @@ def build_gait(params: GaitParameters = GaitParameters(), leg_length: float | No
         n = n_final if j == params.n_steps - 1 else n_ds
         phases.append(Phase(k, k + n, (True, True)))
         k += n
-    n_knots = k
+    return gait_from_phases(params, phases, steps)
 
+
+def gait_from_phases(params: GaitParameters, phases: list[Phase] | tuple[Phase, ...],
+                     footsteps: np.ndarray) -> Gait:
+    """A gait from consecutive ``phases`` and the ``footsteps`` after each swing phase.
+
+    Contacts follow the phases; a stance sole stays on its footstep; a swinging sole follows
+    a straight line in x, y with a ``params.step_height`` sine bump in z, leaving at the
+    phase's first knot and landing at its stop knot.
+    """
+    n_knots = phases[-1].stop
     contacts = np.ones((n_knots + 1, 2), dtype=bool)
     sole_positions = np.zeros((n_knots + 1, 2, 3))
     step_index = 0
@@ -230,16 +240,15 @@ def build_gait(params: GaitParameters = GaitParameters(), leg_length: float | No
         side = phase.swing_side
         for kk in range(phase.start, phase.stop):
             contacts[kk] = phase.contacts
-            sole_positions[kk] = steps[step_index]
+            sole_positions[kk] = footsteps[step_index]
             if side is not None:
-                # swing arc: knots start..stop-1; the sole leaves at `start`, lands at `stop`
                 s = (kk - phase.start) / (phase.stop - phase.start)
-                p0, p1 = steps[step_index, side], steps[step_index + 1, side]
+                p0, p1 = footsteps[step_index, side], footsteps[step_index + 1, side]
                 sole_positions[kk, side] = p0 + s * (p1 - p0)
                 sole_positions[kk, side, 2] = p0[2] + params.step_height * math.sin(math.pi * s)
         if side is not None:
             step_index += 1
     contacts[n_knots] = (True, True)
-    sole_positions[n_knots] = steps[-1]
-    t = dt * np.arange(n_knots + 1)
-    return Gait(params, t, contacts, sole_positions, steps, tuple(phases))
+    sole_positions[n_knots] = footsteps[-1]
+    t = params.dt * np.arange(n_knots + 1)
+    return Gait(params, t, contacts, sole_positions, np.asarray(footsteps), tuple(phases))

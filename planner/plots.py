@@ -28,6 +28,22 @@ def _pyplot():
     return plt
 
 
+def _finish(fig, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
+    """Label a single-axes log-scale figure, save it as PNG and close it."""
+    import matplotlib.pyplot as plt
+
+    ax = fig.axes[0]
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def residual_figure(result: "PlanResult", path: Path) -> Path:
     """Fig. 2: the total (ρ-weighted) primal residual and the dual residual per iteration."""
     plt = _pyplot()
@@ -37,15 +53,7 @@ def residual_figure(result: "PlanResult", path: Path) -> Path:
     dual = [(h.iteration, h.dual) for h in result.history if np.isfinite(h.dual)]
     if dual:
         ax.semilogy(*zip(*dual), "s--", label="dual ‖ΔΦ_l‖_ρ")
-    ax.set_xlabel("ADMM iteration")
-    ax.set_ylabel("residual norm")
-    ax.set_title("Fig. 2: consensus residual")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, path, "ADMM iteration", "residual norm", "Fig. 2: consensus residual")
 
 
 def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] = (1, 2, 3)) -> Path:
@@ -105,15 +113,7 @@ def comparison_figure(results: Mapping[str, "PlanResult"], path: Path) -> Path:
     for name, result in results.items():
         its = [h.iteration for h in result.history]
         ax.semilogy(its, [h.primal for h in result.history], "o-", label=name)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("primal residual ‖Φ_c − Φ_l‖_ρ")
-    ax.set_title("ADMM against the baselines")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, path, "iteration", "primal residual ‖Φ_c − Φ_l‖_ρ", "ADMM against the baselines")
 
 
 def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "PlanResult"] | None = None

@@ -9,7 +9,6 @@ ours has the same contact sequence on a uniform grid (2 DS + 25 SS + 2 DS + 25 S
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -19,7 +18,7 @@ def _talos_gait(rmodel, q0, left, right, step_length=0.6, step_height=0.1, dt=0.
                 step_knots=25, support_knots=2):
     import pinocchio as pin
 
-    from planner.gait import Gait, GaitParameters, Phase
+    from planner.gait import GaitParameters, Phase, gait_from_phases
 
     data = rmodel.createData()
     pin.framesForwardKinematics(rmodel, data, q0)
@@ -38,26 +37,8 @@ def _talos_gait(rmodel, q0, left, right, step_length=0.6, step_height=0.1, dt=0.
         phases.append(Phase(k, k + step_knots, (swing == 1, swing == 0)))
         k += step_knots
     phases.append(Phase(k, k + 1, (True, True)))
-    k += 1
-    n = k
-    contacts = np.ones((n + 1, 2), dtype=bool)
-    sole = np.zeros((n + 1, 2, 3))
-    j = 0
-    for ph in phases:
-        side = ph.swing_side
-        for kk in range(ph.start, ph.stop):
-            contacts[kk] = ph.contacts
-            sole[kk] = steps[j]
-            if side is not None:
-                s = (kk - ph.start) / (ph.stop - ph.start)
-                p0, p1 = steps[j, side], steps[j + 1, side]
-                sole[kk, side] = p0 + s * (p1 - p0)
-                sole[kk, side, 2] = p0[2] + step_height * math.sin(math.pi * s)
-        if side is not None:
-            j += 1
-    sole[n] = steps[-1]
     params = GaitParameters(n_steps=2, step_length=step_length, step_height=step_height, dt=dt)
-    return Gait(params, dt * np.arange(n + 1), contacts, sole, steps, tuple(phases))
+    return gait_from_phases(params, phases, steps)
 
 
 def bench_talos_legs(max_iterations: int = 100) -> dict:

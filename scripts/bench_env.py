@@ -2,7 +2,9 @@
 
 Measures (same machine, same process, one core): HRP2Walk-v0 with random actions, HRP2Walk-v0
 with the inverse-dynamics expert choosing every action, and Humanoid-v5 with random actions;
-prints the ratios and writes them as JSON (``--out``).
+prints the ratios and writes them as JSON (``--out``). Also where an expert step's time goes:
+the expert call, the physics (``frame_skip`` × ``mj_step``) and the rest of ``env.step``
+(observation, reward, info). Best of ``--repeats`` runs (the machine may be shared).
 
     python scripts/bench_env.py --steps 5000 --out bench.json
 """
@@ -34,15 +36,54 @@ def steps_per_second(env, steps: int, policy, seed: int = 0) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def breakdown(env, steps: int, repeats: int) -> dict:
+    """Microseconds per expert-driven env step spent in the expert, in physics (``mj_step``,
+    timed by wrapping it) and in the rest of ``env.step`` (observation, reward, info)."""
+    import mujoco
+    mj_step = mujoco.mj_step
+    physics = [0.0]
+
+    def timed_step(*args, **kwargs):
+        t0 = time.perf_counter()
+        mj_step(*args, **kwargs)
+        physics[0] += time.perf_counter() - t0
+
+    best = {"expert": np.inf, "physics": np.inf, "rest": np.inf}
+    mujoco.mj_step = timed_step
+    try:
+        for _ in range(repeats):
+            env.reset(seed=0)
+            physics[0] = 0.0
+            expert = rest = 0.0
+            for _ in range(steps):
+                t0 = time.perf_counter()
+                action = env.expert_action()
+                t1 = time.perf_counter()
+                _, _, terminated, truncated, _ = env.step(action)
+                expert += t1 - t0
+                rest += time.perf_counter() - t1
+                if terminated or truncated:
+                    env.reset()
+            for key, value in (("expert", expert), ("physics", physics[0]), ("rest", rest - physics[0])):
+                best[key] = min(best[key], 1e6 * value / steps)
+    finally:
+        mujoco.mj_step = mj_step
+    return {"expert_call_us": best["expert"], "physics_us_per_step": best["physics"],
+            "env_step_overhead_us": best["rest"]}
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per measurement")
     parser.add_argument("--expert-steps", type=int, default=2000, help="env steps with the expert")
     parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument("--frame-skip", type=int, default=None,
+                        help="HRP2Walk-v0 physics steps per env step (default: the env's)")
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = parser.parse_args(argv)
 
-    hrp2 = gym.make("HRP2Walk-v0").unwrapped
+    kwargs = {} if args.frame_skip is None else {"frame_skip": args.frame_skip}
+    hrp2 = gym.make("HRP2Walk-v0", **kwargs).unwrapped
     humanoid = gym.make("Humanoid-v5").unwrapped
     best = lambda f: max(f() for _ in range(args.repeats))  # noqa: E731
     results = {
@@ -51,6 +92,7 @@ def main(argv=None) -> dict:
         "humanoid_v5_random_steps_per_s": best(
             lambda: steps_per_second(humanoid, args.steps, humanoid.action_space.sample)),
     }
+    results.update(breakdown(hrp2, args.expert_steps, args.repeats))
     results["ratio_random_vs_humanoid"] = results["hrp2_random_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
     results["ratio_expert_vs_humanoid"] = results["hrp2_expert_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
     results["hrp2_control_dt_s"] = hrp2.dt

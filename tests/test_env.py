@@ -45,6 +45,47 @@ def test_default_reference_is_shipped_and_matches_robot():
     assert default_reference_path().is_file()
     ref = load_default_reference()
     assert ref.duration > 1.0
+    assert ref.meta["method"] == "admm"
+
+
+def _load_generator():
+    import importlib.util
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[1] / "scripts" / "make_default_reference.py"
+    spec = importlib.util.spec_from_file_location("make_default_reference", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_env_does_not_import_the_solvers():
+    import subprocess
+    import sys
+    code = ("import sys, gymnasium as gym, envs; e = gym.make('HRP2Walk-v0'); e.reset(seed=0); "
+            "e.unwrapped.expert_action(); "
+            "print(sorted(m for m in sys.modules if m.startswith('planner')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(eval(out.stdout.strip().splitlines()[-1]))
+    assert not loaded & {"planner.admm", "planner.centroidal", "planner.wholebody"}, loaded
+
+
+@pytest.mark.slow
+def test_shipped_default_reference_is_the_admm_plan(tmp_path):
+    """Re-plan the default walk (ADMM, ~2-5 s) and compare with the shipped file. Planning is
+    deterministic (bit-identical on one machine); 1e-6 (absolute and relative: wrenches are
+    ~500 N) leaves room for BLAS rounding on other machines.
+    If the planner changed on purpose: ``python scripts/make_default_reference.py``."""
+    from planner.reference import ARRAY_KEYS
+    fresh = _load_generator().plan_reference()
+    shipped = load_default_reference()
+    for key in ARRAY_KEYS:
+        np.testing.assert_allclose(np.asarray(getattr(fresh, key), dtype=float),
+                                   np.asarray(getattr(shipped, key), dtype=float), rtol=1e-6, atol=1e-6,
+                                   err_msg=f"{key}: regenerate envs/assets/default_walk.npz with "
+                                           "scripts/make_default_reference.py")
+    import json
+    for key in ("robot", "method", "gait", "settings", "sole_frames"):  # as stored (JSON)
+        assert json.loads(json.dumps(fresh.meta[key])) == shipped.meta[key], key
 
 
 @pytest.mark.parametrize("mode", ["torque", "residual", "pd"])

@@ -1,13 +1,29 @@
-"""The inverse-dynamics expert walks the default reference."""
+"""The inverse-dynamics expert walks ADMM plans in HRP2Walk-v0.
+
+Acceptance: 20/20 episodes with reset noise (seeds 0-19) reach the end of the walk without
+falling, with a CoM tracking error RMS < 2 cm and a final base position within 5 cm of the plan,
+for the default walk and two other planned walks, at control steps of 10 ms (2 ms physics),
+20 ms and the env's default 40 ms (4 ms physics).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from envs.default_reference import standing_reference
-from envs.expert import wrench_cone
+from envs.default_reference import load_default_reference, standing_reference
+from envs.expert import InverseDynamicsController, wrench_cone
 from envs.hrp2_walk import HRP2WalkEnv
+
+CONTROL_STEPS = {  # name: (physics step [s], frame_skip)
+    "10ms": (0.002, 5),
+    "20ms": (0.004, 5),
+    "40ms": (0.004, 10),  # the env's default
+}
+OTHER_WALKS = {
+    "4x0.30m": dict(n_steps=4, step_length=0.30),
+    "ss0.6_ds0.1": dict(single_support=0.6, double_support=0.1),
+}
 
 
 def run_episode(env, seed):
@@ -18,6 +34,23 @@ def run_episode(env, seed):
         com_errors.append(info["com_error_m"])
         if terminated or truncated:
             return terminated, float(np.sqrt(np.mean(np.square(com_errors)))), info
+
+
+@pytest.fixture(scope="session")
+def planned_walks():
+    """The ADMM plans of two more gaits (a few seconds of planning each)."""
+    from planner.admm import PlannerSettings, plan_walk
+    from planner.gait import GaitParameters
+    from envs import robot
+    walks = {"default": load_default_reference()}
+    for name, params in OTHER_WALKS.items():
+        walks[name] = plan_walk(
+            model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
+            right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
+            gait=GaitParameters(**params), settings=PlannerSettings(),
+            sole_half_size=robot.SOLE_HALF_SIZE,
+            robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()}).reference
+    return walks
 
 
 def test_wrench_cone_matches_crocoddyl():
@@ -35,18 +68,47 @@ def test_expert_stands():
     assert np.all(np.abs(env.expert_action()) <= 1.0)
 
 
-def test_expert_walks_one_episode():
-    env = HRP2WalkEnv()
+@pytest.mark.parametrize("control", ["10ms", "40ms"])
+def test_expert_walks_one_episode(control):
+    timestep, frame_skip = CONTROL_STEPS[control]
+    env = HRP2WalkEnv(timestep=timestep, frame_skip=frame_skip)
     terminated, com_rms, info = run_episode(env, 0)
-    assert not terminated
-    assert com_rms < 0.02
+    assert not terminated and info["time"] == pytest.approx(env.reference.duration)
+    assert com_rms < 0.01
     assert info["base_position_error_m"] < 0.05
 
 
+def test_kkt_shortcut_equals_full_qp():
+    """Where no inequality is active the KKT solution is the QP's optimum: proxsuite agrees; where
+    one is, the proxsuite result satisfies the cones and torque limits."""
+    env = HRP2WalkEnv(timestep=0.002, frame_skip=5)
+    expert = env.expert
+    full = InverseDynamicsController(env.reference)
+    full._feasible = lambda *args, **kwargs: False  # always the inequality-constrained QP
+    env.reset(seed=1)
+    shortcut = 0
+    for _ in range(150):
+        qpos, qvel, t = env.data.qpos.copy(), env.data.qvel.copy(), env.time
+        calls = expert.qp_calls
+        tau = expert.torques(qpos, qvel, t)
+        tau_full = full.torques(qpos, qvel, t)
+        if expert.qp_calls == calls:
+            shortcut += 1
+            np.testing.assert_allclose(tau, tau_full, atol=1e-3 * np.max(np.abs(tau)))
+        env.step(tau / env.tau_max)
+    assert shortcut > 100
+    assert full.failures == 0
+
+
 @pytest.mark.slow
-def test_expert_walks_twenty_noisy_episodes():
-    env = HRP2WalkEnv(reset_noise_scale=0.01)
+@pytest.mark.parametrize("control", list(CONTROL_STEPS))
+@pytest.mark.parametrize("walk", ["default", *OTHER_WALKS])
+def test_expert_walks_twenty_noisy_episodes(planned_walks, walk, control):
+    timestep, frame_skip = CONTROL_STEPS[control]
+    env = HRP2WalkEnv(reference=planned_walks[walk], timestep=timestep, frame_skip=frame_skip,
+                      reset_noise_scale=0.01)
     results = [run_episode(env, seed) for seed in range(20)]
-    assert sum(not r[0] for r in results) == 20
+    assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
+    assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
     assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
     assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
