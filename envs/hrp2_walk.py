@@ -98,12 +98,14 @@ class HRP2WalkEnv(gym.Env):
 
     ## Simulation
 
-    Physics step 4 ms (``timestep``, implicit-fast integrator); one env step is ``frame_skip``
-    physics steps (default 10: a **40 ms control step**, two knots of the planner's 20 ms grid).
-    That is the longest step at which the ID expert, acting once per env step, walks ADMM plans
-    (3 steps of 0.40 m; 4 of 0.30 m; 0.6 s single / 0.1 s double support) 20/20 with reset noise:
-    worst CoM RMS ~0.5 cm, final base error ~0.6 cm (with 2 ms physics the same); at 20 ms and
-    10 ms control ~0.25 cm; at 48 ms it falls in most episodes. The episode starts at reference
+    Physics step 2 ms (``timestep``, implicit-fast integrator); one env step is ``frame_skip``
+    physics steps (default 10: a **20 ms control step**, one knot of the planner's 20 ms grid,
+    so the observation's preview knots are the next control steps). The ID expert, acting once
+    per env step, walks ADMM plans (3 steps of 0.40 m; 4 of 0.30 m; 0.6 s single / 0.1 s double
+    support) 20/20 with reset noise at 10 ms and 20 ms (worst CoM RMS ~0.25 cm) and up to a
+    40 ms control step (``frame_skip=20``, the longest that works: worst CoM RMS ~0.5 cm); at
+    48 ms it falls in most episodes. 20 ms is the default: half the tracking error of 40 ms at
+    a higher env-step rate (each 40 ms step costs 20 physics steps). The episode starts at reference
     time 0 in the reference's initial state (joint angles and velocities perturbed by
     ``reset_noise_scale``, the lowest sole put on the floor).
 
@@ -175,7 +177,7 @@ class HRP2WalkEnv(gym.Env):
     |                      |              | folder of ``.npz`` (one drawn per reset with           |
     |                      |              | ``np_random``); robot SHA-256 checked                  |
     | ``frame_skip``       | 10           | physics steps per env step                             |
-    | ``timestep``         | 0.004        | physics step [s]                                       |
+    | ``timestep``         | 0.002        | physics step [s]                                       |
     | ``reset_noise_scale``| 0.01         | uniform noise ±scale on joint angles [rad] and all     |
     |                      |              | velocities [rad/s, m/s] at reset                       |
     | ``action_mode``      | ``"torque"`` | ``"torque"``, ``"residual"`` or ``"pd"``               |
@@ -195,7 +197,7 @@ class HRP2WalkEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
 
     def __init__(self, reference: WalkingReference | str | os.PathLike | None = None,
-                 frame_skip: int = 10, timestep: float = 0.004, reset_noise_scale: float = 0.01,
+                 frame_skip: int = 10, timestep: float = 0.002, reset_noise_scale: float = 0.01,
                  action_mode: str = "torque", reward_weights: RewardWeights | dict | None = None,
                  max_episode_steps: int | None = None, min_base_height: float = 0.45,
                  max_tilt: float = 0.6, render_mode: str | None = None, width: int = 640,
