@@ -25,15 +25,15 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from envs import robot  # noqa: E402
+from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
 
 
 def _planner(gait: GaitParameters = GaitParameters(), settings: PlannerSettings = PlannerSettings()):
-    return ConsensusPlanner(robot.load_pinocchio_model(), robot.LEFT_SOLE, robot.RIGHT_SOLE,
-                            robot.half_sitting_configuration(), gait, settings, robot.SOLE_HALF_SIZE)
+    return ConsensusPlanner(**hrp2_planner_arguments(), gait=gait, settings=settings)
 
 
 def _median_ms(values) -> float:
@@ -143,7 +143,6 @@ def main(argv=None) -> dict:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="default walk only, no talos peer")
     args = parser.parse_args(argv)
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     report = {"subproblems": bench_subproblems(args.repeats)}
     print(json.dumps(report["subproblems"], indent=2), flush=True)
     if not args.quick:

@@ -14,8 +14,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from envs import robot  # noqa: E402
+from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
 from planner.plots import write_figures  # noqa: E402
@@ -31,10 +32,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     from plan import print_iteration  # the same progress line as scripts/plan.py
 
-    planner = ConsensusPlanner(robot.load_pinocchio_model(), robot.LEFT_SOLE, robot.RIGHT_SOLE,
-                               robot.half_sitting_configuration(), GaitParameters(), PlannerSettings(),
-                               robot.SOLE_HALF_SIZE,
-                               robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+    planner = ConsensusPlanner(**hrp2_planner_arguments(), gait=GaitParameters(), settings=PlannerSettings())
     print("== planning the default walk (3 steps of 0.40 m) with ADMM", flush=True)
     result = planner.plan("admm", callback=print_iteration)
     baselines = {}

@@ -17,8 +17,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from envs import robot  # noqa: E402
+from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from envs.default_reference import DEFAULT_REFERENCE  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
 from planner.reference import WalkingReference  # noqa: E402
@@ -27,11 +28,7 @@ from planner.reference import WalkingReference  # noqa: E402
 def plan_reference(gait: GaitParameters = GaitParameters()) -> WalkingReference:
     """The ADMM plan of ``gait`` for HRP-2 (the same call as ``scripts/plan.py``)."""
     from planner.admm import PlannerSettings, plan_walk
-    result = plan_walk(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
-                       right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
-                       gait=gait, method="admm", settings=PlannerSettings(),
-                       sole_half_size=robot.SOLE_HALF_SIZE,
-                       robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+    result = plan_walk(**hrp2_planner_arguments(), gait=gait, method="admm", settings=PlannerSettings())
     return result.reference
 
 

@@ -14,8 +14,9 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from envs import robot  # noqa: E402
+from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import METHODS, ADMMSettings, PlannerSettings, plan_walk  # noqa: E402
 from planner.errors import PlanningError  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
@@ -62,10 +63,7 @@ def main(argv=None) -> int:
                               double_support=args.double_support, dt=args.dt)
         settings = PlannerSettings(admm=ADMMSettings(max_iterations=args.max_iters,
                                                      dual_initialization=args.dual_init))
-        kwargs = dict(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
-                      right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(), gait=gait,
-                      settings=settings, sole_half_size=robot.SOLE_HALF_SIZE,
-                      robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+        kwargs = dict(hrp2_planner_arguments(), gait=gait, settings=settings)
         print(f"planning {args.steps} steps of {args.step_length} m with {args.method}", flush=True)
         result = plan_walk(method=args.method, callback=print_iteration, **kwargs)
         baselines = {}

@@ -16,16 +16,14 @@ from planner.errors import PlanningError
 from planner.gait import GaitParameters
 from planner.reference import WalkingReference
 from planner.wholebody import WholeBodySettings
+from scripts._hrp2 import hrp2_planner_arguments
 
 ITERATION_KEYS = {"primal", "dual", "com", "linear_momentum", "angular_momentum", "force",
                   "time_centroidal", "time_wholebody"}
 
 
 def make_planner(gait=GaitParameters(), settings=PlannerSettings()) -> ConsensusPlanner:
-    return ConsensusPlanner(robot.load_pinocchio_model(), robot.LEFT_SOLE, robot.RIGHT_SOLE,
-                            robot.half_sitting_configuration(), gait, settings,
-                            robot.SOLE_HALF_SIZE,
-                            robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+    return ConsensusPlanner(**hrp2_planner_arguments(), gait=gait, settings=settings)
 
 
 @pytest.fixture(scope="module")

@@ -41,15 +41,11 @@ def planned_walks():
     """The ADMM plans of two more gaits (a few seconds of planning each)."""
     from planner.admm import PlannerSettings, plan_walk
     from planner.gait import GaitParameters
-    from envs import robot
+    from scripts._hrp2 import hrp2_planner_arguments
     walks = {"default": load_default_reference()}
     for name, params in OTHER_WALKS.items():
-        walks[name] = plan_walk(
-            model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
-            right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
-            gait=GaitParameters(**params), settings=PlannerSettings(),
-            sole_half_size=robot.SOLE_HALF_SIZE,
-            robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()}).reference
+        walks[name] = plan_walk(**hrp2_planner_arguments(), gait=GaitParameters(**params),
+                                settings=PlannerSettings()).reference
     return walks
 
 
