@@ -112,7 +112,12 @@ def comparison_figure(results: Mapping[str, "PlanResult"], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(5, 3.5))
     for name, result in results.items():
         its = [h.iteration for h in result.history]
-        ax.semilogy(its, [h.primal for h in result.history], "o-", label=name)
+        primal = [h.primal for h in result.history]
+        if len(its) == 1:  # a one-pass method: its residual as a level to compare against
+            ax.axhline(primal[0], ls="--", color="gray", label=f"{name} (one pass)")
+        else:
+            ax.semilogy(its, primal, "o-", label=name)
+    ax.set_yscale("log")
     return _finish(fig, path, "iteration", "primal residual ‖Φ_c − Φ_l‖_ρ", "ADMM against the baselines")
 
 
