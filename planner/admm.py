@@ -247,8 +247,8 @@ class ConsensusPlanner:
         # d_l^0 from the whole-body problem tracking it (the hierarchical plan).
         self.centroidal.reset()
         self.wholebody.reset()
-        d_c = self._centroidal(0, history, None)
-        d_l = self._wholebody(0, history, d_c.consensus)
+        d_c = self._centroidal(1, history, None)
+        d_l = self._wholebody(1, history, d_c.consensus)
         log(1, d_c, d_l, None)
         if method == "hierarchical" or iterations == 1:
             return self._result(d_c, d_l, history, consensus_history, method, start)

@@ -168,7 +168,7 @@ def test_subproblem_failure_names_subproblem_and_iteration():
     with pytest.raises(PlanningError) as info:
         make_planner(settings=settings).plan("admm", max_iterations=2)
     assert info.value.subproblem == "centroidal"
-    assert info.value.iteration == 0
+    assert info.value.iteration == 1
     assert "centroidal" in str(info.value)
 
 
