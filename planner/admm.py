@@ -12,7 +12,11 @@ Glossary (section IV-C; every trajectory spans the whole horizon, see :mod:`plan
 Methods (same interface, for comparison):
 
 - ``admm``: Algorithm 1 with the options of sections IV-D, IV-E and IV-F.
-- ``hierarchical``: the centroidal problem once, then the whole-body problem once tracking it.
+- ``hierarchical``: the pipeline people use: the centroidal problem once, then the whole-body
+  problem once tracking its CoM, momentum and wrenches with strong weights
+  (``ADMMSettings.hierarchical_weights``, as Crocoddyl's biped example tracks its CoM).
+- ``first_iteration``: ADMM's iteration 1 alone (the whole-body problem tracks the centroidal
+  plan with the ADMM penalties ρ as weights): where ADMM starts from.
 - ``feedback``: alternate with no dual, each solver tracking the other's last output
   (the heuristic of the paper's reference [9]).
 """
@@ -35,8 +39,8 @@ from planner.gait import Gait, GaitParameters, build_gait
 from planner.reference import WalkingReference
 from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolution
 
-Method = Literal["admm", "hierarchical", "feedback"]
-METHODS: tuple[str, ...] = ("admm", "hierarchical", "feedback")
+Method = Literal["admm", "hierarchical", "feedback", "first_iteration"]
+METHODS: tuple[str, ...] = ("admm", "hierarchical", "feedback", "first_iteration")
 DualInitialization = Literal["residual", "zero"]
 
 
@@ -44,14 +48,39 @@ DualInitialization = Literal["residual", "zero"]
 class ADMMSettings:
     """Settings of the consensus loop; defaults are the paper's (section V)."""
 
-    max_iterations: int = 10
-    """ADMM iterations (section V-B stops after 10)."""
-    primal_tolerance: float = 1e-6
-    """Stop when ‖Φ_c − Φ_l‖_ρ is below this ..."""
-    dual_tolerance: float = 1e-6
-    """... and ‖Φ_l^k − Φ_l^{k-1}‖_ρ is below this (Boyd et al. 2011, section 3.3)."""
+    max_iterations: int = 30
+    """Most ADMM iterations (section V-B shows 10); the loop stops earlier when Boyd's test
+    below is met."""
+    absolute_tolerance: float = 1e-4
+    """ε_abs of Boyd et al.'s stopping test (2011, section 3.3.1), per consensus entry, in
+    the entry's own unit (m, kg m/s, N): the loop stops when
+    ‖r‖_ρ ≤ √p_ρ ε_abs + ε_rel max(‖Φ_c‖_ρ, ‖Φ_l‖_ρ) and ‖s‖_ρ ≤ √p_ρ ε_abs + ε_rel ‖Φ_d‖_ρ,
+    r = Φ_c − Φ_l, s = Φ_l^k − Φ_l^{k−1}, with √p_ρ = ‖1‖_ρ, the ρ-weighted norm of a
+    residual of 1 in every entry (so ε_abs is a per-entry tolerance)."""
+    relative_tolerance: float = 1e-3
+    """ε_rel of the same test (Boyd et al. suggest 1e-3 or 1e-4)."""
     weights: ConsensusWeights = ConsensusWeights()
     """ρ_c = 1, ρ_m = 1e-2, ρ_λ = 1e-4 (section V-A)."""
+    centroidal_objective_scale: float = 0.01
+    """Each centroidal step minimises the centroidal problem's own objective (feasibility
+    barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
+    the penalty, as the ADMM step of eq. (9)-(10) does. 0: the penalty alone, the literal
+    reading of section V-A ("for subsequent iterations, we solely minimize the dual terms"),
+    which leaves nothing on the centroidal side to hold the CoM height."""
+    hierarchical_weights: ConsensusWeights = ConsensusWeights(com=1e4, momentum=1.0, wrench=1e-2)
+    """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
+    1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
+    millimetres, as a hierarchical pipeline does)."""
+    relaxation: float = 1.0
+    """Over-relaxation α of Boyd et al. (2011), section 3.4.3: lines 6-7 of Algorithm 1 use
+    α Φ_c + (1 − α) Φ_l^k in place of Φ_c; 1 is Algorithm 1 as printed, 1.5-1.8 often
+    converges faster."""
+    discretisation_correction: bool = True
+    """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
+    (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler
+    dynamics, so that the centroidal momentum change over a knot is the whole-body model's
+    and the two discretisations agree exactly at consensus (a defect correction). False: the
+    plain Euler step of eq. (2), which leaves a residual floor of the order of that remainder."""
     fix_angular_momentum: bool = True
     """Section IV-E: fix L in the centroidal step to the AM part of Φ_l − Φ_d."""
     dual_initialization: DualInitialization = "residual"
@@ -186,25 +215,30 @@ class ConsensusPlanner:
 
     # ------------------------------------------------------------------ helpers
     def _centroidal(self, iteration: int, history: list, reference: Consensus | None,
-                    fixed_angular_momentum: np.ndarray | None = None) -> CentroidalSolution:
+                    fixed_angular_momentum: np.ndarray | None = None,
+                    remainder: np.ndarray | None = None) -> CentroidalSolution:
         try:
             if reference is None:
                 return self.centroidal.solve_initial()
-            return self.centroidal.solve(reference, fixed_angular_momentum=fixed_angular_momentum)
+            return self.centroidal.solve(reference, fixed_angular_momentum=fixed_angular_momentum,
+                                         own_objective=self.settings.admm.centroidal_objective_scale,
+                                         remainder=remainder)
         except PlanningError as exc:
             raise PlanningError(f"centroidal subproblem failed at ADMM iteration {iteration}: {exc}",
                                 subproblem="centroidal", iteration=iteration,
                                 history=[h.to_dict() for h in history]) from exc
 
-    def _wholebody(self, iteration: int, history: list, reference: Consensus) -> WholeBodySolution:
+    def _wholebody(self, iteration: int, history: list, reference: Consensus,
+                   weights: ConsensusWeights | None = None) -> WholeBodySolution:
         cap = self.settings.admm.wholebody_step_iterations
+        weights = self.settings.admm.weights if weights is None else weights
         try:
             if iteration < 2 or cap is None:
-                return self.wholebody.solve(reference)
+                return self.wholebody.solve(reference, weights)
             # inexact step: at most ``cap`` FDDP iterations from the last solution; the iterate
             # must still be dynamically feasible (FDDP keeps a feasible warm start feasible)
             cap = min(int(cap), self.settings.wholebody.max_iterations)
-            solution = self.wholebody.solve(reference, max_iterations=cap, require_convergence=False)
+            solution = self.wholebody.solve(reference, weights, max_iterations=cap, require_convergence=False)
             if not solution.dynamics_defect <= self.settings.wholebody.feasibility_threshold:
                 raise PlanningError(
                     f"whole-body step is not dynamically feasible after {solution.iterations} FDDP "
@@ -248,10 +282,15 @@ class ConsensusPlanner:
         self.centroidal.reset()
         self.wholebody.reset()
         d_c = self._centroidal(1, history, None)
+        if method == "hierarchical":
+            d_l = self._wholebody(1, history, d_c.consensus, admm.hierarchical_weights)
+            log(1, d_c, d_l, None)
+            return self._result(d_c, d_l, history, consensus_history, method, start, "one pass")
         d_l = self._wholebody(1, history, d_c.consensus)
         log(1, d_c, d_l, None)
-        if method == "hierarchical" or iterations == 1:
-            return self._result(d_c, d_l, history, consensus_history, method, start)
+        if method == "first_iteration" or iterations == 1:
+            return self._result(d_c, d_l, history, consensus_history, method, start,
+                                "one pass" if method == "first_iteration" else "iteration limit (1) reached")
 
         phi_c, phi_l = d_c.consensus, d_l.consensus
         if method == "admm":
@@ -263,25 +302,48 @@ class ConsensusPlanner:
             # line 5: the centroidal step tracks Φ_l − Φ_d
             target_c = phi_l - phi_d
             fixed_l = target_c.momentum[:, 3:] if admm.fix_angular_momentum else None
-            d_c = self._centroidal(iteration, history, target_c, fixed_l)
+            remainder = (self.centroidal.discretisation_remainder(phi_l)
+                         if admm.discretisation_correction else None)
+            d_c = self._centroidal(iteration, history, target_c, fixed_l, remainder)
             phi_c = d_c.consensus
+            # over-relaxation (Boyd et al. 2011, section 3.4.3): α Φ_c + (1 − α) Φ_l stands for
+            # Φ_c in lines 6-7; α = 1 is Algorithm 1 as printed
+            alpha = admm.relaxation if method == "admm" else 1.0
+            phi_hat = phi_c if alpha == 1.0 else phi_c.scaled(alpha) + phi_l.scaled(1.0 - alpha)
             # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
             # contact-force reference)
-            d_l = self._wholebody(iteration, history, phi_c + phi_d)
+            d_l = self._wholebody(iteration, history, phi_hat + phi_d)
             phi_l_previous, phi_l = phi_l, d_l.consensus
             # line 7: dual update (no dual for the direct-feedback baseline)
             if method == "admm":
-                phi_d = phi_d + phi_c - phi_l
+                phi_d = phi_d + phi_hat - phi_l
             record = log(iteration, d_c, d_l, phi_l_previous)
-            if record.primal < admm.primal_tolerance and record.dual < admm.dual_tolerance:
+            if method == "admm" and self._converged(record, phi_c, phi_l, phi_d):
+                stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
+                               f"{record.primal:.3e} <= {self._eps_primal:.3e}, dual {record.dual:.3e} "
+                               f"<= {self._eps_dual:.3e})")
                 break
-        return self._result(d_c, d_l, history, consensus_history, method, start)
+        else:
+            stop_reason = f"iteration limit ({iterations}) reached before Boyd's test was met"
+        return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
+
+    def _converged(self, record: IterationRecord, phi_c: Consensus, phi_l: Consensus,
+                   phi_d: Consensus) -> bool:
+        """Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see ADMMSettings)."""
+        admm, dt = self.settings.admm, self.gait.dt
+        w, n = admm.weights, self.gait.n_knots
+        root_p = float(np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n)))
+        self._eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
+            phi_c.scaled_norm(w, dt), phi_l.scaled_norm(w, dt))
+        self._eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
+        return record.primal <= self._eps_primal and record.dual <= self._eps_dual
 
     # ------------------------------------------------------------------ output
     def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,
-                method: str, start: float) -> PlanResult:
+                method: str, start: float, stop_reason: str) -> PlanResult:
         wall = time.perf_counter() - start
         meta = {
+            "stop_reason": stop_reason,
             "robot": self.robot_meta,
             "method": method,
             "gait": self.gait.parameters.to_dict(),

@@ -68,7 +68,9 @@ measure [7]:
 - δ = ``barrier_delta`` (default 0.05), w_b = ``barrier_weight`` (default 1).
 Stance at knot k means ``gait.contacts[k, i]`` (contacts[N] = the final stance).
 
-Later solves, :meth:`CentroidalProblem.solve` (the ADMM augmented-Lagrangian terms only):
+Later solves, :meth:`CentroidalProblem.solve` (the ADMM step of eq. (9)-(10)): the same
+objective scaled by ``own_objective`` (``ADMMSettings.centroidal_objective_scale``) plus the
+augmented-Lagrangian terms
 
     Σ_{k=0..N} dt [ ρ_c/2 ‖c_k − c_ref,k‖² + ρ_m/2 ‖[h_k; L_k] − m_ref,k‖² ]
   + Σ_{k=0..N−1} dt Σ_i ρ_λ/2 ‖w_ik − w_ref,ik‖²
@@ -127,7 +129,12 @@ class CentroidalSettings:
     torque_weight: float = 1e-2
     """w_τ on ‖τ‖² in the first solve (paper V-A)."""
     com_height_weight: float = 1.0
-    """w_z on (c_z − com0_z)² in the first solve: weak regularisation of the CoM height."""
+    """w_z on (c_z − com0_z)² : regularisation of the CoM height toward the initial one
+    (chosen here, not in the paper)."""
+    angular_momentum_weight: float = 1.0
+    """w_L on ‖L‖² [1/(kg m²/s)²] (chosen here): section IV-E's "regularizing L". It matters in
+    the first solve, where L is free (without it the first plan carries an angular momentum of
+    35 kg m²/s, 15 times what the legs make); later steps fix L (section IV-E)."""
     barrier_weight: float = 1.0
     """w_b on the kinematic-feasibility log barrier in the first solve."""
     barrier_delta: float = 0.05
@@ -197,6 +204,13 @@ def _positive(name: str, value) -> float:
         raise ValueError(f"{name} must be a positive number, got {value!r}") from None
     if not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _non_negative(name: str, value) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
     return value
 
 
@@ -356,7 +370,10 @@ class CentroidalProblem:
         c_ref = ca.SX.sym("c_ref", 3, n + 1)
         m_ref = ca.SX.sym("m_ref", 6, n + 1)
         w_ref = ca.SX.sym("w_ref", 6, max(nw, 1))
-        p = ca.vertcat(s_init, rho, ca.vec(c_ref), ca.vec(m_ref), ca.vec(w_ref))
+        # δ: the whole-body integrator's remainder per interval, [δh; δc; δL] (see
+        # ``discretisation_remainder``), 0 unless given
+        delta = ca.SX.sym("delta", 9, n)
+        p = ca.vertcat(s_init, rho, ca.vec(c_ref), ca.vec(m_ref), ca.vec(w_ref), ca.vec(delta))
         self.np_ = p.numel()
 
         g_dyn, g_cone, lbg, ubg = [], [], [], []
@@ -372,9 +389,9 @@ class CentroidalProblem:
                     f, tau = w[k, i][:3], w[k, i][3:]
                     ftot = ftot + f
                     torque = torque + ca.cross(ca.DM(sole[k, i]) - c[k], f) + tau
-            g_dyn.append(h[k + 1] - h[k] - dt * ftot)
-            g_dyn.append(c[k + 1] - c[k] - dt * h[k + 1] / m)
-            g_dyn.append(L[k + 1] - L[k] - dt * torque)
+            g_dyn.append(h[k + 1] - h[k] - dt * ftot - delta[0:3, k])
+            g_dyn.append(c[k + 1] - c[k] - dt * h[k + 1] / m - delta[3:6, k])
+            g_dyn.append(L[k + 1] - L[k] - dt * torque - delta[6:9, k])
         ndyn = 9 * n
         lbg += [0.0] * ndyn
         ubg += [0.0] * ndyn
@@ -407,6 +424,7 @@ class CentroidalProblem:
                         + _relaxed_log((d2 - r_lo2) / r_band, delta)
             J0 = J0 + dt * (s.com_velocity_weight * ca.sumsqr(vel)
                             + s.com_height_weight * (c[k][2] - self.com0[2]) ** 2
+                            + s.angular_momentum_weight * ca.sumsqr(L[k])
                             + s.barrier_weight * bar)
         for key in self.stance:
             J0 = J0 + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
@@ -471,11 +489,14 @@ class CentroidalProblem:
         return self._ipopt
 
     # ------------------------------------------------------------------ packing
-    def _pack_reference(self, reference: Consensus | None, s_init: float) -> tuple[np.ndarray, float]:
+    def _pack_reference(self, reference: Consensus | None, s_init: float,
+                        remainder: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         n = self.n
         nw = len(self.stance)
+        delta = np.zeros((n, 9)) if remainder is None else remainder
         if reference is None:
-            return np.r_[s_init, 0.0, 0.0, 0.0, np.zeros(9 * (n + 1) + 6 * max(nw, 1))], 0.0
+            return np.r_[s_init, 0.0, 0.0, 0.0, np.zeros(9 * (n + 1) + 6 * max(nw, 1)),
+                         delta.ravel()], 0.0
         wr = np.zeros((6, max(nw, 1)))
         for j, (k, i) in enumerate(self.stance):
             wr[:, j] = reference.wrenches[k, i]
@@ -483,7 +504,7 @@ class CentroidalProblem:
         const = 0.5 * self.dt * self.weights.wrench * float(np.sum(reference.wrenches[swing] ** 2))
         rho = [self.weights.com, self.weights.momentum, self.weights.wrench]
         return np.r_[s_init, rho, reference.com.ravel(), reference.momentum.ravel(),
-                     wr.ravel(order="F")], const
+                     wr.ravel(order="F"), delta.ravel()], const
 
     def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         com = x[self.ic]
@@ -535,9 +556,16 @@ class CentroidalProblem:
         return self._run(p, const, self._lbx, self._ubx, self._x_guess)
 
     def solve(self, reference: Consensus, fixed_angular_momentum: np.ndarray | None = None,
-              warm_start: CentroidalSolution | None = None) -> CentroidalSolution:
-        """ADMM centroidal step: minimise the augmented-Lagrangian terms toward ``reference``.
+              warm_start: CentroidalSolution | None = None,
+              own_objective: float = 1.0,
+              remainder: np.ndarray | None = None) -> CentroidalSolution:
+        """ADMM centroidal step: minimise the problem's own objective (the first solve's cost)
+        scaled by ``own_objective`` plus the augmented-Lagrangian terms toward ``reference``
+        (eq. (9)-(10)); ``own_objective=0`` minimises the augmented-Lagrangian terms alone (the
+        literal reading of section V-A, "we solely minimize the dual terms").
 
+        ``remainder`` (N, 9): the whole-body integrator's remainder δ_k = [δh; δc; δL] added to
+        each interval's discrete dynamics (:meth:`discretisation_remainder`; None: 0).
         ``fixed_angular_momentum`` (N+1, 3): L is fixed to it (section IV-E). ``warm_start``:
         a previous solution of this problem (primal-dual warm start); None reuses the last
         solution of this problem, or, if there is none, starts cold from the reference.
@@ -560,7 +588,9 @@ class CentroidalProblem:
         warm = warm_start if warm_start is not None else self.last_solution
         if warm is not None and (warm.x is None or warm.x.shape != (self.nx,)):
             raise ValueError("warm_start is not a solution of this problem")
-        p, const = self._pack_reference(reference, 0.0)
+        if remainder is not None:
+            remainder = _finite_array("remainder", remainder, (n, 9))
+        p, const = self._pack_reference(reference, _non_negative("own_objective", own_objective), remainder)
         if warm is None:
             x0 = self._pack_x(reference.com, reference.momentum, reference.wrenches)
             return self._run(p, const, lbx, ubx, x0)
@@ -570,6 +600,29 @@ class CentroidalProblem:
     def reset(self) -> None:
         """Forget the last solution: the next :meth:`solve` without ``warm_start`` starts cold."""
         self.last_solution = None
+
+    def discretisation_remainder(self, phi: Consensus) -> np.ndarray:
+        """(N, 9) [δh; δc; δL] per interval: by how much the trajectory ``phi`` (a whole-body Φ_l)
+        misses this problem's Euler step of eq. (2),
+
+            δh_k = h_{k+1} − h_k − dt (Σ_i f_ik + m g)
+            δc_k = c_{k+1} − c_k − dt h_{k+1} / m
+            δL_k = L_{k+1} − L_k − dt Σ_i ((p_ik − c_k) × f_ik + τ_ik).
+
+        For a whole-body trajectory this is the remainder of its own integrator (semi-implicit
+        Euler on q, v): [A_g(q_{k+1}) − A_g(q_k)] v_{k+1} − dt Ȧ_g(q_k, v_k) v_k for the
+        momentum, O(dt²) per interval, largest where the acceleration jumps (lift-offs), plus
+        any touch-down impulse. Added to the centroidal dynamics (``solve(remainder=...)``),
+        it makes the two discretisations agree exactly at consensus.
+        """
+        n, dt, m = self.n, self.dt, self.mass
+        c, h, L = phi.com, phi.momentum[:, :3], phi.momentum[:, 3:]
+        f, tau = phi.wrenches[:, :, :3], phi.wrenches[:, :, 3:]
+        lever = self.gait.sole_positions[:n] - c[:n, None, :]
+        d_h = h[1:] - h[:-1] - dt * (f.sum(axis=1) + m * GRAVITY)
+        d_c = c[1:] - c[:-1] - dt * h[1:] / m
+        d_L = L[1:] - L[:-1] - dt * (np.cross(lever, f) + tau).sum(axis=1)
+        return np.concatenate([d_h, d_c, d_L], axis=1)
 
     def dynamics_defects(self, solution: CentroidalSolution) -> np.ndarray:
         """Max-abs residual of the discretised dynamics, recomputed in numpy (0-d array).

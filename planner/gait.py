@@ -9,8 +9,8 @@ Glossary (units, frames)
 - ``contacts[k]`` (bool, order [left, right]): which soles are in contact during
   interval k (for k = N: at the final knot).
 - ``sole_positions[k, i]`` [m, world frame]: the nominal position of sole i at knot k:
-  its footstep while in stance, a swing arc (straight in x, y; a sine bump in z)
-  while swinging.
+  its footstep while in stance, a swing arc while swinging (see :func:`swing_profile`);
+  ``sole_velocities[k, i]`` [m/s, world frame] its time derivative.
 - ``footsteps[j, i]`` [m, world frame]: where sole i stands after j steps, j = 0..n_steps.
 
 The walk starts and ends with the feet side by side: the first step is a half step
@@ -89,6 +89,8 @@ class Gait:
     """(N+1, 2) bool, [left, right] in contact on interval k (at knot N: the final stance)."""
     sole_positions: np.ndarray
     """(N+1, 2, 3) nominal sole positions [m, world], [left, right]."""
+    sole_velocities: np.ndarray
+    """(N+1, 2, 3) their time derivative [m/s, world] (0 in stance, at lift-off and touch-down)."""
     footsteps: np.ndarray
     """(n_steps+1, 2, 3) sole positions [m, world] after each step, [left, right]."""
     phases: tuple[Phase, ...] = field(repr=False)
@@ -224,31 +226,50 @@ def build_gait(params: GaitParameters = GaitParameters(), leg_length: float | No
     return gait_from_phases(params, phases, steps)
 
 
+def swing_profile(s: float) -> tuple[float, float, float, float]:
+    """Time law of a swing at phase s ∈ [0, 1]: (σ, σ', ζ, ζ') with σ, ζ and their s-derivatives.
+
+    The sole moves along the straight line between its footsteps as σ(s) = 10s³ − 15s⁴ + 6s⁵
+    (minimum jerk) and rises by ``step_height`` ζ(s), ζ(s) = 64 s³ (1 − s)³ (apex 1 at
+    s = ½). Both start and end with zero velocity and acceleration: the sole leaves the
+    ground and lands on it slowly (a soft touch-down), as a real swing foot does.
+    """
+    sigma = s ** 3 * (10 - 15 * s + 6 * s ** 2)
+    dsigma = 30 * s ** 2 * (1 - s) ** 2
+    zeta = 64 * s ** 3 * (1 - s) ** 3
+    dzeta = 192 * s ** 2 * (1 - s) ** 2 * (1 - 2 * s)
+    return sigma, dsigma, zeta, dzeta
+
+
 def gait_from_phases(params: GaitParameters, phases: list[Phase] | tuple[Phase, ...],
                      footsteps: np.ndarray) -> Gait:
     """A gait from consecutive ``phases`` and the ``footsteps`` after each swing phase.
 
     Contacts follow the phases; a stance sole stays on its footstep; a swinging sole follows
-    a straight line in x, y with a ``params.step_height`` sine bump in z, leaving at the
-    phase's first knot and landing at its stop knot.
+    :func:`swing_profile` with a ``params.step_height`` apex, leaving at the phase's first
+    knot and landing at its stop knot.
     """
     n_knots = phases[-1].stop
     contacts = np.ones((n_knots + 1, 2), dtype=bool)
     sole_positions = np.zeros((n_knots + 1, 2, 3))
+    sole_velocities = np.zeros((n_knots + 1, 2, 3))
     step_index = 0
     for phase in phases:
         side = phase.swing_side
+        duration = (phase.stop - phase.start) * params.dt
         for kk in range(phase.start, phase.stop):
             contacts[kk] = phase.contacts
             sole_positions[kk] = footsteps[step_index]
             if side is not None:
-                s = (kk - phase.start) / (phase.stop - phase.start)
+                sigma, dsigma, zeta, dzeta = swing_profile((kk - phase.start) / (phase.stop - phase.start))
                 p0, p1 = footsteps[step_index, side], footsteps[step_index + 1, side]
-                sole_positions[kk, side] = p0 + s * (p1 - p0)
-                sole_positions[kk, side, 2] = p0[2] + params.step_height * math.sin(math.pi * s)
+                sole_positions[kk, side] = p0 + sigma * (p1 - p0)
+                sole_positions[kk, side, 2] = p0[2] + sigma * (p1[2] - p0[2]) + params.step_height * zeta
+                sole_velocities[kk, side] = dsigma * (p1 - p0) / duration
+                sole_velocities[kk, side, 2] += params.step_height * dzeta / duration
         if side is not None:
             step_index += 1
     contacts[n_knots] = (True, True)
     sole_positions[n_knots] = footsteps[-1]
     t = params.dt * np.arange(n_knots + 1)
-    return Gait(params, t, contacts, sole_positions, np.asarray(footsteps), tuple(phases))
+    return Gait(params, t, contacts, sole_positions, sole_velocities, np.asarray(footsteps), tuple(phases))

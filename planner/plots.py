@@ -121,6 +121,36 @@ def comparison_figure(results: Mapping[str, "PlanResult"], path: Path) -> Path:
     return _finish(fig, path, "iteration", "primal residual ‖Φ_c − Φ_l‖_ρ", "ADMM against the baselines")
 
 
+def methods_figure(table: Mapping[str, Mapping[str, Mapping[str, float]]], path: Path) -> Path:
+    """Final primal residual and CoM gap of each method on each walk (grouped bars, log scale).
+
+    ``table[walk][method]`` holds ``primal_final`` and ``com_max_m_final`` (as written by
+    ``scripts/bench_planner.py``).
+    """
+    plt = _pyplot()
+    walks = list(table)
+    methods = list(next(iter(table.values())))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    width = 0.8 / len(methods)
+    for j, method in enumerate(methods):
+        x = np.arange(len(walks)) + (j - (len(methods) - 1) / 2) * width
+        axes[0].bar(x, [table[w][method]["primal_final"] for w in walks], width, label=method)
+        axes[1].bar(x, [1e3 * table[w][method]["com_max_m_final"] for w in walks], width, label=method)
+    for ax, label in zip(axes, ("final primal residual ‖Φ_c − Φ_l‖_ρ", "final CoM gap [mm]")):
+        ax.set_yscale("log")
+        ax.set_xticks(np.arange(len(walks)), walks)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("ADMM against the baselines, per walk")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "PlanResult"] | None = None
                   ) -> list[Path]:
     """Write Figs. 2-4 (and the comparison when ``baselines`` is given) as PNG files in ``folder``."""

@@ -11,20 +11,25 @@ changed in place between ADMM iterations without rebuilding anything):
 
 - knot k = 0..N-1: ``IntegratedActionModelEuler`` (semi-implicit Euler, time step dt) of a
   ``DifferentialActionModelContactFwdDynamics`` with a ``ContactModel6D`` on each sole that
-  is in contact on interval k (``gait.contacts[k]``), expressed in LOCAL_WORLD_ALIGNED,
-  Baumgarte gains [0, 50] (as Crocoddyl's biped utilities). Running costs are multiplied
-  by dt by the integrator.
+  is in contact on interval k (``gait.contacts[k]``), expressed in LOCAL_WORLD_ALIGNED, whose
+  placement reference is the sole's footstep and whose Baumgarte gains (position and
+  velocity) hold the sole on it. Running costs are multiplied by dt by the integrator.
+- touch-down knot k (contact on interval k, not on k-1): an impulse node before interval k's
+  model, ``ActionModelImpulseFwdDynamics`` with a ``ImpulseModel6D`` on every sole in contact
+  from k on (as Crocoddyl's biped example): the configuration is kept and the velocity jumps
+  so that those soles stop (a rigid, inelastic impact). Its costs see the pre-impact state:
+  the landing sole's placement on its footstep and its arrival velocity (soft landing). The
+  solution's ``v[k]`` is the post-impact velocity, ``v_pre_impact[k]`` the one before, and
+  ``impulses[k]`` the impulse of each sole.
 - knot N: terminal model (both soles in contact, no control); its costs are not multiplied
   by dt, so every terminal weight is the running weight times dt: each knot 0..N of the
-  CoM / momentum tracking terms is weighted alike, dt ρ/2 ‖r‖².
+  CoM / momentum tracking terms is weighted alike, dt ρ/2 ‖r‖². It also carries the rest
+  cost ‖v_N‖² (paper constraint 3j: the walk ends at rest).
 
-Touch-down scheme (a "foot switch", no impulse node): at a touch-down knot k (contact on
-interval k, not on k-1) the sole's contact model is simply switched on in the model of
-interval k; costs evaluated at x_k put the sole on its footstep (placement, flat) with zero
-spatial velocity. The velocity being continuous (no impulse node), the solution lives on
-the common grid as it is: q, v at the N+1 knots, tau and wrenches per interval. The
-centroidal side has no impulses; driving the sole velocity to ~0 at touch-down makes the
-missing impulse negligible (the Baumgarte damping of the contact absorbs what is left).
+The states are ``xs[state_index[k]]`` at the knots; ``xs`` has one more state per impulse
+node. The centroidal side has no impulses; the soft landing keeps the impulses small
+(~0.01 N s on the default walk), and what is left enters the centroidal step through the
+discretisation remainder (``CentroidalProblem.discretisation_remainder``).
 
 Frames and units: wrenches are [force; torque] [N; N m] of each sole at the sole frame
 origin in world-aligned axes (the contact's LOCAL_WORLD_ALIGNED λ), order [left, right];
@@ -48,19 +53,9 @@ and FDDP's line search then rejects steps down to α = 0.002 while it raises its
 regularisation. Tried without a robust gain: a minimum normal force (1-50 N), other cone
 weights (1-1e3), FDDP's reg_min (1e-7..1e-3: 15-196 iterations, erratic), Crocoddyl's other
 solvers (DDP, BoxFDDP, Intro), smooth swing time laws, swing orientation tracking.
-Second round (measured, default walk / talos_legs cold without reference, 38 / 165 before):
-a C² softplus-squared barrier (``wrench_cone_smoothing``, opt-in) gives 24-27 / 79->200+
-iterations (β 0.2-2 N): it removes the default walk's kink cycling (regularisation stays at
-its minimum, monotone descent, solution strictly inside the cone) but not talos_legs', whose
-single supports ride the CoP edge throughout (2 double-support knots leave no time to shift
-the CoM) and whose line search then cuts to α ~ 1/16 at minimum regularisation; the first
-tracking solve is unchanged (11: the cone is inactive there). A force regularisation toward a
-nominal weight share (step or ramped over double supports, 1e-5..1e-2): 14-100 / 79-200,
-erratic, and it biases the wrenches. FDDP th_acceptStep 0.01/0.3, reg factors 3, th_stepInc
-0.5, velocity weight 1e-2/1e-3, control weight 1e-2, Baumgarte [0, 30]/[0, 100]: 24-100,
-erratic. Crocoddyl's SimpleBipedGaitProblem converges in 14 under a far stronger
-regularisation (CoM tracking 1e6, base orientation 2.5e6, velocity 1e3), not comparable with
-the paper's 1e-6 posture / 20 base-orientation weights.
+Crocoddyl's SimpleBipedGaitProblem converges in 14 under a far stronger regularisation
+(CoM tracking 1e6, base orientation 2.5e6, velocity 1e3); ``scripts/bench_planner.py``
+measures ours next to it on talos_legs.
 """
 
 from __future__ import annotations
@@ -82,26 +77,45 @@ class WholeBodySettings:
     """Weights and solver settings of the whole-body problem.
 
     Each weight w multiplies the activation of its residual: ½‖r‖² for quadratic costs,
-    so a weight ρ gives ρ/2 ‖r‖²; running costs are further multiplied by dt.
+    so a weight ρ gives ρ/2 ‖r‖²; running costs are further multiplied by dt. The paper
+    (section V-A.2) gives only the posture (1e-6) and base-orientation (20) weights; every
+    other weight is chosen here and says so.
     """
 
     friction_coefficient: float = 0.7
     """μ of the sole wrench cones (chosen here, as Crocoddyl's biped examples)."""
-    posture_weight: float = 1e-6
-    """Posture regularisation toward the initial configuration q0 (paper V-A.2: 1e-6)."""
+    posture_weight: float = 1.0
+    """Joint-posture regularisation toward the half-sitting joint angles of q0 [1/rad²]
+    (not the paper's 1e-6, chosen here). With the paper's value nothing holds the knees:
+    the control cost is cheapest with straight legs, a kinematic singularity (knee
+    flexion 0.006 rad, CoM height swinging by 5.5 cm). 1 keeps the knees bent (≥ 0.3 rad)
+    and the CoM height within a few cm, while the swing leg still bends as it must."""
+    com_height_weight: float = 1e3
+    """CoM height toward the initial one, (c_z − c0_z)² [1/m²] on every knot (chosen here, not
+    in the paper): the same regularisation the centroidal problem has, so that both models
+    want the same height; the walk keeps its CoM within a few centimetres, as a pattern
+    generator's walk does, instead of rising onto straight legs."""
     base_orientation_weight: float = 20.0
     """Free-flyer orientation toward the identity, SO(3) log residual (paper V-A.2: 20)."""
     velocity_weight: float = 1e-1
     """Generalised velocity regularisation toward 0 (chosen here: conditions FDDP)."""
-    control_weight: float = 1e-3
+    control_weight: float = 1e-4
     """Joint torque regularisation toward 0, [N m]² (chosen here: small)."""
     swing_tracking_weight: float = 1e4
     """Swing sole position toward ``gait.sole_positions`` on each swing knot (chosen here)."""
+    soft_landing_weight: float = 1e3
+    """Swing sole linear velocity toward ``gait.sole_velocities`` (which end at 0) on the last
+    ``soft_landing_knots`` knots of each swing (chosen here): the sole arrives slowly."""
+    soft_landing_knots: int = 5
+    """Knots before each touch-down that carry the soft-landing cost (chosen here: 0.1 s)."""
+    impact_velocity_weight: float = 1e4
+    """Landing sole's spatial velocity just before its impact, toward 0 (chosen here): with it
+    the touch-down impulse is small, which the centroidal model (no impulses) then matches."""
     footstep_weight: float = 1e7
-    """Sole placement (position + flat orientation) on its footstep at touch-down (chosen
-    here: large, lands within ~0.1 mm)."""
-    touchdown_velocity_weight: float = 1e5
-    """Sole spatial velocity toward 0 at touch-down (chosen here: kills the impulse)."""
+    """Sole placement (position + orientation) on its footstep at each touch-down, on the
+    impulse node (chosen here, as Crocoddyl's biped example's 1e8 foot-switch tracking)."""
+    terminal_velocity_weight: float = 1e3
+    """‖v_N‖² at the last knot (chosen here): the walk ends at rest (paper constraint 3j)."""
     wrench_cone_weight: float = 10.0
     """Quadratic barrier on the sole wrench cone (friction, CoP in the sole, unilaterality)
     of each stance sole (chosen here, as Crocoddyl's biped examples)."""
@@ -110,39 +124,27 @@ class WholeBodySettings:
     (HRP-2's soles by default, as envs/robot.py SOLE_HALF_SIZE; the planner does not import envs)."""
     wrench_cone_facets: int = 4
     """Facets of the friction pyramid (inner approximation) (chosen here)."""
-    wrench_cone_smoothing: float = 0.0
-    """Width β [N, or N m on the torque rows] of a smooth (C²) barrier on the cone rows in place
-    of Crocoddyl's piecewise-quadratic ``ActivationModelQuadraticBarrier``; 0 (default) keeps the
-    quadratic barrier. Each row's violation d (d > 0 outside the cone) costs
-    ½ β² softplus(d/β)², ≈ ½ d² outside (as the quadratic barrier), decaying like ½ β² e^{2d/β}
-    inside, so the solution stays strictly inside the cone. Chosen here, opt-in: it is a Python
-    activation (+~5 ms per FDDP iteration on the default walk, ~260 calls per calc/calcDiff).
-    Measured (β = 1 N): default walk cold solve without reference 38 -> 24 iterations, FDDP's
-    regularisation staying at its minimum throughout (no kink cycling), cost 2.3447 vs 2.3476,
-    min stance fz 63 N vs 2 N; first tracking solve unchanged (11 iterations: the cone is
-    inactive there); talos_legs worse (> 200 iterations vs 165: its single supports ride the
-    CoP edge and the line search cuts to α ~ 1/16 at minimum regularisation)."""
     min_normal_force: float = 0.0
     """Lower bound of each stance sole's normal force in its cone [N] (chosen here)."""
-    baumgarte_gains: tuple[float, float] = (0.0, 50.0)
-    """Contact stabilisation gains [position, velocity] (Crocoddyl's biped utilities)."""
+    baumgarte_gains: tuple[float, float] = (100.0, 20.0)
+    """Contact stabilisation gains [position 1/s², velocity 1/s] of the 6D sole contacts,
+    critically damped (K_d = 2 √K_p; chosen here). The contact acceleration is
+    a = −K_p e − K_d ė, e the sole's placement error from its footstep: the position gain
+    holds each stance sole on its footstep (drift < 0.5 mm; with [0, 50], as Crocoddyl's
+    biped utilities, it sinks by ~3 mm over a walk). K_d dt must stay well below 2."""
+    impulse_damping: float = 1e-12
+    """``JMinvJt_damping`` of the touch-down impulse models (as Crocoddyl's biped example)."""
     max_iterations: int = 100
     """FDDP iteration limit of a solve (chosen here)."""
     stop_threshold: float = 1e-5
     """FDDP ``th_stop``: a solve converges when ``SolverFDDP.solve`` returns True, i.e. the
     iterate is dynamically feasible and Crocoddyl's stopping criterion ``solver.stop``
-    (Σ_k ‖Q_u,k‖², the squared control gradient over the horizon) drops below it, and
-    the dynamics defect is below ``feasibility_threshold``. Chosen here: Crocoddyl's
-    default 1e-9 is not reached with the wrench-cone barriers (FDDP cycles between
-    stop ~1e-9 and ~1e-3 around the touch-down knots, where the quadratic barrier's
-    Hessian switches), 1e-5 is reached in ~40 iterations cold. The same value is FDDP's
-    ``th_grad``: a step is accepted whatever its cost change when the expected decrease
-    |∇| is below it, so that a re-solve from an already converged point returns after one
-    iteration instead of raising its regularisation until a noise-level step is accepted
-    (measured on the tracking solve of ADMM line 2: 0 iterations, ~40 ms, against 9, ~360 ms).
-    ``solver.stop`` depends on FDDP's regularisation at the time, so a point accepted with a
-    large regularisation may not pass the test again from the initial one (the cold solve
-    without reference re-solves in 16 more iterations)."""
+    (Σ_k ‖Q_u,k‖², the squared control gradient over the horizon) drops below it, and the
+    dynamics defect is below ``feasibility_threshold`` (chosen here: Crocoddyl's default 1e-9
+    is not reached with the wrench-cone barriers, which make FDDP cycle around the switches).
+    The same value is FDDP's ``th_grad``: a step is accepted whatever its cost change when the
+    expected decrease is below it, so that a re-solve from an already converged point returns
+    at once instead of raising its regularisation until a noise-level step is accepted."""
     feasibility_threshold: float = 1e-6
     """Maximum dynamics defect [state-tangent norm] accepted for convergence (chosen here)."""
     threads: int = 1
@@ -152,9 +154,10 @@ class WholeBodySettings:
 @dataclass(frozen=True)
 class WholeBodySolution:
     q: np.ndarray
-    """(N+1, nq) configurations at the knots (post-touch-down at a touch-down knot)."""
+    """(N+1, nq) configurations at the knots."""
     v: np.ndarray
-    """(N+1, nv) generalised velocities at the knots (pinocchio convention)."""
+    """(N+1, nv) generalised velocities at the knots (pinocchio convention); at a touch-down
+    knot, the velocity just after the impact."""
     tau: np.ndarray
     """(N, nu) joint torques on each interval [N m]."""
     wrenches: np.ndarray
@@ -170,31 +173,11 @@ class WholeBodySolution:
     us: list = field(repr=False)
     dynamics_defect: float = float("nan")
     """FDDP's dynamics defect ‖f(x_k, u_k) ⊖ x_{k+1}‖ of the returned iterate (``ffeas``)."""
-
-
-class _SmoothBarrier(crocoddyl.ActivationModelAbstract):
-    """Σ_i ½ β² softplus(d_i/β)², d_i = r_i − ub_i (or lb_i − r_i): a C² one-sided barrier
-    (see ``WholeBodySettings.wrench_cone_smoothing``); each row has one finite bound."""
-
-    def __init__(self, lb, ub, beta):
-        lb, ub = np.asarray(lb, float), np.asarray(ub, float)
-        crocoddyl.ActivationModelAbstract.__init__(self, len(lb))
-        upper = np.isfinite(ub)
-        self.sign = np.where(upper, 1.0, -1.0)
-        self.bound = np.where(upper, ub, lb)
-        self.beta = float(beta)
-
-    def calc(self, data, r):
-        x = self.sign * (r - self.bound) / self.beta
-        sp = np.logaddexp(0.0, x)
-        data.a_value = 0.5 * self.beta ** 2 * float(sp @ sp)
-
-    def calcDiff(self, data, r):
-        x = self.sign * (r - self.bound) / self.beta
-        sp = np.logaddexp(0.0, x)
-        sg = 0.5 * (1.0 + np.tanh(0.5 * x))
-        data.Ar[:] = self.sign * self.beta * sp * sg
-        data.Arr = np.diag(sg * sg + sp * sg * (1.0 - sg))
+    v_pre_impact: np.ndarray | None = field(repr=False, default=None)
+    """(N+1, nv) velocities just before each knot: equal to ``v`` except at touch-down knots."""
+    impulses: np.ndarray | None = field(repr=False, default=None)
+    """(N+1, 2, 6) contact impulses [N s; N m s] of the touch-down impact at each knot
+    (world-aligned, at the sole origins; 0 away from touch-downs)."""
 
 
 @dataclass
@@ -226,6 +209,10 @@ class WholeBodyProblem:
         q0 = np.asarray(q0, dtype=float).copy()
         if q0.shape != (model.nq,):
             raise ValueError(f"q0 must have shape ({model.nq},), got {q0.shape}")
+        kp, kd = (float(g) for g in settings.baumgarte_gains)
+        if not (kp >= 0 and kd >= 0 and kd * self.dt < 2.0):
+            raise ValueError(f"settings.baumgarte_gains {settings.baumgarte_gains} must be "
+                             f"non-negative with K_d dt < 2 (dt = {self.dt} s)")
         self.q0 = q0
         self.x0 = np.concatenate([q0, np.zeros(model.nv)])
         self.sole_names = (left_sole, right_sole)
@@ -235,21 +222,40 @@ class WholeBodyProblem:
                 raise ValueError(f"no frame named {name!r} in the model")
         self.base_id = self._base_frame(model)
         self.mass = float(pin.computeTotalMass(model))
+        self.com0 = pin.centerOfMass(model, self.data, q0).copy()
 
         self.state = crocoddyl.StateMultibody(model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
         if self.nu != model.nv - 6:
             raise ValueError(f"floating-base actuation has {self.nu} inputs, expected {model.nv - 6}")
+        self._touchdowns: dict[int, list[int]] = {}
+        for k, side in gait.touchdown_knots():
+            self._touchdowns.setdefault(k, []).append(side)
         self._knots: list[_KnotCosts] = []
-        running = [self._running_model(k) for k in range(self.n_knots)]
+        # nodes in time order: an impulse node before the knot of each touch-down, then the
+        # knot's running model; xs has one state more than there are nodes
+        nodes: list = []
+        self.state_index = np.zeros(self.n_knots + 1, dtype=int)
+        """index in ``xs`` of the state at knot k (after the impact at a touch-down knot)."""
+        self.running_index = np.zeros(self.n_knots, dtype=int)
+        """index in the problem's nodes (and ``us``) of interval k's running model."""
+        self.impulse_index: dict[int, int] = {}
+        """touch-down knot -> index of its impulse node (its input is the pre-impact state)."""
+        for k in range(self.n_knots + 1):
+            if k in self._touchdowns:
+                self.impulse_index[k] = len(nodes)
+                nodes.append(self._impulse_model(k))
+            self.state_index[k] = len(nodes)
+            if k < self.n_knots:
+                self.running_index[k] = len(nodes)
+                nodes.append(self._running_model(k))
         terminal = self._terminal_model()
-        self.problem = crocoddyl.ShootingProblem(self.x0, running, terminal)
+        self.problem = crocoddyl.ShootingProblem(self.x0, nodes, terminal)
         self.problem.nthreads = settings.threads
         self.solver = crocoddyl.SolverFDDP(self.problem)
         self.solver.th_stop = settings.stop_threshold
         self.solver.th_grad = settings.stop_threshold
-        self._running_models = running
         self._contact_names = [
             [self._contact_name(side) if gait.contacts[k, side] else None for side in (LEFT, RIGHT)]
             for k in range(self.n_knots)
@@ -290,49 +296,56 @@ class WholeBodyProblem:
     def _contact_name(self, side: int) -> str:
         return f"{SIDE_NAMES[side]}_contact"
 
-    def _contacts(self, active: np.ndarray) -> crocoddyl.ContactModelMultiple:
+    def footstep_placement(self, k: int, side: int) -> pin.SE3:
+        """Placement of sole ``side``'s footstep at knot k [m, world]: where it stands in
+        stance (flat: the world orientation)."""
+        return pin.SE3(np.eye(3), np.asarray(self.gait.sole_positions[k, side], dtype=float).copy())
+
+    def _contacts(self, k: int, active: np.ndarray) -> crocoddyl.ContactModelMultiple:
         contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
         for side in (LEFT, RIGHT):
             if active[side]:
                 contact = crocoddyl.ContactModel6D(
-                    self.state, self.sole_ids[side], pin.SE3.Identity(),
-                    pin.LOCAL_WORLD_ALIGNED, self.nu, np.array(self.settings.baumgarte_gains))
+                    self.state, self.sole_ids[side], self.footstep_placement(k, side),
+                    pin.LOCAL_WORLD_ALIGNED, self.nu, np.array(self.settings.baumgarte_gains, dtype=float))
                 contacts.addContact(self._contact_name(side), contact)
         return contacts
 
-    def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float) -> None:
+    def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float, nu: int) -> None:
         s, nv = self.settings, self.model.nv
-        # posture (weight on x ⊖ x0's configuration rows) and velocity (on its velocity rows)
-        # regularisations share one state residual: w_p/2 ‖q ⊖ q0‖² + w_v/2 ‖v‖² exactly,
-        # with a single state difference and Jacobian per knot instead of two.
+        # posture (weight on the joint rows of x ⊖ x0) and velocity (its velocity rows) share
+        # one state residual: w_p/2 ‖q_j − q0_j‖² + w_v/2 ‖v‖², one state difference per knot
         state = crocoddyl.CostModelResidual(
             self.state, crocoddyl.ActivationModelWeightedQuad(
-                np.r_[np.full(nv, s.posture_weight), np.full(nv, s.velocity_weight)]),
-            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+                np.r_[np.zeros(6), np.full(nv - 6, s.posture_weight), np.full(nv, s.velocity_weight)]),
+            crocoddyl.ResidualModelState(self.state, self.x0, nu))
         costs.addCost("state_regularisation", state, scale)
         base = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, np.eye(3), self.nu))
+            self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, np.eye(3), nu))
         costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
+        if s.com_height_weight > 0:
+            height = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0.0, 1.0])),
+                crocoddyl.ResidualModelCoMPosition(self.state, self.com0.copy(), nu))
+            costs.addCost("com_height", height, s.com_height_weight * scale)
 
     def _running_model(self, k: int) -> crocoddyl.IntegratedActionModelEuler:
         s, gait = self.settings, self.gait
         active = gait.contacts[k]
         costs = crocoddyl.CostModelSum(self.state, self.nu)
-        self._regularisation(costs, 1.0)
+        self._regularisation(costs, 1.0, self.nu)
         costs.addCost("control", crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelControl(self.state, self.nu)), s.control_weight)
         hx, hy = s.sole_half_size
-        touchdowns = {side for (kk, side) in gait.touchdown_knots() if kk == k}
         wrench_items: list = [None, None]
         for side in (LEFT, RIGHT):
             fid, name = self.sole_ids[side], SIDE_NAMES[side]
             if active[side]:
                 cone = crocoddyl.WrenchCone(np.eye(3), s.friction_coefficient, np.array([2 * hx, 2 * hy]),
                                             s.wrench_cone_facets, True, s.min_normal_force)
-                act = (_SmoothBarrier(cone.lb, cone.ub, s.wrench_cone_smoothing) if s.wrench_cone_smoothing > 0
-                       else crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)))
                 cone_cost = crocoddyl.CostModelResidual(
-                    self.state, act,
+                    self.state,
+                    crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub)),
                     crocoddyl.ResidualModelContactWrenchCone(self.state, fid, cone, self.nu, True))
                 costs.addCost(f"{name}_wrench_cone", cone_cost, s.wrench_cone_weight)
                 force = crocoddyl.CostModelResidual(
@@ -344,46 +357,82 @@ class WholeBodyProblem:
                     self.state, crocoddyl.ResidualModelFrameTranslation(
                         self.state, fid, gait.sole_positions[k, side].copy(), self.nu))
                 costs.addCost(f"{name}_swing", track, s.swing_tracking_weight)
-            if side in touchdowns:
-                target = pin.SE3(np.eye(3), self._footstep(k, side))
-                place = crocoddyl.CostModelResidual(
-                    self.state, crocoddyl.ResidualModelFramePlacement(self.state, fid, target, self.nu))
-                costs.addCost(f"{name}_footstep", place, s.footstep_weight)
-                vel = crocoddyl.CostModelResidual(
-                    self.state, crocoddyl.ResidualModelFrameVelocity(
-                        self.state, fid, pin.Motion.Zero(), pin.LOCAL_WORLD_ALIGNED, self.nu))
-                costs.addCost(f"{name}_touchdown_velocity", vel, s.touchdown_velocity_weight)
-        self._add_tracking(costs)
+                if self._knots_to_touchdown(k, side) <= s.soft_landing_knots:
+                    target = pin.Motion(gait.sole_velocities[k, side].copy(), np.zeros(3))
+                    landing = crocoddyl.CostModelResidual(
+                        self.state,
+                        crocoddyl.ActivationModelWeightedQuad(np.r_[np.ones(3), np.zeros(3)]),
+                        crocoddyl.ResidualModelFrameVelocity(
+                            self.state, fid, target, pin.LOCAL_WORLD_ALIGNED, self.nu))
+                    costs.addCost(f"{name}_soft_landing", landing, s.soft_landing_weight)
+        self._add_tracking(costs, self.nu)
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(active), costs, 0.0, True)
+            self.state, self.actuation, self._contacts(k, active), costs, 0.0, True)
         model = crocoddyl.IntegratedActionModelEuler(dmodel, self.dt)
         self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
                                       [costs.costs[n] if n else None for n in wrench_items], 1.0,
                                       costs, tuple(wrench_items)))
         return model
 
+    def _knots_to_touchdown(self, k: int, side: int) -> int:
+        """Knots from k to the next touch-down of ``side`` (a large number if none)."""
+        for kk in range(k + 1, self.n_knots + 1):
+            if self.gait.contacts[kk, side]:
+                return kk - k
+        return self.n_knots + 1
+
+    def _impulse_model(self, k: int) -> crocoddyl.ActionModelImpulseFwdDynamics:
+        """The impact at touch-down knot k: both soles' velocities jump to zero (rigid,
+        inelastic 6D impulses, as Crocoddyl's biped example); the landing sole is pulled onto
+        its footstep placement."""
+        impulses = crocoddyl.ImpulseModelMultiple(self.state)
+        for side in (LEFT, RIGHT):
+            if self.gait.contacts[k, side]:
+                impulses.addImpulse(f"{SIDE_NAMES[side]}_impulse", crocoddyl.ImpulseModel6D(
+                    self.state, self.sole_ids[side], pin.LOCAL_WORLD_ALIGNED))
+        costs = crocoddyl.CostModelSum(self.state, 0)
+        for side in self._touchdowns[k]:
+            place = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ResidualModelFramePlacement(
+                    self.state, self.sole_ids[side], self.footstep_placement(k, side), 0))
+            costs.addCost(f"{SIDE_NAMES[side]}_footstep", place, self.settings.footstep_weight)
+            # the impulse node's costs see the pre-impact state: the sole's velocity at impact
+            arrival = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ResidualModelFrameVelocity(
+                    self.state, self.sole_ids[side], pin.Motion.Zero(), pin.LOCAL_WORLD_ALIGNED, 0))
+            costs.addCost(f"{SIDE_NAMES[side]}_impact_velocity", arrival, self.settings.impact_velocity_weight)
+        self._regularisation(costs, self.dt, 0)
+        model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs, 0.0,
+                                                        self.settings.impulse_damping, True)
+        return model
+
     def _terminal_model(self) -> crocoddyl.IntegratedActionModelEuler:
         costs = crocoddyl.CostModelSum(self.state, self.nu)
-        self._regularisation(costs, self.dt)
-        self._add_tracking(costs)
+        self._regularisation(costs, self.dt, self.nu)
+        nv = self.model.nv
+        rest = crocoddyl.CostModelResidual(
+            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
+            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+        costs.addCost("rest", rest, self.settings.terminal_velocity_weight)
+        self._add_tracking(costs, self.nu)
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(np.array([True, True])), costs, 0.0, True)
+            self.state, self.actuation, self._contacts(self.n_knots, np.array([True, True])), costs, 0.0, True)
         model = crocoddyl.IntegratedActionModelEuler(dmodel, 0.0)
         self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
                                       [None, None], self.dt, costs, (None, None)))
         return model
 
-    def _add_tracking(self, costs: crocoddyl.CostModelSum) -> None:
+    def _add_tracking(self, costs: crocoddyl.CostModelSum, nu: int) -> None:
         com = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ResidualModelCoMPosition(self.state, np.zeros(3), self.nu))
+            self.state, crocoddyl.ResidualModelCoMPosition(self.state, np.zeros(3), nu))
         costs.addCost("com_track", com, 0.0)
         momentum = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ResidualModelCentroidalMomentum(self.state, np.zeros(6), self.nu))
+            self.state, crocoddyl.ResidualModelCentroidalMomentum(self.state, np.zeros(6), nu))
         costs.addCost("momentum_track", momentum, 0.0)
 
-    def _footstep(self, k: int, side: int) -> np.ndarray:
-        """The footstep the sole lands on at touch-down knot k: its stance position at k."""
-        return np.asarray(self.gait.sole_positions[k, side], dtype=float).copy()
+    def running_data(self, k: int):
+        """Crocoddyl data of interval k's running model."""
+        return self.problem.runningDatas[int(self.running_index[k])]
 
     # ------------------------------------------------------------------ references
     def set_reference(self, reference: Consensus | None, weights: ConsensusWeights | None = None) -> None:
@@ -455,7 +504,7 @@ class WholeBodyProblem:
             else:
                 feasible = self.dynamics_defects(start) <= self.settings.feasibility_threshold
         else:
-            xs = [self.x0.copy() for _ in range(self.n_knots + 1)]
+            xs = [self.x0.copy() for _ in range(self.problem.T + 1)]
             us = list(self.problem.quasiStatic(xs[:-1]))
         iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
         t0 = time.perf_counter()
@@ -479,12 +528,24 @@ class WholeBodyProblem:
         model, data, nq = self.model, self.data, self.model.nq
         xs = [np.array(x) for x in self.solver.xs]
         us = [np.array(u) for u in self.solver.us]
+        # the problem's datas hold FDDP's last trial rollout, which may be a rejected step:
+        # evaluate the returned iterate itself before reading its contact wrenches
+        self.problem.calc(self.solver.xs, self.solver.us)
         X = np.array(xs)
-        q, v = X[:, :nq].copy(), X[:, nq:].copy()
-        tau = np.array(us)
+        q, v = X[self.state_index, :nq].copy(), X[self.state_index, nq:].copy()
+        v_pre = v.copy()
+        impulses = np.zeros((self.n_knots + 1, 2, 6))
+        for k, node in self.impulse_index.items():
+            v_pre[k] = X[node, nq:]
+            found = self.problem.runningDatas[node].multibody.impulses.impulses
+            for side in (LEFT, RIGHT):
+                name = f"{SIDE_NAMES[side]}_impulse"
+                if self.gait.contacts[k, side]:
+                    impulses[k, side] = found[name].f.vector
+        tau = np.array([us[i] for i in self.running_index])
         wrenches = np.zeros((self.n_knots, 2, 6))
-        for k, d in enumerate(self.problem.runningDatas):
-            contacts = d.differential.multibody.contacts.contacts
+        for k in range(self.n_knots):
+            contacts = self.running_data(k).differential.multibody.contacts.contacts
             for side, name in enumerate(self._contact_names[k]):
                 if name is not None:
                     wrenches[k, side] = contacts[name].f.vector
@@ -495,7 +556,7 @@ class WholeBodyProblem:
             momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
         return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
                                  float(self.solver.cost), int(self.solver.iter), converged,
-                                 solve_time, xs, us, ffeas)
+                                 solve_time, xs, us, ffeas, v_pre, impulses)
 
     # ------------------------------------------------------------------ checks
     def dynamics_defects(self, solution: WholeBodySolution) -> float:
@@ -503,22 +564,22 @@ class WholeBodyProblem:
         xs, us = list(solution.xs), list(solution.us)
         self.problem.calc(xs, us)
         worst = float(np.linalg.norm(self.state.diff(self.x0, xs[0])))
-        for k, d in enumerate(self.problem.runningDatas):
-            worst = max(worst, float(np.linalg.norm(self.state.diff(xs[k + 1], d.xnext))))
+        for i, d in enumerate(self.problem.runningDatas):
+            worst = max(worst, float(np.linalg.norm(self.state.diff(xs[i + 1], d.xnext))))
         return worst
 
     def floating_base_residual(self, solution: WholeBodySolution) -> np.ndarray:
         """(N, 6) RNEA(q_k, v_k, a_k) − Σ_i J_i(q_k)ᵀ λ_i on the 6 unactuated rows [N; N m].
 
-        Recomputed with pinocchio only: a_k = (v_{k+1} − v_k)/dt (semi-implicit Euler
-        evaluates the dynamics at (q_k, v_k)), J_i the sole Jacobian in LOCAL_WORLD_ALIGNED
-        (the frame of λ_i).
+        Recomputed with pinocchio only: a_k = (v⁻_{k+1} − v_k)/dt (semi-implicit Euler
+        evaluates the dynamics at (q_k, v_k); v⁻ the velocity before an impact), J_i the sole
+        Jacobian in LOCAL_WORLD_ALIGNED (the frame of λ_i).
         """
         model, data, dt = self.model, self.data, self.dt
         out = np.zeros((self.n_knots, 6))
         for k in range(self.n_knots):
             q, v = solution.q[k], solution.v[k]
-            a = (solution.v[k + 1] - v) / dt
+            a = (solution.v_pre_impact[k + 1] - v) / dt
             tau = pin.rnea(model, data, q, v, a).copy()
             pin.computeJointJacobians(model, data, q)
             pin.updateFramePlacements(model, data)

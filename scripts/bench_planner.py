@@ -82,6 +82,7 @@ def bench_talos() -> dict:
     out = bench_talos_legs()
     if out.get("crocoddyl_cold_ms") and out.get("ours_cold_ms"):
         out["cold_ratio_ours_over_crocoddyl"] = out["ours_cold_ms"] / out["crocoddyl_cold_ms"]
+        out["iteration_ratio_ours_over_crocoddyl"] = out["ours_cold_iterations"] / out["crocoddyl_cold_iterations"]
     return out
 
 
@@ -113,8 +114,15 @@ def bench_admm(quick: bool) -> dict:
     t0 = time.perf_counter()
     planner = _planner()
     out: dict = {"build_s": time.perf_counter() - t0}
+    ten = planner.plan("admm", max_iterations=10)
+    out["admm_10_iterations"] = _plan_summary(ten)
+    hierarchical = planner.plan("hierarchical")
+    out["hierarchical"] = _plan_summary(hierarchical)
+    out["ratio_admm10_over_hierarchical"] = ten.wall_time / hierarchical.wall_time
     result = planner.plan("admm")
     out["admm"] = _plan_summary(result)
+    out["admm"]["stop_reason"] = result.reference.meta["stop_reason"]
+    out["ratio_admm_over_hierarchical"] = result.wall_time / hierarchical.wall_time
     momentum = result.reference.momentum
     out["admm"]["linear_momentum_scale"] = float(abs(momentum[:, :3]).max())
     out["admm"]["angular_momentum_scale"] = float(abs(momentum[:, 3:]).max())
@@ -122,6 +130,7 @@ def bench_admm(quick: bool) -> dict:
     out["admm_dual_init_zero"] = _plan_summary(zero)
     walks = {"default": GaitParameters()}
     if not quick:
+        walks["step0.8"] = GaitParameters(step_length=0.8)
         walks["4x0.30m"] = GaitParameters(n_steps=4, step_length=0.30)
         walks["3x0.50m-fast"] = GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1)
     comparison = {}
@@ -129,7 +138,8 @@ def bench_admm(quick: bool) -> dict:
         p = planner if name == "default" else _planner(gait)
         comparison[name] = {}
         for method in METHODS:
-            r = result if (name == "default" and method == "admm") else p.plan(method)
+            r = {"admm": result, "hierarchical": hierarchical}.get(method) if name == "default" else None
+            r = r if r is not None else p.plan(method)
             comparison[name][method] = {"primal_final": r.history[-1].primal,
                                         "com_max_m_final": r.history[-1].com,
                                         "iterations": len(r.history), "wall_s": r.wall_time}
@@ -149,12 +159,19 @@ def main(argv=None) -> dict:
         report["talos_legs"] = bench_talos()
         print(json.dumps(report["talos_legs"], indent=2), flush=True)
     report["plan"] = bench_admm(args.quick)
-    admm = report["plan"]["admm"]
+    plan = report["plan"]
+    admm = plan["admm_10_iterations"]
     print(f"ADMM, 10 iterations: {admm['wall_s']:.2f} s wall (centroidal {admm['centroidal_s']:.2f} s, "
           f"whole-body {admm['wholebody_s']:.2f} s, other {admm['other_s']:.2f} s); "
           f"primal {admm['primal'][0]:.3e} -> {admm['primal_after_3']:.3e} (it. 3) -> "
-          f"{admm['primal_final']:.3e} (it. 10)")
-    print(json.dumps(report["plan"]["methods"], indent=2))
+          f"{admm['primal_final']:.3e} (it. 10); {admm['wall_s'] / plan['hierarchical']['wall_s']:.2f}x "
+          f"the hierarchical pipeline ({plan['hierarchical']['wall_s']:.2f} s)")
+    print(f"ADMM to Boyd's test or {plan['admm']['iterations']} iterations: {plan['admm']['wall_s']:.2f} s, "
+          f"{plan['admm']['stop_reason']}")
+    print(json.dumps(plan["methods"], indent=2))
+    from planner.plots import methods_figure
+    figure = methods_figure(plan["methods"], args.out.with_name("methods_by_walk.png"))
+    print(f"wrote {figure}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out}")

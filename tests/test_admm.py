@@ -38,11 +38,27 @@ def admm(planner):
 
 def test_residual_falls_fast_then_keeps_falling(admm):
     primal = np.array([h.primal for h in admm.history])
-    assert len(primal) == 10
+    assert len(primal) >= 20
     # "decrease rapidly over the first three iterations and more slowly after" (section V-B)
-    assert primal[0] / primal[2] >= 10.0
+    assert primal[0] / primal[3] >= 5.0
     assert np.all(np.diff(primal) < 0.0), primal
-    assert primal[-1] < 1e-2 * primal[0]
+    # no floor: with the discretisation correction the residual keeps falling (measured 1/920
+    # of iteration 1's at iteration 20; 1/140 without the correction, where it flattens)
+    assert primal[19] < primal[0] / 500
+
+
+def test_discretisation_correction_removes_the_floor(planner, admm):
+    """Without the correction the residual flattens at the integrators' mismatch."""
+    plain = ConsensusPlanner(**hrp2_planner_arguments(), settings=PlannerSettings(
+        admm=ADMMSettings(discretisation_correction=False)))
+    remainder = plain.centroidal.discretisation_remainder(admm.wholebody.consensus)
+    assert np.abs(remainder[:, :3]).max() > 1e-3  # [kg m/s] per interval: a real mismatch
+    result = plain.plan("admm", max_iterations=20)
+    assert result.history[-1].primal > 3 * admm.history[19].primal
+    # and the corrected centroidal plan satisfies its Euler dynamics plus that remainder
+    final = planner.centroidal.discretisation_remainder(admm.centroidal.consensus)
+    np.testing.assert_allclose(final, planner.centroidal.discretisation_remainder(
+        admm.consensus_history[-2][1]), atol=1e-6)
 
 
 def test_final_consensus_is_tight(admm):

@@ -63,7 +63,12 @@ def test_initial_solve_is_dynamically_consistent(problem, initial, hrp2):
     np.testing.assert_allclose(initial.com[-1, :2], gait.footsteps[-1].mean(axis=0)[:2], atol=1e-9)
     # walks forward at a sensible height
     assert initial.com[-1, 0] - initial.com[0, 0] > 0.35
-    assert np.all(np.diff(initial.com[:, 0]) > -1e-6)
+    # with L regularised to ~0 the CoM first eases back (5.4 mm measured) while it shifts
+    # over the stance foot, then only moves forward
+    assert initial.com[:, 0].min() > initial.com[0, 0] - 1e-2
+    turn = int(np.argmin(initial.com[:, 0]))
+    assert turn < 30 and np.all(np.diff(initial.com[turn:, 0]) > -1e-6)
+    assert np.abs(initial.momentum[:, 3:]).max() < 5.0  # [kg m²/s]: regularised (IV-E)
     assert 0.60 < initial.com[:, 2].min() and initial.com[:, 2].max() < 0.75
     assert np.isfinite(initial.cost) and initial.iterations > 0 and initial.solve_time > 0
 
@@ -94,25 +99,25 @@ def test_initial_wrenches_are_in_the_contact_polytope(problem, initial):
 def test_warm_resolve_on_its_own_consensus_reproduces_it(problem, initial):
     reference = initial.consensus
     assert isinstance(reference, Consensus)
-    warm = problem.solve(reference, warm_start=initial)
+    warm = problem.solve(reference, warm_start=initial, own_objective=0.0)
     assert np.abs(warm.com - initial.com).max() < 1e-5
     assert np.abs(warm.momentum - initial.momentum).max() < 1e-3
     assert np.abs(warm.wrenches - initial.wrenches).max() < 1e-1
     assert warm.cost < 1e-8
     problem.reset()
-    cold = problem.solve(reference)  # no previous solution: cold, from the reference
+    cold = problem.solve(reference, own_objective=0.0)  # no previous solution: cold, from the reference
     assert np.abs(cold.com - initial.com).max() < 1e-5
     # the cold start (primal guess packed from the reference, zero multipliers) goes through the
     # same IPOPT instance as warm starts: from its own optimum it is as cheap as a warm start
     assert cold.iterations <= 3 and warm.iterations <= 3
-    again = problem.solve(reference)  # reuses the last solution
+    again = problem.solve(reference, own_objective=0.0)  # reuses the last solution
     assert again.iterations <= 2
 
 
 def test_perturbed_reference_pulls_the_solution(problem, initial):
     reference = initial.consensus
     reference.com[:, 2] += 0.02
-    sol = problem.solve(reference, warm_start=initial)
+    sol = problem.solve(reference, warm_start=initial, own_objective=0.0)
     assert problem.dynamics_defects(sol) < 1e-6
     before = np.linalg.norm(initial.com - reference.com)
     after = np.linalg.norm(sol.com - reference.com)

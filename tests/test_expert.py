@@ -23,6 +23,7 @@ CONTROL_STEPS = {  # name: (physics step [s], frame_skip)
 OTHER_WALKS = {
     "4x0.30m": dict(n_steps=4, step_length=0.30),
     "ss0.6_ds0.1": dict(single_support=0.6, double_support=0.1),
+    "step0.8": dict(step_length=0.8),  # the paper's "40 cm steps" read as soles 40 cm apart
 }
 
 

@@ -70,3 +70,20 @@ def test_builder_is_pure():
     np.testing.assert_array_equal(a.contacts, b.contacts)
     np.testing.assert_array_equal(a.sole_positions, b.sole_positions)
     assert params == GaitParameters(n_steps=2)
+
+
+def test_swing_starts_and_ends_at_rest():
+    """The swing time law has zero velocity at lift-off and touch-down, and the gait's sole
+    velocities are the finite differences of its sole positions."""
+    from planner.gait import swing_profile
+    for s in (0.0, 1.0):
+        sigma, dsigma, zeta, dzeta = swing_profile(s)
+        assert dsigma == 0.0 and dzeta == 0.0 and zeta == 0.0
+        assert sigma == s
+    assert swing_profile(0.5)[2] == pytest.approx(1.0)
+    gait = build_gait(GaitParameters())
+    dt = gait.dt
+    fd = (gait.sole_positions[2:] - gait.sole_positions[:-2]) / (2 * dt)
+    swing = ~gait.contacts[1:-1]
+    np.testing.assert_allclose(fd[swing], gait.sole_velocities[1:-1][swing], atol=1e-2)
+    assert np.all(gait.sole_velocities[gait.contacts] == 0.0)

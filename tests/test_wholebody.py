@@ -106,7 +106,7 @@ def test_wrench_tracking_residual_is_lwa_wrench_minus_reference(walk):
     k = 90  # a single-support knot
     side = 0 if problem.gait.contacts[k, 0] else 1
     name = ("left", "right")[side] + "_wrench_track"
-    r = problem.problem.runningDatas[k].differential.costs.costs[name].residual.r
+    r = problem.running_data(k).differential.costs.costs[name].residual.r
     np.testing.assert_allclose(r, sol.wrenches[k, side] - ref.wrenches[k, side], atol=1e-9)
     problem.set_reference(None)
 
@@ -136,10 +136,10 @@ def test_zero_weight_tracking_terms_are_off_and_come_back(walk):
     assert knot.costs.costs["com_track"].active and knot.costs.costs["momentum_track"].active
     # at its own consensus the tracking terms cost nothing: same total as with them off
     problem.problem.calc(sol.xs, sol.us)
-    on = problem.problem.runningDatas[90].cost
+    on = problem.running_data(90).cost
     problem.set_reference(None)
     problem.problem.calc(sol.xs, sol.us)
-    off = problem.problem.runningDatas[90].cost
+    off = problem.running_data(90).cost
     assert on == pytest.approx(off, rel=1e-9, abs=1e-12)
 
 
@@ -155,37 +155,46 @@ def test_non_convergence_raises():
         problem.set_reference(Consensus.zeros(gait.n_knots - 1))
 
 
-def test_smooth_cone_barrier_derivatives_and_limits():
-    """The opt-in C² cone barrier: exact gradient/Hessian, ≈ ½ d² outside, ≈ 0 deep inside."""
-    from planner.wholebody import _SmoothBarrier
-    cone = crocoddyl.WrenchCone(np.eye(3), 0.7, 2 * np.array(SOLE_HALF_SIZE), 4, True)
-    act = _SmoothBarrier(cone.lb, cone.ub, 1.0)
-    data = act.createData()
-    rng = np.random.default_rng(0)
-    r = rng.normal(scale=3.0, size=17)
-    act.calc(data, r)
-    act.calcDiff(data, r)
-    grad, hess = np.array(data.Ar), np.array(data.Arr)
-    eps = 1e-6
-    for i in range(17):
-        e = np.zeros(17)
-        e[i] = eps
-        act.calc(data, r + e)
-        up = data.a_value
-        act.calcDiff(data, r + e)
-        g_up = np.array(data.Ar)
-        act.calc(data, r - e)
-        down = data.a_value
-        assert (up - down) / (2 * eps) == pytest.approx(grad[i], rel=1e-5, abs=1e-7)
-        np.testing.assert_allclose((g_up - grad)[i] / eps, hess[i, i], rtol=1e-4, atol=1e-5)
-    # a wrench well inside the cone costs ~0; a violation d costs ~½ d²
-    inside = np.array([0.0, 0.0, 300.0, 0.0, 0.0, 0.0])
-    act.calc(data, cone.A @ inside)
-    assert data.a_value < 1e-12
-    outside = inside.copy()
-    outside[2] = -20.0
-    act.calc(data, cone.A @ outside)
-    quad = crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(cone.lb, cone.ub))
-    qd = quad.createData()
-    quad.calc(qd, cone.A @ outside)
-    assert data.a_value == pytest.approx(qd.a_value, rel=1e-2)
+def test_touchdowns_are_impacts_that_stop_both_soles(walk):
+    """An impulse node at each touch-down: the velocity jumps (v⁻ → v), the soles in contact
+    after it are at rest, and the impulse is recomputed from pinocchio's impulse dynamics."""
+    problem, sol = walk
+    model, data = problem.model, problem.model.createData()
+    touchdowns = problem.gait.touchdown_knots()
+    assert len(problem.impulse_index) == len({k for k, _ in touchdowns}) > 0
+    for k, _ in touchdowns:
+        q, v_minus, v_plus = sol.q[k], sol.v_pre_impact[k], sol.v[k]
+        pin.forwardKinematics(model, data, q, v_plus)
+        pin.updateFramePlacements(model, data)
+        for side in (0, 1):
+            if problem.gait.contacts[k, side]:
+                twist = pin.getFrameVelocity(model, data, problem.sole_ids[side], pin.LOCAL_WORLD_ALIGNED)
+                assert np.linalg.norm(twist.vector) < 1e-8
+        # M (v⁺ − v⁻) = Σ J_iᵀ Λ_i (an impulse changes the momentum, not the configuration)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        rhs = np.zeros(model.nv)
+        for side in (0, 1):
+            if problem.gait.contacts[k, side]:
+                J = pin.getFrameJacobian(model, data, problem.sole_ids[side], pin.LOCAL_WORLD_ALIGNED)
+                rhs += J.T @ sol.impulses[k, side]
+        np.testing.assert_allclose(M @ (v_plus - v_minus), rhs, atol=1e-6)
+    # soft landing: the impulses are small (the sole arrives nearly at rest)
+    assert np.abs(sol.impulses).max() < 0.1  # [N s]; m g dt = 11.4 N s
+
+
+def test_stance_soles_are_held_on_their_footsteps(walk):
+    """The contact placement reference is the footstep: with the Baumgarte position gain a
+    stance sole stays within 0.5 mm of its footstep (recomputed with pinocchio)."""
+    problem, sol = walk
+    model, data = problem.model, problem.model.createData()
+    worst = 0.0
+    for k in range(problem.gait.n_knots + 1):
+        pin.framesForwardKinematics(model, data, sol.q[k])
+        for side in (0, 1):
+            if problem.gait.contacts[k, side]:
+                worst = max(worst, np.linalg.norm(data.oMf[problem.sole_ids[side]].translation
+                                                  - problem.gait.sole_positions[k, side]))
+    assert worst < 5e-4
