@@ -71,6 +71,13 @@ class ADMMSettings:
     """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
     1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
     millimetres, as a hierarchical pipeline does)."""
+    relax_wholebody_cones: int | None = 3
+    """Section IV-F: once the whole-body step tracks the centroidal wrenches, which lie in K
+    (hard constraints of the centroidal problem), its own cone (3f) "can be relaxed": in the
+    ADMM steps the wrench-cone barriers are kept only within this many knots of a contact
+    switch, where a sole's wrench reaches the cone's apex and the barrier is active, and are
+    off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
+    every barrier on in every step. The audit checks the final whole-body wrenches."""
     relaxation: float = 1.0
     """Over-relaxation α of Boyd et al. (2011), section 3.4.3: lines 6-7 of Algorithm 1 use
     α Φ_c + (1 − α) Φ_l^k in place of Φ_c; 1 is Algorithm 1 as printed, 1.5-1.8 often
@@ -232,6 +239,8 @@ class ConsensusPlanner:
                    weights: ConsensusWeights | None = None) -> WholeBodySolution:
         cap = self.settings.admm.wholebody_step_iterations
         weights = self.settings.admm.weights if weights is None else weights
+        keep = self.settings.admm.relax_wholebody_cones
+        self.wholebody.set_cones(iteration < 2 or keep is None, keep or 0)
         try:
             if iteration < 2 or cap is None:
                 return self.wholebody.solve(reference, weights)

@@ -125,7 +125,8 @@ def methods_figure(table: Mapping[str, Mapping[str, Mapping[str, float]]], path:
     """Final primal residual and CoM gap of each method on each walk (grouped bars, log scale).
 
     ``table[walk][method]`` holds ``primal_final`` and ``com_max_m_final`` (as written by
-    ``scripts/bench_planner.py``).
+    ``scripts/bench_planner.py``), or ``failed``: a method that failed on a walk has no bar
+    there and an "x" on the axis.
     """
     plt = _pyplot()
     walks = list(table)
@@ -134,8 +135,16 @@ def methods_figure(table: Mapping[str, Mapping[str, Mapping[str, float]]], path:
     width = 0.8 / len(methods)
     for j, method in enumerate(methods):
         x = np.arange(len(walks)) + (j - (len(methods) - 1) / 2) * width
-        axes[0].bar(x, [table[w][method]["primal_final"] for w in walks], width, label=method)
-        axes[1].bar(x, [1e3 * table[w][method]["com_max_m_final"] for w in walks], width, label=method)
+        ok = [w for w in walks if "failed" not in table[w].get(method, {"failed": 1})]
+        xs = [x[walks.index(w)] for w in ok]
+        bars = axes[0].bar(xs, [table[w][method]["primal_final"] for w in ok], width, label=method)
+        axes[1].bar(xs, [1e3 * table[w][method]["com_max_m_final"] for w in ok], width,
+                    color=bars.patches[0].get_facecolor() if bars.patches else None)
+        for ax in axes:
+            for w in walks:
+                if w not in ok:
+                    ax.plot(x[walks.index(w)], 0, "x", color="k", transform=ax.get_xaxis_transform(),
+                            clip_on=False)
     for ax, label in zip(axes, ("final primal residual ‖Φ_c − Φ_l‖_ρ", "final CoM gap [mm]")):
         ax.set_yscale("log")
         ax.set_xticks(np.arange(len(walks)), walks)

@@ -90,7 +90,7 @@ class WholeBodySettings:
     the control cost is cheapest with straight legs, a kinematic singularity (knee
     flexion 0.006 rad, CoM height swinging by 5.5 cm). 1 keeps the knees bent (≥ 0.3 rad)
     and the CoM height within a few cm, while the swing leg still bends as it must."""
-    com_height_weight: float = 1e3
+    com_height_weight: float = 3e3
     """CoM height toward the initial one, (c_z − c0_z)² [1/m²] on every knot (chosen here, not
     in the paper): the same regularisation the centroidal problem has, so that both models
     want the same height; the walk keeps its CoM within a few centimetres, as a pattern
@@ -126,7 +126,7 @@ class WholeBodySettings:
     """Facets of the friction pyramid (inner approximation) (chosen here)."""
     min_normal_force: float = 0.0
     """Lower bound of each stance sole's normal force in its cone [N] (chosen here)."""
-    baumgarte_gains: tuple[float, float] = (100.0, 20.0)
+    baumgarte_gains: tuple[float, float] = (900.0, 60.0)
     """Contact stabilisation gains [position 1/s², velocity 1/s] of the 6D sole contacts,
     critically damped (K_d = 2 √K_p; chosen here). The contact acceleration is
     a = −K_p e − K_d ė, e the sole's placement error from its footstep: the position gain
@@ -147,6 +147,10 @@ class WholeBodySettings:
     at once instead of raising its regularisation until a noise-level step is accepted."""
     feasibility_threshold: float = 1e-6
     """Maximum dynamics defect [state-tangent norm] accepted for convergence (chosen here)."""
+    cold_start: str = "kinematic"
+    """Initial guess of a cold solve that has a reference: "kinematic" (default), a kinematic
+    fit of the reference's CoM with the soles on the gait's placements and the base upright
+    (:meth:`WholeBodyProblem.kinematic_guess`); "standing", q0 at rest at every knot."""
     threads: int = 1
     """Threads used by Crocoddyl for calc/calcDiff (chosen here: the machines are small)."""
 
@@ -430,6 +434,62 @@ class WholeBodyProblem:
             self.state, crocoddyl.ResidualModelCentroidalMomentum(self.state, np.zeros(6), nu))
         costs.addCost("momentum_track", momentum, 0.0)
 
+    def kinematic_guess(self, com: np.ndarray, iterations: int = 10, tolerance: float = 1e-6,
+                        posture_weight: float = 1e-4) -> tuple[list, list]:
+        """(xs, us): a kinematic fit of the CoM trajectory ``com`` (N+1, 3) [m, world].
+
+        At each knot, Gauss-Newton from the previous knot's solution fits the 18 equations
+        CoM(q) = com[k], each sole on its gait placement (footstep, or swing path; flat) and the
+        base upright, with a weak pull of the joints toward q0 (``posture_weight``) that keeps
+        the legs on the bent-knee branch where the CoM is out of reach; it stops when a step is
+        below ``tolerance``.
+        Velocities are the finite differences the integrator implies (q_{k+1} = q_k ⊕ dt v_{k+1}),
+        torques quasi-static. The guess is not dynamically feasible; FDDP starts from it as an
+        infeasible warm start.
+        """
+        model, data, nv = self.model, self.model.createData(), self.model.nv
+        com = np.asarray(com, dtype=float)
+        if com.shape != (self.n_knots + 1, 3):
+            raise ValueError(f"com must have shape ({self.n_knots + 1}, 3), got {com.shape}")
+        q = self.q0.copy()
+        qs = np.zeros((self.n_knots + 1, model.nq))
+        J = np.zeros((18, nv))
+        e = np.zeros(18)
+        for k in range(self.n_knots + 1):
+            targets = [self.footstep_placement(k, side) for side in (LEFT, RIGHT)]
+            for _ in range(iterations):
+                pin.computeJointJacobians(model, data, q)
+                pin.updateFramePlacements(model, data)
+                J[:3] = pin.jacobianCenterOfMass(model, data, q, False)
+                e[:3] = com[k] - data.com[0]
+                for side in (LEFT, RIGHT):
+                    fid = self.sole_ids[side]
+                    J[3 + 6 * side:9 + 6 * side] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
+                    e[3 + 6 * side:9 + 6 * side] = pin.log6(data.oMf[fid].actInv(targets[side])).vector
+                J[15:] = pin.getFrameJacobian(model, data, self.base_id, pin.LOCAL)[3:]
+                e[15:] = pin.log3(data.oMf[self.base_id].rotation.T)
+                H = J.T @ J
+                H[6:, 6:][np.diag_indices(nv - 6)] += posture_weight
+                H[:6, :6][np.diag_indices(6)] += 1e-9
+                g = J.T @ e
+                g[6:] += posture_weight * (self.q0[7:] - q[7:])
+                dq = np.linalg.solve(H, g)
+                q = pin.integrate(model, q, dq)
+                if np.abs(dq).max() < tolerance:
+                    break
+            qs[k] = q
+        xs = []
+        v = np.zeros(nv)
+        for k in range(self.n_knots + 1):
+            if k > 0:
+                v = pin.difference(model, qs[k - 1], qs[k]) / self.dt
+            state = np.concatenate([qs[k], v if k < self.n_knots else np.zeros(nv)])
+            if k in self.impulse_index:
+                xs.append(state.copy())  # pre-impact
+            xs.append(state)
+        us = list(self.problem.quasiStatic(xs[:-1]))
+        return xs, us
+
     def running_data(self, k: int):
         """Crocoddyl data of interval k's running model."""
         return self.problem.runningDatas[int(self.running_index[k])]
@@ -476,6 +536,19 @@ class WholeBodyProblem:
             if name is not None:
                 costs.changeCostStatus(name, wrench)
 
+    def set_cones(self, active: bool, keep_near_switches: int = 0) -> None:
+        """Switch the stance soles' wrench-cone barriers (constraint (3f)) on or off; with
+        ``active=False``, those within ``keep_near_switches`` knots of a contact switch
+        (lift-off or touch-down, where a sole's wrench goes to the cone's apex) stay on."""
+        contacts = self.gait.contacts
+        switches = [k for k in range(1, self.n_knots + 1) if np.any(contacts[k] != contacts[k - 1])]
+        for k, names in enumerate(self._contact_names):
+            near = any(abs(k - kk) <= keep_near_switches for kk in switches)
+            costs = self._knots[k].costs
+            for side, name in enumerate(names):
+                if name is not None:
+                    costs.changeCostStatus(f"{SIDE_NAMES[side]}_wrench_cone", bool(active or near))
+
     def reset(self) -> None:
         """Forget the last solution: the next solve without ``warm_start`` starts cold."""
         self.last_solution = None
@@ -503,6 +576,8 @@ class WholeBodyProblem:
                 feasible = self._last_feasible
             else:
                 feasible = self.dynamics_defects(start) <= self.settings.feasibility_threshold
+        elif reference is not None and self.settings.cold_start == "kinematic":
+            xs, us = self.kinematic_guess(reference.com)
         else:
             xs = [self.x0.copy() for _ in range(self.problem.T + 1)]
             us = list(self.problem.quasiStatic(xs[:-1]))

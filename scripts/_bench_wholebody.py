@@ -4,7 +4,10 @@ The walk is the one of Crocoddyl's examples/bipedal_walk.py: two steps (right ha
 0.3 m, then left full step 0.6 m), step height 0.1 m, dt 0.03 s, 25 swing knots, 2 double
 support knots. Crocoddyl's problem has 55 running models (its two impulse nodes included);
 ours has the same contact sequence on a uniform grid (2 DS + 25 SS + 2 DS + 25 SS + 1 DS =
-55 intervals; touch-downs are foot switches, not impulse nodes).
+55 intervals, plus an impulse node at each of the two touch-downs). Crocoddyl's problem tracks
+a CoM path with weight 1e6; ours, as the planner's hierarchical pipeline does, tracks the
+centroidal plan of the same gait (``CentroidalProblem.solve_initial``) with
+``ADMMSettings.hierarchical_weights``, from the kinematic fit of its CoM.
 """
 
 from __future__ import annotations
@@ -56,16 +59,26 @@ def bench_talos_legs(max_iterations: int = 100) -> dict:
     out: dict = {}
 
     # --- ours
+    import pinocchio as pin
+
+    from planner.admm import ADMMSettings, _leg_length
+    from planner.centroidal import CentroidalProblem
+
     gait = _talos_gait(rmodel, q0, left, right)
+    data = rmodel.createData()
+    centroidal = CentroidalProblem(gait, pin.computeTotalMass(rmodel), pin.centerOfMass(rmodel, data, q0),
+                                   (0.05, 0.025), _leg_length(rmodel, data, right))
+    plan = centroidal.solve_initial().consensus
     settings = WholeBodySettings(sole_half_size=(0.05, 0.025), max_iterations=max_iterations)
     t = time.perf_counter()
-    ours = WholeBodyProblem(rmodel, gait, left, right, q0, settings)
+    ours = WholeBodyProblem(rmodel, gait, left, right, q0, settings, ADMMSettings().hierarchical_weights)
     out["ours_build_ms"] = 1e3 * (time.perf_counter() - t)
-    cold = ours.solve(warm_start=None, require_convergence=False)
+    cold = ours.solve(plan, warm_start=None, require_convergence=False)
     out["ours_cold_ms"] = 1e3 * cold.solve_time
     out["ours_cold_iterations"] = cold.iterations
     out["ours_cold_converged"] = cold.converged
-    warm = ours.solve(warm_start=cold, require_convergence=False)
+    out["ours_cold_stop"] = float(ours.solver.stop)
+    warm = ours.solve(plan, warm_start=cold, require_convergence=False)
     out["ours_warm_ms"] = 1e3 * warm.solve_time
     out["ours_warm_iterations"] = warm.iterations
     out["ours_knots"] = gait.n_knots

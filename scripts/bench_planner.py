@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
+from planner.errors import PlanningError  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
 
 
@@ -139,7 +140,11 @@ def bench_admm(quick: bool) -> dict:
         comparison[name] = {}
         for method in METHODS:
             r = {"admm": result, "hierarchical": hierarchical}.get(method) if name == "default" else None
-            r = r if r is not None else p.plan(method)
+            try:
+                r = r if r is not None else p.plan(method)
+            except PlanningError as exc:  # a baseline that fails is a result too
+                comparison[name][method] = {"failed": str(exc)}
+                continue
             comparison[name][method] = {"primal_final": r.history[-1].primal,
                                         "com_max_m_final": r.history[-1].com,
                                         "iterations": len(r.history), "wall_s": r.wall_time}

@@ -26,10 +26,7 @@ WALKS = {
     "3x0.50m-fast": GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
 }
 KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
-KNOWN_MISSES = {
-    ("step0.8", "com_height"): "soles 0.40 m apart at double support: the CoM dips 3.1 cm",
-    ("step0.8", "stance_drift"): "1.0 mm: a stiffer contact gain (225) stops the cold first solve converging",
-    ("3x0.50m-fast", "stance_drift"): "0.64 mm, same cause",
+KNOWN_MISSES: dict[tuple[str, str], str] = {
 }
 """Goals of the issue not met on a walk, with the measured figure. Each is a strict xfail: the
 test fails as soon as the goal is met, so the entry must then go."""

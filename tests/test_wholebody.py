@@ -25,12 +25,30 @@ def _setup():
     return model, q0, build_gait(start=start)
 
 
+def _centroidal_plan(model, q0, gait):
+    """The first centroidal solve of the gait: the reference a whole-body solve tracks."""
+    from planner.admm import _leg_length
+    from planner.centroidal import CentroidalProblem
+    data = model.createData()
+    problem = CentroidalProblem(gait, pin.computeTotalMass(model), pin.centerOfMass(model, data, q0),
+                                SOLE_HALF_SIZE, _leg_length(model, data, RIGHT_SOLE))
+    return problem.solve_initial().consensus
+
+
 @pytest.fixture(scope="module")
-def walk():
+def walk_reference():
+    model, q0, gait = _setup()
+    return _centroidal_plan(model, q0, gait)
+
+
+@pytest.fixture(scope="module")
+def walk(walk_reference):
+    """A cold whole-body solve tracking the centroidal plan with the ADMM penalties (ADMM's
+    line 2), from the kinematic fit of its CoM."""
     model, q0, gait = _setup()
     problem = WholeBodyProblem(model, gait, LEFT_SOLE, RIGHT_SOLE, q0,
                                WholeBodySettings(sole_half_size=SOLE_HALF_SIZE))
-    solution = problem.solve()
+    solution = problem.solve(walk_reference)
     return problem, solution
 
 
@@ -111,9 +129,9 @@ def test_wrench_tracking_residual_is_lwa_wrench_minus_reference(walk):
     problem.set_reference(None)
 
 
-def test_warm_resolve_is_cheaper_and_com_reference_pulls(walk):
+def test_warm_resolve_is_cheaper_and_com_reference_pulls(walk, walk_reference):
     problem, cold = walk
-    warm = problem.solve(warm_start=cold)
+    warm = problem.solve(walk_reference, warm_start=cold)
     assert warm.iterations < cold.iterations
     # pull the CoM 3 cm down everywhere with a stiff ρ_c
     ref = cold.consensus.copy()
@@ -124,7 +142,7 @@ def test_warm_resolve_is_cheaper_and_com_reference_pulls(walk):
     before = np.abs(cold.consensus.com[1:, 2] - ref.com[1:, 2]).mean()
     after = np.abs(pulled.consensus.com[1:, 2] - ref.com[1:, 2]).mean()
     assert after < 0.5 * before
-    problem.set_reference(None, ConsensusWeights())
+    problem.set_reference(walk_reference, ConsensusWeights())
 
 
 def test_zero_weight_tracking_terms_are_off_and_come_back(walk):
