@@ -48,12 +48,41 @@ many cone rows active at once) the full QP is solved with ``proxsuite.proxqp.den
 warm-started from the KKT solution (the proxsuite object is built once and only updated, its
 sizes never change, so contact switches need no new solver). A primal-dual active-set loop on
 the KKT system was tried instead and settled only ~40 % of those steps (degenerate cone rows).
+
+Bounded time, any state (issue 9). Away from the plan (a learner's or a noisy action) the stance
+rows ``J_i a + J̇_i v = −K_c J_i v`` can be incompatible with the friction cones and the torque
+limits: the hard QP is then infeasible, and proxsuite used to iterate for minutes
+(12.9 million iterations, 187 s for one call) before returning a garbage iterate. So
+
+- the full QP carries a **slack** ``s_i ∈ R⁶`` on each stance sole's rows,
+  ``J_i a + J̇_i v + K_c J_i v = s_i``, weighted ``w_slack ‖s‖²`` (:class:`SolverSettings`).
+  With it the QP is always feasible: ``f = 0`` satisfies the cones, and for any torques in
+  the limits the floating-base rows give an acceleration (forward dynamics). These are the
+  only rows that can become infeasible (swinging soles' ``f_i = 0`` and the floating-base rows
+  always hold together with some ``a``);
+- proxsuite runs under an **iteration cap** (``max_iter`` outer × ``max_iter_in`` inner) and a
+  **time limit** (``time_limit``): it is run in chunks of ``chunk_iter`` outer iterations,
+  each warm-started from the previous one, and stops when solved, when the cap is reached or
+  when the time is spent;
+- the result is always **finite torques inside the limits**: the iterate's torques clipped to
+  ``±τ_max``, or the reference torques if the iterate is not finite.
+
+Each call's outcome is :attr:`InverseDynamicsController.last_status`
+(:class:`ExpertStatus`): ``"optimal"`` (the KKT shortcut, or the QP solved with a slack below
+``slack_tolerance``), ``"relaxed"`` (the QP solved, but only by using the slack: the stance
+soles are allowed to accelerate) or ``"failed"`` (proxsuite stopped at the cap or the time
+limit: its last iterate is used). :attr:`InverseDynamicsController.counts` counts each status
+since :meth:`~InverseDynamicsController.reset` (the env resets it every episode).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import tempfile
+import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -64,6 +93,9 @@ from envs.robot import SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque
 from planner.reference import WalkingReference
 
 _BIG = 1e20
+_SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+_MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
+_GUESS = proxsuite.proxqp.InitialGuess
 
 
 def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,6 +148,63 @@ class ExpertGains:
     """Friction coefficient of the pyramids (the floor's is 1.0)."""
 
 
+@dataclass(frozen=True)
+class SolverSettings:
+    """Bounds on the expert's QP solve (issue 9: every call returns in bounded time)."""
+
+    max_iter_hard: int = 20
+    """Cap on proxsuite's outer (proximal) iterations for the hard QP (no slack), tried first."""
+    max_iter: int = 100
+    """Cap on proxsuite's outer iterations for the soft QP (slack on the stance rows)."""
+    max_iter_in: int = 20
+    """Cap on proxsuite's inner iterations per outer iteration: at most
+    ``(max_iter_hard + max_iter) · max_iter_in`` inner iterations per call."""
+    chunk_iter: int = 5
+    """Outer iterations per proxsuite call between two checks of the time limit."""
+    time_limit: float = 0.010
+    """[s] no further chunk is started once this much time has been spent in the call (half of
+    it for the hard QP)."""
+    eps_abs: float = 1e-6
+    """proxsuite's absolute tolerance on the primal and dual residuals, hard QP."""
+    eps_abs_soft: float = 1e-4
+    """The same for the soft QP (rows and costs of ~10³: 10⁻⁷ relative)."""
+    w_slack: float = 1e4
+    """Weight of ``‖s‖²``, the stance rows' slack [(m/s²)⁻², (rad/s²)⁻²]: ~300 × the CoM
+    task. Higher weights make proxsuite settle fewer of the soft QPs (10⁶: ~30 %)."""
+    slack_tolerance: float = 1e-3
+    """[m/s², rad/s²] a solved soft QP whose slack ``‖s‖_∞`` exceeds this is ``"relaxed"``."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_iter_hard", "max_iter", "max_iter_in", "chunk_iter"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"SolverSettings.{name} must be a positive integer, got {value!r}")
+        for name in ("time_limit", "eps_abs", "eps_abs_soft", "w_slack", "slack_tolerance"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"SolverSettings.{name} must be a positive finite number, "
+                                 f"got {value!r}")
+
+
+EXPERT_STATUSES = ("optimal", "relaxed", "failed")
+
+
+class ExpertStatus(NamedTuple):
+    """What one expert call did (see the module docstring)."""
+
+    status: str
+    """``"optimal"``, ``"relaxed"`` or ``"failed"``."""
+    slack: float
+    """``‖s‖_∞`` of the stance rows' slack [m/s², rad/s²] (0 on the KKT shortcut)."""
+    outer_iterations: int
+    """proxsuite's outer (proximal) iterations, both QPs (0 on the KKT shortcut); at most
+    ``max_iter_hard + max_iter``."""
+    iterations: int
+    """proxsuite's inner iterations, both QPs; at most ``max_iter_in`` per outer one."""
+    qp: bool
+    """Whether the inequality-constrained QP was solved (False: the KKT shortcut)."""
+
+
 class InverseDynamicsController:
     """Whole-body inverse-dynamics QP controller tracking a walking reference.
 
@@ -123,18 +212,25 @@ class InverseDynamicsController:
         reference: the walk to track.
         gains: :class:`ExpertGains`.
         model: Pinocchio model of the robot (default: :func:`envs.robot.load_pinocchio_model`).
+        solver: :class:`SolverSettings` (the QP's iteration cap, time limit and slack weight).
 
     Call :meth:`torques` (``[N m]``) or :meth:`action` (normalised by the torque limits, in
-    [-1, 1]) with MuJoCo's ``qpos``, ``qvel`` and the reference time ``t`` [s].
-    ``qp_calls`` counts the steps whose equality-only optimum violated an inequality (solved by
-    proxsuite), ``failures`` those where proxsuite did not converge (its last iterate is used).
+    [-1, 1]) with MuJoCo's ``qpos``, ``qvel`` and the reference time ``t`` [s]; both always
+    return finite values inside the limits. ``last_status`` is the last call's
+    :class:`ExpertStatus`, ``counts`` the number of calls of each status since :meth:`reset`.
+    ``qp_calls`` counts (since construction) the calls whose equality-only optimum violated an
+    inequality (solved by proxsuite), ``failures`` those where proxsuite stopped at its cap.
+
+    Pickles (the Pinocchio model travels in Pinocchio's text form: its binary form does not
+    round-trip a model built from MJCF; the proxsuite solver is rebuilt on first use).
     """
 
     def __init__(self, reference: WalkingReference, gains: ExpertGains | None = None,
-                 model: pin.Model | None = None):
+                 model: pin.Model | None = None, solver: SolverSettings | None = None):
         self.model = model if model is not None else load_pinocchio_model()
         self.data = self.model.createData()
         self.gains = g = gains or ExpertGains()
+        self.solver = solver or SolverSettings()
         self.tau_max = torque_limits()
         self.sole_ids = [self.model.getFrameId(name) for name in SOLE_FRAMES]
         nv = self.model.nv
@@ -147,6 +243,8 @@ class InverseDynamicsController:
         self.failures = 0
         self.qp_calls = 0
         self.last_solution = None
+        self.last_status: ExpertStatus | None = None
+        self.counts = dict.fromkeys(EXPERT_STATUSES, 0)
         self._zeros = np.zeros(nv)
         il = np.tril_indices(nv, -1)
         self._lower = np.ravel_multi_index(il, (nv, nv))
@@ -192,16 +290,63 @@ class InverseDynamicsController:
         self._rots = [np.eye(3), np.eye(3)]
         self._w6 = np.zeros(6)
         self._s_wr = np.sqrt(g.w_wrench)
+        # the full QP's variables are [a; f; s], s (12,) the stance rows' slack
+        self.n_soft = n + 12
+        self._H_soft = np.zeros((self.n_soft, self.n_soft))
+        self._H_soft[n:, n:] = self.solver.w_slack * np.eye(12)
+        self._g_soft = np.zeros(self.n_soft)
+        self._A_soft = np.zeros((self.n_eq, self.n_soft))
+        self._C_soft = np.zeros((self.n_in, self.n_soft))
+        self._x0_soft = np.zeros(self.n_soft)
+        self._z0 = np.zeros(self.n_in)
         self._qp = None
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
 
     def _new_qp(self):
-        qp = proxsuite.proxqp.dense.QP(self.n, self.n_eq, self.n_in)
-        qp.settings.eps_abs = 1e-6
+        st = self.solver
+        qp = proxsuite.proxqp.dense.QP(self.n_soft, self.n_eq, self.n_in)
+        qp.settings.eps_abs = st.eps_abs
+        qp.settings.eps_rel = 0.0
         qp.settings.verbose = False
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START
+        qp.settings.max_iter_in = st.max_iter_in
         return qp
+
+    # ----------------------------------------------------------------- pickling
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in ("model", "data", "_qp"):
+            state.pop(key)
+        # Pinocchio's binary serialisation (what pickle uses) does not read back a model built
+        # from MJCF ("input stream error"); its text form does
+        fd, path = tempfile.mkstemp(suffix=".txt")
+        os.close(fd)
+        try:
+            self.model.saveToText(path)
+            with open(path, encoding="utf-8") as f:
+                state["_model_text"] = f.read()
+        finally:
+            os.unlink(path)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        text = state.pop("_model_text")
+        fd, path = tempfile.mkstemp(suffix=".txt")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            model = pin.Model()
+            model.loadFromText(path)
+        finally:
+            os.unlink(path)
+        self.__dict__.update(state)
+        self.model = model
+        self.data = model.createData()
+        self._qp = None
+        n = self.n
+        self._K[n:, :n] = self._A  # pickle copied these views into K and rhs: make them views again
+        self._A = self._K[n:, :n]
+        self._b = self._rhs[n:]
 
     # ----------------------------------------------------------------- reference
     def set_reference(self, reference: WalkingReference) -> None:
@@ -272,8 +417,11 @@ class InverseDynamicsController:
                 self._sole_omega[k, i] = pin.log3(rot[k, i].T @ rot[k + 1, i])
 
     def reset(self) -> None:
-        """Forget solver state (results depend on the state only, so episodes are reproducible)."""
+        """Forget solver state (results depend on the state only, so episodes are reproducible)
+        and zero :attr:`counts`."""
         self._qp = None
+        self.last_status = None
+        self.counts = dict.fromkeys(EXPERT_STATUSES, 0)
 
     def _knot(self, t: float) -> tuple[int, float]:
         if self._uniform:
@@ -388,10 +536,14 @@ class InverseDynamicsController:
         _, _, x_y, info = lapack.dgesv(K, rhs)
         x = x_y[:n]
         tau = T @ x + t0
-        if info != 0 or not self._feasible(x, tau, contacts):
-            x = self._solve_qp(x_y, T, t0, contacts)
+        if info == 0 and math.isfinite(tau.sum()) and self._feasible(x, tau, contacts):
+            status = ExpertStatus("optimal", 0.0, 0, 0, False)
+        else:
+            x, status = self._solve_qp(x_y, T, t0, contacts)
             tau = T @ x + t0
-        if not math.isfinite(x.sum()):
+        self.last_status = status
+        self.counts[status.status] += 1
+        if not math.isfinite(tau.sum()):
             return self._tau[k].clip(-self.tau_max, self.tau_max)
         self.last_solution = x
         return tau.clip(-self.tau_max, self.tau_max)
@@ -412,8 +564,9 @@ class InverseDynamicsController:
                     return False
         return True
 
-    def _solve_qp(self, x_y, T, t0, contacts) -> np.ndarray:
-        """The full QP (inequalities) with proxsuite, warm-started from the KKT solution."""
+    def _solve_qp(self, x_y, T, t0, contacts) -> tuple[np.ndarray, ExpertStatus]:
+        """The full QP (inequalities, slack on the stance rows) with proxsuite, warm-started
+        from the KKT solution, under the iteration cap and the time limit of ``self.solver``."""
         n, nv, nc = self.n, self.nv, self._nc
         C, lo, up = self._C, self._l, self._u
         for i in range(2):
@@ -433,16 +586,79 @@ class InverseDynamicsController:
         lo[2 * nc:] = -self.tau_max - t0
         up[2 * nc:] = self.tau_max - t0
         self.qp_calls += 1
-        H = self._K[:n, :n]
-        gvec = -self._rhs[:n]
-        A, b = self._A, self._b
+        # variables [a; f; s]; the hard QP has no s in its rows (s is then 0: its only term is
+        # w_slack ‖s‖²), the soft one has the stance rows J_i a − s_i = b_i
+        H, gvec, A, C_soft = self._H_soft, self._g_soft, self._A_soft, self._C_soft
+        H[:n, :n] = self._K[:n, :n]
+        gvec[:n] = -self._rhs[:n]
+        A[:, :n] = self._A
+        A[:, n:] = 0.0
+        C_soft[:, :n] = C
+        x0 = self._x0_soft
+        x0[:n] = x_y[:n]
+        x0[n:] = 0.0
+        y0 = x_y[n:]
+        if not (math.isfinite(x0.sum()) and math.isfinite(y0.sum())):
+            x0[:] = 0.0
+            y0 = np.zeros(self.n_eq)
         if self._qp is None:
             self._qp = self._new_qp()
-            self._qp.init(H, gvec, A, b, C, lo, up)
+            self._qp.init(H, gvec, A, self._b, C_soft, lo, up)
         else:
-            self._qp.update(H, gvec, A, b, C, lo, up)
-        self._qp.solve(x_y[:n], x_y[n:], np.zeros(self.n_in))
-        if self._qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            self._qp.update(H, gvec, A, self._b, C_soft, lo, up)
+        qp, st = self._qp, self.solver
+        deadline = time.perf_counter() + st.time_limit
+        # 1. the hard QP, warm-started from the KKT solution (on the plan it always solves)
+        qp.settings.bcl_update = True
+        qp.settings.eps_abs = st.eps_abs
+        qp.settings.initial_guess = _GUESS.WARM_START
+        qp.settings.max_iter = min(st.chunk_iter, st.max_iter_hard)
+        qp.solve(x0, y0, self._z0)
+        outer, inner = self._continue(qp, st.max_iter_hard, deadline - 0.5 * st.time_limit)
+        if qp.results.info.status == _SOLVED and math.isfinite(qp.results.x.sum()):
+            return qp.results.x[:n].copy(), ExpertStatus("optimal", 0.0, outer, inner, True)
+        # 2. infeasible or not converged: the soft QP, with slack on the stance rows
+        for i in range(2):
+            if contacts[i]:
+                A[6 + 6 * i:12 + 6 * i, n + 6 * i:n + 6 * i + 6] = -np.eye(6)
+        qp.update(H, gvec, A, self._b, C_soft, lo, up)
+        # (proxsuite's default augmented-Lagrangian BCL update stalls on these feasible problems
+        # or wrongly declares them infeasible ~20 % of the time off the plan; the plain update
+        # settles them)
+        qp.settings.bcl_update = False
+        qp.settings.eps_abs = st.eps_abs_soft
+        qp.settings.initial_guess = _GUESS.EQUALITY_CONSTRAINED_INITIAL_GUESS
+        qp.settings.max_iter = min(st.chunk_iter, st.max_iter)
+        qp.solve()
+        # (feasible by construction: an infeasibility verdict is numerical, so carry on)
+        outer_soft, inner_soft = self._continue(qp, st.max_iter, deadline, resume_infeasible=True)
+        outer, inner = outer + outer_soft, inner + inner_soft
+        x_soft = qp.results.x
+        finite = math.isfinite(x_soft.sum())
+        slack = float(np.abs(x_soft[n:]).max()) if finite else math.inf
+        if qp.results.info.status != _SOLVED or not finite:
             self.failures += 1
-        return self._qp.results.x.copy()
+            name = "failed"
+        else:
+            name = "relaxed" if slack > st.slack_tolerance else "optimal"
+        return x_soft[:n].copy(), ExpertStatus(name, slack, outer, inner, True)
 
+    def _continue(self, qp, budget: int, deadline: float, resume_infeasible: bool = False
+                  ) -> tuple[int, int]:
+        """Continue a proxsuite solve that stopped at its chunk's cap (or, with
+        ``resume_infeasible``, for any reason but success), in chunks of ``chunk_iter`` outer
+        iterations each resumed from the previous iterate, until it is solved, ``budget`` outer
+        iterations are spent or ``deadline`` (``perf_counter``) is passed: proxsuite has no
+        time limit of its own. Returns the (outer, inner) iterations spent, the first solve's
+        included."""
+        info = qp.results.info
+        outer, inner = int(info.iter_ext), int(info.iter)
+        qp.settings.initial_guess = _GUESS.WARM_START_WITH_PREVIOUS_RESULT
+        while ((info.status == _MAX_ITER or (resume_infeasible and info.status != _SOLVED))
+               and outer < budget and time.perf_counter() < deadline):
+            qp.settings.max_iter = min(self.solver.chunk_iter, budget - outer)
+            qp.solve()
+            info = qp.results.info
+            outer += max(int(info.iter_ext), 1)
+            inner += int(info.iter)
+        return outer, inner
