@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+import sys
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -15,12 +16,48 @@ from gymnasium import spaces
 
 from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
                         build_mujoco_model, pin_to_mj, robot_sha256, torque_limits)
+from envs.reference_checks import check_reference
+from envs.robustness import DomainRandomization, ModelRandomizer, PushSettings, as_settings
 from planner.errors import ReferenceFileError
 from planner.reference import WalkingReference
 
 N_PREVIEW = 3
 """Number of future reference knots in the observation."""
 ACTION_MODES = ("torque", "residual", "pd")
+DEFAULT_TIMESTEP = 0.002
+"""[s] physics step."""
+DEFAULT_FRAME_SKIP = 10
+"""Physics steps per env step (a 20 ms control step)."""
+DEFAULT_RESIDUAL_SCALE = 0.1
+"""Residual mode: an action of ±1 adds ±0.1 τ_max to the expert (see the README for the choice)."""
+RESET_OPTIONS = ("start_time",)
+
+OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
+    ("base_height", 1, "m", "base height above the floor"),
+    ("gravity", 3, "-", "gravity direction (unit vector) in the base frame"),
+    ("base_linear_velocity", 3, "m/s", "base linear velocity, base frame"),
+    ("base_angular_velocity", 3, "rad/s", "base angular velocity, base frame"),
+    ("joint_angles", NJ, "rad", "joint angles, JOINT_NAMES order"),
+    ("joint_velocities", NJ, "rad/s", "joint velocities"),
+    ("phase", 2, "-", "sin(2π t/T), cos(2π t/T); t reference time, T its duration"),
+    ("time_left", 1, "s", "T − t"),
+    ("contacts", 2, "-", "reference contact flags now [left, right] (1 in contact)"),
+    ("preview", N_PREVIEW * (NJ + 3 + 6), "rad, m", "next reference knots k+1..k+3 (see docstring)"),
+)
+"""The observation's named parts, in order: (name, size, unit, meaning)."""
+
+
+def _layout_slices() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, size, _, _ in OBS_LAYOUT:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+OBS_SLICES: dict[str, slice] = _layout_slices()
+"""``OBS_SLICES[name]``: where each part of :data:`OBS_LAYOUT` lies in the observation."""
+OBS_DIM = OBS_SLICES["preview"].stop
 
 
 @dataclass(frozen=True)
@@ -47,6 +84,16 @@ class RewardWeights:
     """[1/rad²], err² = (angle of R̂ᵀ R)²."""
 
     TERMS = ("joint_pos", "joint_vel", "com", "soles", "base_orientation")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"reward_weights.{f.name} must be a finite number >= 0, got {value!r}")
+        total = sum(getattr(self, t) for t in self.TERMS)
+        if abs(total - 1.0) > 1e-9:
+            raise ValueError(f"reward_weights {', '.join(self.TERMS)} must sum to 1 (so that the "
+                             f"reward lies in [0, 1]), they sum to {total!r}")
 
 
 class _Track:
@@ -87,6 +134,42 @@ class _Track:
         return arr[k] + s * (arr[k + 1] - arr[k])
 
 
+
+def _check_number(name: str, value, low: float | None = None, high: float | None = None,
+                  low_open: bool = False) -> float:
+    """``float(value)`` if it is a finite number in the range, else ``ValueError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    ok = math.isfinite(value)
+    if ok and low is not None:
+        ok = value > low if low_open else value >= low
+    if ok and high is not None:
+        ok = value <= high
+    if not ok:
+        bounds = (f"{'>' if low_open else '>='} {low}" if low is not None else "") + (
+            f"{' and ' if low is not None else ''}<= {high}" if high is not None else "")
+        raise ValueError(f"{name} must be a finite number {bounds}, got {value!r}")
+    return value
+
+
+def _check_int(name: str, value, low: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _has_display() -> tuple[bool, str]:
+    """Whether MuJoCo's viewer can open a window here, and why not."""
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if backend in ("osmesa", "egl"):
+        return False, f"MUJOCO_GL={backend} is a headless backend"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                 or os.environ.get("WAYLAND_DISPLAY")):
+        return False, "neither DISPLAY nor WAYLAND_DISPLAY is set"
+    return True, ""
+
+
 class HRP2WalkEnv(gym.Env):
     """HRP-2's legs (12 torque-controlled joints, 58 kg) walking on flat ground in MuJoCo.
 
@@ -101,13 +184,24 @@ class HRP2WalkEnv(gym.Env):
     Physics step 2 ms (``timestep``, implicit-fast integrator); one env step is ``frame_skip``
     physics steps (default 10: a **20 ms control step**, one knot of the planner's 20 ms grid,
     so the observation's preview knots are the next control steps). The ID expert, acting once
-    per env step, walks ADMM plans (3 steps of 0.40 m; 4 of 0.30 m; 0.6 s single / 0.1 s double
-    support) 20/20 with reset noise at 10 ms and 20 ms (worst CoM RMS ~0.25 cm) and up to a
-    40 ms control step (``frame_skip=20``, the longest that works: worst CoM RMS ~0.5 cm); at
-    48 ms it falls in most episodes. 20 ms is the default: half the tracking error of 40 ms at
-    a higher env-step rate (each 40 ms step costs 20 physics steps). The episode starts at reference
-    time 0 in the reference's initial state (joint angles and velocities perturbed by
-    ``reset_noise_scale``, the lowest sole put on the floor).
+    per env step, walks ADMM plans 20/20 with reset noise at 10, 20 and 40 ms control steps
+    (``frame_skip=20``, the longest that works; at 48 ms it falls in most episodes).
+
+    ## Episode start (reference-state initialisation)
+
+    An episode starts at reference time ``t0`` in the reference's own state at ``t0``
+    (``WalkingReference.at``: configuration and velocity), joint angles and all velocities
+    perturbed by ``reset_noise_scale``, the lowest sole then put on the floor (a vertical shift
+    of the base). ``t0`` is
+
+    - ``reset(options={"start_time": t0})``: any ``0 <= t0 <= T − dt`` [s] (T the reference's
+      duration, dt the control step), else ``ValueError``;
+    - otherwise, with probability ``random_start`` (``True`` = 1), a control-step multiple
+      ``k dt`` drawn uniformly from ``[0, T − dt]`` with ``np_random`` (DeepMimic's reference-
+      state initialisation, Peng et al. 2018);
+    - otherwise 0.
+
+    ``reset`` options other than ``start_time`` raise ``ValueError``.
 
     ## Action space
 
@@ -117,76 +211,124 @@ class HRP2WalkEnv(gym.Env):
     | mode                  | meaning of ``a_j``                                                     |
     |-----------------------|------------------------------------------------------------------------|
     | ``"torque"`` (default)| torque ``τ_j = a_j · τ_max,j`` [N m], held over the control step       |
-    | ``"residual"``        | ``τ_j = clip(a*_j + a_j, −1, 1) · τ_max,j`` where a* = expert action   |
+    | ``"residual"``        | ``τ_j = clip(a*_j + σ_r a_j, −1, 1) · τ_max,j``, a* the expert action, |
+    |                       | σ_r = ``residual_scale`` (default 0.1: ±1 adds ±10 % of the range)    |
     | ``"pd"``              | target ``q̂_j + 0.5 a_j`` [rad] about the reference; at every physics  |
     |                       | step ``τ = τ̂ + K_p (target − q) − K_d q̇``, clipped to ``±τ_max``,    |
     |                       | ``K_p = τ_max / 0.25 rad`` [N m/rad], ``K_d = K_p / 50`` [N m s/rad]   |
 
     ``τ_max`` = (80, 200, 250, 300, 200, 120) N m per leg; ``τ̂``, ``q̂`` the reference's torque and
-    joint angles. Actions outside [−1, 1] are clipped; a wrong shape or a non-finite entry raises
-    ``ValueError``.
+    joint angles at the step's start. Actions outside [−1, 1] are clipped; a wrong shape or a
+    non-finite entry raises ``ValueError``.
 
     ## Observation space
 
-    ``Box(-inf, inf, (102,), float64)``; "base frame" = the waist body's frame.
+    ``Box(-inf, inf, (102,), float64)``; "base frame" = the waist body's frame. Named slices:
+    :data:`OBS_SLICES` (from :data:`OBS_LAYOUT`).
 
-    | index   | observation                                                            | unit  |
-    |---------|------------------------------------------------------------------------|-------|
-    | 0       | base height above the floor                                            | m     |
-    | 1-3     | gravity direction (unit vector) in the base frame                      | -     |
-    | 4-6     | base linear velocity, base frame                                       | m/s   |
-    | 7-9     | base angular velocity, base frame                                      | rad/s |
-    | 10-21   | joint angles                                                           | rad   |
-    | 22-33   | joint velocities                                                       | rad/s |
-    | 34-35   | phase clock sin(2π t/T), cos(2π t/T), t reference time, T its duration  | -     |
-    | 36      | time remaining T − t                                                   | s     |
-    | 37-38   | reference contact flags now [left, right] (1 in contact)               | -     |
-    | 39-101  | 3 next reference knots (k+1..k+3, 20 ms apart), 21 values each:       |       |
-    |         | joint-angle error q̂_j − q_j (12) [rad]; reference CoM minus base      |       |
-    |         | position, base frame (3) [m]; reference sole positions minus base      |       |
-    |         | position, base frame, [left, right] (6) [m]                            |       |
+    | index   | name                      | observation                                      | unit  |
+    |---------|---------------------------|--------------------------------------------------|-------|
+    | 0       | ``base_height``           | base height above the floor                      | m     |
+    | 1-3     | ``gravity``               | gravity direction (unit vector), base frame      | -     |
+    | 4-6     | ``base_linear_velocity``  | base linear velocity, base frame                 | m/s   |
+    | 7-9     | ``base_angular_velocity`` | base angular velocity, base frame                | rad/s |
+    | 10-21   | ``joint_angles``          | joint angles                                     | rad   |
+    | 22-33   | ``joint_velocities``      | joint velocities                                 | rad/s |
+    | 34-35   | ``phase``                 | sin(2π t/T), cos(2π t/T), t reference time       | -     |
+    | 36      | ``time_left``             | T − t                                            | s     |
+    | 37-38   | ``contacts``              | reference contact flags at t [left, right]       | -     |
+    | 39-101  | ``preview``               | 3 next reference knots k+1..k+3 (k = ⌊t/dt_ref⌋, |       |
+    |         |                           | clamped to the last), 21 values each: joint-     |       |
+    |         |                           | angle error q̂_j − q_j (12) [rad]; reference CoM |       |
+    |         |                           | minus base position, base frame (3) [m];         |       |
+    |         |                           | reference sole positions minus base position,    |       |
+    |         |                           | base frame, [left, right] (6) [m]                |       |
 
     ## Rewards
 
     ``reward = Σ_i w_i exp(−k_i err_i²)`` over the terms of :class:`RewardWeights`
     (``joint_pos``, ``joint_vel``, ``com``, ``soles``, ``base_orientation``), errors against the
     reference at the current time. Each weighted term is reported as ``info["reward_<term>"]``
-    and their sum equals the reward.
+    and their sum equals the reward; the weights are ≥ 0 and sum to 1, so it lies in [0, 1].
 
     ## Episode end
 
     Terminated when the base height drops below ``min_base_height`` (0.45 m; half-sitting is
     0.65 m), the base tilts more than ``max_tilt`` (0.6 rad) from upright, or a geom other
-    than a sole touches the floor. Truncated at the end of the reference or after
-    ``max_episode_steps`` steps.
+    than a sole touches the floor. Truncated when less than one control step of the reference
+    is left (at its end for a start on the control grid) or after ``max_episode_steps`` steps.
+    ``gym.make`` registers ``max_episode_steps`` = the default walk's length at the default
+    control step (its ``TimeLimit``); with another reference or ``frame_skip`` pass
+    ``max_episode_steps=`` to ``gym.make`` (``-1``: none; the env truncates at the reference's
+    end by itself). Calling :meth:`step` after a terminal step (or before :meth:`reset`)
+    raises ``RuntimeError``: call :meth:`reset`.
+
+    ## Expert
+
+    :meth:`expert_action` (float32 (12,), normalised like the ``"torque"`` action) is the
+    inverse-dynamics QP of :class:`envs.expert.InverseDynamicsController` at the current state.
+    It returns in bounded time at any state (iteration cap and time limit, slack on the stance
+    rows: :class:`envs.expert.SolverSettings`), always finite and in [−1, 1]. Calling it twice
+    at one state solves once. ``info`` reports the call made at the state the step started from
+    (``"none"`` if there was none): see below.
+
+    ## Robustness options (off by default, drawn with ``np_random``)
+
+    ``domain_randomization`` (:class:`envs.robustness.DomainRandomization`): floor friction,
+    link masses and CoMs, actuator strength, drawn at every reset; ``push``
+    (:class:`envs.robustness.PushSettings`): random horizontal pushes on the base.
+    :meth:`apply_push` pushes on demand.
 
     ## Info
 
     ``time`` (reference time [s]), ``reward_<term>``, ``com_error_m``, ``sole_error_m`` (mean
     over both soles), ``joint_error_rad`` (RMS), ``base_orientation_error_rad``,
     ``base_position_error_m``, ``com`` and ``com_ref`` (3,) [m, world], ``soles`` and
-    ``soles_ref`` (2, 3), ``base_position`` and ``base_position_ref`` (3,), ``fell`` (bool).
+    ``soles_ref`` (2, 3), ``base_position`` and ``base_position_ref`` (3,), ``tilt_rad``,
+    ``fell`` (bool), ``start_time`` [s]; from :meth:`step` also ``expert_status``
+    (``"optimal"``, ``"relaxed"``, ``"failed"`` or ``"none"``), ``expert_slack`` (‖s‖_∞ of the
+    stance rows' slack [m/s², rad/s²], 0 if none), ``expert_iterations`` (proxsuite's inner
+    iterations), ``expert_relaxed`` and ``expert_failed`` (this episode's counts),
+    ``push_force`` (3,) [N, world] applied during the step; with domain randomisation
+    ``floor_friction``, ``mass_scale`` (nbody,), ``com_offset_m`` (nbody, 3) and
+    ``actuator_strength`` (12,).
 
     ## Arguments
 
-    ``gym.make("HRP2Walk-v0", **kwargs)`` or ``HRP2WalkEnv(**kwargs)``:
+    ``gym.make("HRP2Walk-v0", **kwargs)`` or ``HRP2WalkEnv(**kwargs)``; a value out of range
+    raises ``ValueError`` naming the argument:
 
-    | keyword              | default      | meaning                                                |
-    |----------------------|--------------|--------------------------------------------------------|
-    | ``reference``        | default walk | a ``WalkingReference``, a path to one ``.npz``, or a   |
-    |                      |              | folder of ``.npz`` (one drawn per reset with           |
-    |                      |              | ``np_random``); robot SHA-256 checked                  |
-    | ``frame_skip``       | 10           | physics steps per env step                             |
-    | ``timestep``         | 0.002        | physics step [s]                                       |
-    | ``reset_noise_scale``| 0.01         | uniform noise ±scale on joint angles [rad] and all     |
-    |                      |              | velocities [rad/s, m/s] at reset                       |
-    | ``action_mode``      | ``"torque"`` | ``"torque"``, ``"residual"`` or ``"pd"``               |
-    | ``reward_weights``   | defaults     | :class:`RewardWeights` or a dict of its fields         |
-    | ``max_episode_steps``| None         | truncate after this many steps (None: reference end)   |
-    | ``min_base_height``  | 0.45         | termination height [m]                                 |
-    | ``max_tilt``         | 0.6          | termination tilt [rad]                                 |
-    | ``render_mode``      | None         | ``"human"`` or ``"rgb_array"``                         |
-    | ``width, height``    | 640, 480     | rgb_array image size [pixels]                          |
+    | keyword                 | default      | meaning                                             |
+    |-------------------------|--------------|-----------------------------------------------------|
+    | ``reference``           | default walk | a ``WalkingReference``, a path to one ``.npz``, or a|
+    |                         |              | folder of ``.npz`` (one drawn per reset with        |
+    |                         |              | ``np_random``); checked by                          |
+    |                         |              | :func:`envs.reference_checks.check_reference`       |
+    |                         |              | (``ReferenceFileError`` naming the key)             |
+    | ``frame_skip``          | 10           | physics steps per env step (integer >= 1)           |
+    | ``timestep``            | 0.002        | physics step [s], in (0, 0.01]                      |
+    | ``reset_noise_scale``   | 0.01         | uniform noise ±scale on joint angles [rad] and all  |
+    |                         |              | velocities [rad/s, m/s] at reset (>= 0)             |
+    | ``action_mode``         | ``"torque"`` | ``"torque"``, ``"residual"`` or ``"pd"``            |
+    | ``residual_scale``      | 0.1          | σ_r of the residual mode, in (0, 2]                 |
+    | ``random_start``        | False        | probability (or bool) of a random start time        |
+    | ``reward_weights``      | defaults     | :class:`RewardWeights` or a dict of its fields      |
+    | ``max_episode_steps``   | None         | truncate after this many steps (None: reference end)|
+    | ``min_base_height``     | 0.45         | termination height [m], >= 0                        |
+    | ``max_tilt``            | 0.6          | termination tilt [rad], in (0, π]                   |
+    | ``domain_randomization``| None         | None/False, True (defaults), a dict or a            |
+    |                         |              | :class:`~envs.robustness.DomainRandomization`       |
+    | ``push``                | None         | None/False, True (defaults), a dict or a            |
+    |                         |              | :class:`~envs.robustness.PushSettings`              |
+    | ``expert_solver``       | defaults     | :class:`envs.expert.SolverSettings` or a dict       |
+    | ``render_mode``         | None         | ``"human"`` (needs a display: else ``RuntimeError`` |
+    |                         |              | at construction) or ``"rgb_array"``                 |
+    | ``width, height``       | 640, 480     | rgb_array image size [pixels], at most 1280 × 720   |
+
+    ## Conventions
+
+    ``metadata["render_fps"]`` = 1 / control step. The env pickles at any time (the renderer
+    is dropped and rebuilt on demand).
 
     The env manages its own ``MjModel``/``MjData`` instead of subclassing Gymnasium's
     ``MujocoEnv``: the model is built in code (``envs.robot.build_mujoco_model``: floor and
@@ -194,46 +336,79 @@ class HRP2WalkEnv(gym.Env):
     step needs its own substep loop for the ``"pd"`` mode.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    metadata = {"render_modes": ["human", "rgb_array"],
+                "render_fps": 1.0 / (DEFAULT_TIMESTEP * DEFAULT_FRAME_SKIP)}
 
     def __init__(self, reference: WalkingReference | str | os.PathLike | None = None,
-                 frame_skip: int = 10, timestep: float = 0.002, reset_noise_scale: float = 0.01,
-                 action_mode: str = "torque", reward_weights: RewardWeights | dict | None = None,
+                 frame_skip: int = DEFAULT_FRAME_SKIP, timestep: float = DEFAULT_TIMESTEP,
+                 reset_noise_scale: float = 0.01, action_mode: str = "torque",
+                 residual_scale: float = DEFAULT_RESIDUAL_SCALE,
+                 random_start: bool | float = False,
+                 reward_weights: RewardWeights | dict | None = None,
                  max_episode_steps: int | None = None, min_base_height: float = 0.45,
-                 max_tilt: float = 0.6, render_mode: str | None = None, width: int = 640,
-                 height: int = 480):
+                 max_tilt: float = 0.6,
+                 domain_randomization: DomainRandomization | dict | bool | None = None,
+                 push: PushSettings | dict | bool | None = None,
+                 expert_solver=None,
+                 render_mode: str | None = None, width: int = 640, height: int = 480):
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected one of "
                              f"{self.metadata['render_modes']} or None")
-        if not isinstance(frame_skip, (int, np.integer)) or frame_skip < 1:
-            raise ValueError(f"frame_skip must be a positive integer, got {frame_skip!r}")
+        if render_mode == "human":
+            ok, why = _has_display()
+            if not ok:
+                raise RuntimeError(f"render_mode='human' needs a display, but {why}; use "
+                                   "render_mode='rgb_array' (offscreen) instead")
+        self.frame_skip = _check_int("frame_skip", frame_skip)
+        timestep = _check_number("timestep", timestep, 0.0, 0.01, low_open=True)
+        self.reset_noise_scale = _check_number("reset_noise_scale", reset_noise_scale, 0.0)
+        self.residual_scale = _check_number("residual_scale", residual_scale, 0.0, 2.0,
+                                            low_open=True)
+        if isinstance(random_start, (bool, np.bool_)):
+            random_start = 1.0 if random_start else 0.0
+        self.random_start = _check_number("random_start", random_start, 0.0, 1.0)
+        self.max_episode_steps = (None if max_episode_steps is None
+                                  else _check_int("max_episode_steps", max_episode_steps))
+        self.min_base_height = _check_number("min_base_height", min_base_height, 0.0)
+        self.max_tilt = _check_number("max_tilt", max_tilt, 0.0, math.pi, low_open=True)
         if reward_weights is None:
             reward_weights = RewardWeights()
         elif isinstance(reward_weights, dict):
+            known = {f.name for f in fields(RewardWeights)}
+            unknown = set(reward_weights) - known
+            if unknown:
+                raise ValueError(f"reward_weights has unknown keys {sorted(unknown)}; known: "
+                                 f"{sorted(known)}")
             reward_weights = RewardWeights(**reward_weights)
+        elif not isinstance(reward_weights, RewardWeights):
+            raise ValueError(f"reward_weights must be None, a dict or a RewardWeights, got "
+                             f"{reward_weights!r}")
         self.reward_weights = reward_weights
         self._terms = tuple((getattr(reward_weights, t), getattr(reward_weights, "k_" + t))
                             for t in RewardWeights.TERMS)
+        self.domain_randomization = as_settings(DomainRandomization, domain_randomization,
+                                                "domain_randomization")
+        self.push_settings = as_settings(PushSettings, push, "push")
         self.action_mode = action_mode
-        self.frame_skip = int(frame_skip)
-        self.reset_noise_scale = float(reset_noise_scale)
-        self.max_episode_steps = max_episode_steps
-        self.min_base_height = float(min_base_height)
-        self.max_tilt = float(max_tilt)
         self.render_mode = render_mode
-        self.width, self.height = int(width), int(height)
 
         self._sha = robot_sha256()
-        self._reference_pool = self._resolve_reference(reference)
         self._loaded: dict[str, WalkingReference] = {}
+        self._reference_pool = self._resolve_reference(reference)
         self._tracks: dict[int, _Track] = {}
 
         self.model = build_mujoco_model(timestep=timestep)
         self.data = mujoco.MjData(self.model)
+        max_w, max_h = self.model.vis.global_.offwidth, self.model.vis.global_.offheight
+        self.width = _check_int("width", width)
+        self.height = _check_int("height", height)
+        if self.width > max_w or self.height > max_h:
+            raise ValueError(f"width, height = {self.width}, {self.height} exceed the offscreen "
+                             f"buffer {max_w} x {max_h}")
         self.dt = self.model.opt.timestep * self.frame_skip
-        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.dt}
         self.tau_max = torque_limits()
         self._base_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BASE_BODY)
         self._sole_sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, s)
@@ -253,21 +428,51 @@ class HRP2WalkEnv(gym.Env):
         self.kp = self.tau_max / 0.25
         self.kd = self.kp / 50.0
         self.pd_range = 0.5
+        self._randomizer = ModelRandomizer(self.model, self._floor)
+        self._dr_info: dict[str, Any] = {}
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(NJ,), dtype=np.float32)
-        obs_dim = 1 + 3 + 3 + 3 + NJ + NJ + 3 + 2 + N_PREVIEW * (NJ + 3 + 6)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
 
-        self._expert = None
         self._renderer = None
         self._viewer = None
         self._camera = None
         self.track: _Track | None = None
         self.time = 0.0
+        self.start_time = 0.0
         self._steps = 0
+        self._needs_reset = True
+        self._version = 0  # counts states: the expert's answer is cached per state
+        self._expert_cache: tuple[int, np.ndarray] | None = None
+        self._expert_status_version = -1
+        self._push_force = np.zeros(3)
+        self._push_end = -math.inf
+        self._next_push = math.inf
+        # the expert is built now (~20 ms), so that no expert_action() call pays for it
+        from envs.expert import InverseDynamicsController, SolverSettings
+        if isinstance(expert_solver, dict):
+            expert_solver = SolverSettings(**expert_solver)
+        elif expert_solver is not None and not isinstance(expert_solver, SolverSettings):
+            raise ValueError(f"expert_solver must be None, a dict or a SolverSettings, got "
+                             f"{expert_solver!r}")
+        self._expert = None
         self._select_reference(0)
+        self._expert = InverseDynamicsController(self.reference, solver=expert_solver)
 
     # ------------------------------------------------------------------ references
+    def _load(self, path: str | os.PathLike) -> WalkingReference:
+        key = str(path)
+        if key not in self._loaded:
+            try:
+                reference = WalkingReference.load(path, robot_sha256=self._sha)
+            except ReferenceFileError:
+                raise
+            except Exception as exc:  # noqa: BLE001  (a malformed array the loader chokes on)
+                raise ReferenceFileError(f"walking reference {path} is malformed: {exc}") from exc
+            check_reference(reference, str(path))
+            self._loaded[key] = reference
+        return self._loaded[key]
+
     def _resolve_reference(self, reference) -> list:
         if reference is None:
             from envs.default_reference import default_reference_path
@@ -277,7 +482,11 @@ class HRP2WalkEnv(gym.Env):
                 raise ReferenceFileError(
                     f"walking reference was made for robot SHA-256 {reference.robot_sha256}, "
                     f"not the installed model ({self._sha})")
+            check_reference(reference)
             return [reference]
+        if not isinstance(reference, (str, os.PathLike)):
+            raise ValueError(f"reference must be None, a WalkingReference, a path or a folder, "
+                             f"got {type(reference).__name__}")
         path = Path(reference)
         if path.is_dir():
             files = sorted(path.glob("*.npz"))
@@ -285,22 +494,20 @@ class HRP2WalkEnv(gym.Env):
                 raise ReferenceFileError(f"reference folder {path} holds no .npz file")
             # validate every file now, so a bad one fails at construction, not mid-training
             for f in files:
-                WalkingReference.load(f, robot_sha256=self._sha)
+                self._load(f)
             return [str(f) for f in files]
-        WalkingReference.load(path, robot_sha256=self._sha)
+        self._load(path)
         return [str(path)]
 
     def _select_reference(self, index: int) -> None:
-        item = self._reference_pool[index]
-        if isinstance(item, str):
-            if item not in self._loaded:
-                self._loaded[item] = WalkingReference.load(item, robot_sha256=self._sha)
-            item = self._loaded[item]
-        if id(item) not in self._tracks:
-            self._tracks[id(item)] = _Track(item)
-        self.track = self._tracks[id(item)]
+        if index not in self._tracks:
+            item = self._reference_pool[index]
+            if isinstance(item, str):
+                item = self._load(item)
+            self._tracks[index] = _Track(item)
+        self.track = self._tracks[index]
         if self._expert is not None:
-            self._expert.set_reference(item)
+            self._expert.set_reference(self.track.reference)
 
     @property
     def reference(self) -> WalkingReference:
@@ -309,14 +516,33 @@ class HRP2WalkEnv(gym.Env):
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        options = {} if options is None else options
+        unknown = set(options) - set(RESET_OPTIONS)
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}; known: {list(RESET_OPTIONS)}")
+        rng = self.np_random
         if len(self._reference_pool) > 1:
-            self._select_reference(int(self.np_random.integers(len(self._reference_pool))))
-        ref = self.reference
-        qpos, qvel = pin_to_mj(ref.q[0], ref.v[0])
+            self._select_reference(int(rng.integers(len(self._reference_pool))))
+        ref, m, d = self.reference, self.model, self.data
+        duration = self.track.duration
+        last_start = duration - self.dt
+        if options.get("start_time") is not None:
+            start = _check_number("options['start_time']", options["start_time"], 0.0)
+            if start > last_start + 1e-9:
+                raise ValueError(f"options['start_time'] must be in [0, T − dt] = [0, "
+                                 f"{last_start:.6g}] s for this reference, got {start!r}")
+        elif self.random_start > 0 and rng.random() < self.random_start:
+            start = self.dt * int(rng.integers(int(last_start / self.dt + 1e-9) + 1))
+        else:
+            start = 0.0
+        if self.domain_randomization is not None:
+            self._dr_info = self._randomizer.apply(self.domain_randomization, rng)
+            mujoco.mj_setConst(m, d)
+        sample = ref.at(start)
+        qpos, qvel = pin_to_mj(sample.q, sample.v)
         noise = self.reset_noise_scale
-        qpos[7:] += self.np_random.uniform(-noise, noise, NJ)
-        qvel += self.np_random.uniform(-noise, noise, qvel.shape)
-        m, d = self.model, self.data
+        qpos[7:] += rng.uniform(-noise, noise, NJ)
+        qvel += rng.uniform(-noise, noise, qvel.shape)
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos
         d.qvel[:] = qvel
@@ -324,10 +550,15 @@ class HRP2WalkEnv(gym.Env):
         lowest = min(d.site_xpos[s][2] for s in self._sole_sites)
         d.qpos[2] -= lowest  # put the lowest sole on the floor
         mujoco.mj_forward(m, d)
-        self.time = 0.0
+        self.start_time = self.time = start
         self._steps = 0
-        if self._expert is not None:
-            self._expert.reset()
+        self._needs_reset = False
+        self._version += 1
+        self._push_force[:] = 0.0
+        self._push_end = -math.inf
+        self._next_push = (start + rng.uniform(*self.push_settings.interval)
+                           if self.push_settings is not None else math.inf)
+        self._expert.reset()
         obs, _, info = self._observe()
         if self.render_mode == "human":
             self.render()
@@ -341,14 +572,42 @@ class HRP2WalkEnv(gym.Env):
             raise ValueError(f"action must be finite, got {action}")
         return action.clip(-1.0, 1.0)
 
+    def apply_push(self, force, duration: float) -> None:
+        """Push the base body (at its CoM) with ``force`` (3,) [N, world frame] for ``duration``
+        [s] from now (rounded to whole control steps), replacing any push in progress."""
+        force = np.asarray(force, dtype=float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)):
+            raise ValueError(f"force must be a finite (3,) vector [N], got {force!r}")
+        duration = _check_number("duration", duration, 0.0, low_open=True)
+        self._push_force[:] = force
+        self._push_end = self.time + duration
+
+    def _update_push(self) -> None:
+        settings = self.push_settings
+        if settings is not None and self.time >= self._next_push - 1e-9:
+            rng = self.np_random
+            magnitude = rng.uniform(*settings.force)
+            angle = rng.uniform(0.0, 2.0 * math.pi)
+            self.apply_push((magnitude * math.cos(angle), magnitude * math.sin(angle), 0.0),
+                            settings.duration)
+            self._next_push += rng.uniform(*settings.interval)
+        if self.time >= self._push_end - 1e-9:
+            self._push_force[:] = 0.0
+        self.data.xfrc_applied[self._base_id, :3] = self._push_force
+
     def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("step() called after the episode ended (terminated or truncated) "
+                               "or before the first reset(); call reset() first")
         action = self._check_action(action)
         m, d = self.model, self.data
+        expert_called = self._expert_status_version == self._version
+        if self.push_settings is not None or self._push_end > -math.inf:
+            self._update_push()
         if self.action_mode == "pd":
             k, s = self.track.index(self.time)
-            ref = self.reference
             target = self.track.lerp(self.track.joints, k, s) + self.pd_range * action
-            tau_ff = ref.tau[k]
+            tau_ff = self.reference.tau[k]
             lo, hi = -self.tau_max, self.tau_max
             for _ in range(self.frame_skip):
                 tau = tau_ff + self.kp * (target - d.qpos[7:]) - self.kd * d.qvel[6:]
@@ -356,17 +615,29 @@ class HRP2WalkEnv(gym.Env):
                 mujoco.mj_step(m, d)
         else:
             if self.action_mode == "residual":
-                action = np.clip(self.expert_action() + action, -1.0, 1.0)
+                action = np.clip(self.expert_action() + self.residual_scale * action, -1.0, 1.0)
+                expert_called = True
             d.ctrl[:] = action * self.tau_max
             mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        self.time += self.dt
         self._steps += 1
+        self._version += 1
+        self.time = self.start_time + self._steps * self.dt
         obs, reward, info = self._observe()
+        status = self._expert.last_status if expert_called else None
+        counts = self._expert.counts
+        info["expert_status"] = "none" if status is None else status.status
+        info["expert_slack"] = 0.0 if status is None else status.slack
+        info["expert_iterations"] = 0 if status is None else status.iterations
+        info["expert_relaxed"] = counts["relaxed"]
+        info["expert_failed"] = counts["failed"]
+        info["push_force"] = self._push_force.copy()
         terminated = info["fell"]
-        truncated = (self.time >= self.track.duration - 1e-9) or (
+        truncated = (self.track.duration - self.time < self.dt - 1e-9) or (
             self.max_episode_steps is not None and self._steps >= self.max_episode_steps)
+        if terminated or truncated:
+            self._needs_reset = True
         if self.render_mode == "human":
             self.render()
         return obs, reward, bool(terminated), bool(truncated), info
@@ -375,14 +646,17 @@ class HRP2WalkEnv(gym.Env):
     @property
     def expert(self):
         """The :class:`envs.expert.InverseDynamicsController` for the current reference."""
-        if self._expert is None:
-            from envs.expert import InverseDynamicsController
-            self._expert = InverseDynamicsController(self.reference)
         return self._expert
 
     def expert_action(self) -> np.ndarray:
-        """(12,) the expert's normalised torque action for the current state (float32)."""
-        return self.expert.action(self.data.qpos, self.data.qvel, self.time).astype(np.float32)
+        """(12,) the expert's normalised torque action for the current state (float32, in
+        [−1, 1], finite); computed once per state (a second call returns a copy)."""
+        cache = self._expert_cache
+        if cache is None or cache[0] != self._version:
+            action = self._expert.action(self.data.qpos, self.data.qvel, self.time)
+            cache = self._expert_cache = (self._version, action.astype(np.float32))
+            self._expert_status_version = self._version
+        return cache[1].copy()
 
     # ------------------------------------------------------------------ observation
     def _base(self):
@@ -399,7 +673,7 @@ class HRP2WalkEnv(gym.Env):
 
     def _get_obs(self, k: int, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         d, tr = self.data, self.track
-        obs = np.empty(self.observation_space.shape[0])
+        obs = np.empty(OBS_DIM)
         obs[0] = pos[2]
         obs[1:4] = -rot[2]  # world -z in base frame: rot.T @ (0, 0, -1)
         obs[4:7] = rot.T @ d.qvel[:3]
@@ -407,10 +681,10 @@ class HRP2WalkEnv(gym.Env):
         obs[10:22] = d.qpos[7:]
         obs[22:34] = d.qvel[6:]
         phase = 2 * np.pi * self.time / tr.duration
-        obs[34] = np.sin(phase)
-        obs[35] = np.cos(phase)
+        obs[34] = math.sin(phase)
+        obs[35] = math.cos(phase)
         obs[36] = tr.duration - self.time
-        obs[37:39] = tr.contacts[min(int(round(self.time / tr.dt)), tr.n)]
+        obs[37:39] = tr.contacts[min(int(self.time / tr.dt + 1e-9), tr.n)]
         preview = tr.preview[k + 1:k + 1 + N_PREVIEW].copy()  # (N_PREVIEW, 21)
         preview[:, :NJ] -= d.qpos[7:]
         points = preview[:, NJ:].reshape(3 * N_PREVIEW, 3)  # CoM, left sole, right sole
@@ -436,7 +710,7 @@ class HRP2WalkEnv(gym.Env):
         dot = abs(float(quat_ref @ d.qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
         angle = 2.0 * math.acos(min(dot, 1.0))
         errors = (joint_err2, vel_err2, com_err2, float(sole_err @ sole_err), angle * angle)
-        info: dict[str, Any] = {"time": self.time}
+        info: dict[str, Any] = {"time": self.time, "start_time": self.start_time}
         reward = 0.0
         for term, (weight, sharpness), err2 in zip(RewardWeights.TERMS, self._terms, errors):
             value = weight * math.exp(-sharpness * err2)
@@ -452,6 +726,8 @@ class HRP2WalkEnv(gym.Env):
             com=com, com_ref=com_ref, soles=soles.copy(), soles_ref=soles_ref,
             base_position=pos.copy(), base_position_ref=base_ref, tilt_rad=tilt,
             fell=bool(pos[2] < self.min_base_height or tilt > self.max_tilt or self._bad_contact()))
+        if self._dr_info:
+            info.update(self._dr_info)
         return reward, info
 
     def _bad_contact(self) -> bool:
@@ -460,6 +736,12 @@ class HRP2WalkEnv(gym.Env):
             return False
         geoms = d.contact.geom[:d.ncon]
         return bool(self._bad_pair[geoms[:, 0], geoms[:, 1]].any())
+
+    # ------------------------------------------------------------------ pickling
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = state["_viewer"] = state["_camera"] = None  # rebuilt on demand
+        return state
 
     # ------------------------------------------------------------------ rendering
     def _tracking_camera(self) -> mujoco.MjvCamera:
@@ -500,4 +782,5 @@ class HRP2WalkEnv(gym.Env):
             self._viewer = None
 
 
-__all__ = ["HRP2WalkEnv", "RewardWeights", "N_PREVIEW", "ACTION_MODES"]
+__all__ = ["HRP2WalkEnv", "RewardWeights", "N_PREVIEW", "ACTION_MODES", "OBS_LAYOUT",
+           "OBS_SLICES", "DEFAULT_RESIDUAL_SCALE"]

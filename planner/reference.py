@@ -60,6 +60,22 @@ class ReferenceSample:
     sole_positions: np.ndarray
 
 
+def _strict_json(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None, so that ``json.dumps(...,
+    allow_nan=False)`` writes strict JSON (``null``, not the ``NaN`` that strict readers reject)."""
+    if isinstance(value, dict):
+        return {key: _strict_json(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict_json(item) for item in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return _strict_json(value.tolist())
+    return value
+
+
 def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
     """Spherical interpolation of unit quaternions (any component order), shortest arc."""
     dot = float(np.dot(q0, q1))
@@ -146,7 +162,8 @@ class WalkingReference:
 
     # ------------------------------------------------------------------ I/O
     def save(self, path: str | os.PathLike) -> Path:
-        """Write one ``.npz`` atomically (a temporary file renamed over ``path``)."""
+        """Write one ``.npz`` atomically (a temporary file renamed over ``path``); ``meta`` as
+        strict JSON (non-finite numbers written as ``null``)."""
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
@@ -155,7 +172,8 @@ class WalkingReference:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz.tmp")
         try:
             with os.fdopen(fd, "wb") as f:
-                np.savez(f, meta=np.array(json.dumps(self.meta, sort_keys=True)), **arrays)
+                meta = json.dumps(_strict_json(self.meta), sort_keys=True, allow_nan=False)
+                np.savez(f, meta=np.array(meta), **arrays)
             os.replace(tmp, path)
         except BaseException:
             if os.path.exists(tmp):
