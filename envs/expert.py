@@ -45,8 +45,9 @@ the QP's exact optimum whenever it satisfies the inequalities (convex problem), 
 case at almost every step of a walk (the planned wrenches are well inside their cones). Only
 otherwise (10-20 % of the steps at a 40 ms control step, mostly around touch-down, often with
 many cone rows active at once) the full QP is solved with ``proxsuite.proxqp.dense``,
-warm-started from the KKT solution (the proxsuite object is built once and only updated, its
-sizes never change, so contact switches need no new solver). A primal-dual active-set loop on
+warm-started from the KKT solution (its sizes never change, so contact switches change only
+its data; a fresh proxsuite object per solve, ~10 µs, keeps each result a function of the state
+alone). A primal-dual active-set loop on
 the KKT system was tried instead and settled only ~40 % of those steps (degenerate cone rows).
 
 Bounded time, any state (issue 9). Away from the plan (a learner's or a noisy action) the stance
@@ -222,7 +223,7 @@ class InverseDynamicsController:
     inequality (solved by proxsuite), ``failures`` those where proxsuite stopped at its cap.
 
     Pickles (the Pinocchio model travels in Pinocchio's text form: its binary form does not
-    round-trip a model built from MJCF; the proxsuite solver is rebuilt on first use).
+    round-trip a model built from MJCF), and the copy continues exactly like the original.
     """
 
     def __init__(self, reference: WalkingReference, gains: ExpertGains | None = None,
@@ -315,7 +316,7 @@ class InverseDynamicsController:
     # ----------------------------------------------------------------- pickling
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in ("model", "data", "_qp"):
+        for key in ("model", "data", "_qp"):  # (a pickled proxsuite QP crashes when used)
             state.pop(key)
         # Pinocchio's binary serialisation (what pickle uses) does not read back a model built
         # from MJCF ("input stream error"); its text form does
@@ -601,11 +602,11 @@ class InverseDynamicsController:
         if not (math.isfinite(x0.sum()) and math.isfinite(y0.sum())):
             x0[:] = 0.0
             y0 = np.zeros(self.n_eq)
-        if self._qp is None:
-            self._qp = self._new_qp()
-            self._qp.init(H, gvec, A, self._b, C_soft, lo, up)
-        else:
-            self._qp.update(H, gvec, A, self._b, C_soft, lo, up)
+        # a new solver every time (~10 µs here): the result is then a function of this call's
+        # data only, not of the calls before it (proxsuite keeps its penalty parameters across
+        # solves), so episodes are reproducible and copies continue exactly
+        self._qp = self._new_qp()
+        self._qp.init(H, gvec, A, self._b, C_soft, lo, up)
         qp, st = self._qp, self.solver
         deadline = time.perf_counter() + st.time_limit
         # 1. the hard QP, warm-started from the KKT solution (on the plan it always solves)
@@ -621,7 +622,7 @@ class InverseDynamicsController:
         for i in range(2):
             if contacts[i]:
                 A[6 + 6 * i:12 + 6 * i, n + 6 * i:n + 6 * i + 6] = -np.eye(6)
-        qp.update(H, gvec, A, self._b, C_soft, lo, up)
+        qp.init(H, gvec, A, self._b, C_soft, lo, up)
         # (proxsuite's default augmented-Lagrangian BCL update stalls on these feasible problems
         # or wrongly declares them infeasible ~20 % of the time off the plan; the plain update
         # settles them)

@@ -28,8 +28,11 @@ DEFAULT_TIMESTEP = 0.002
 """[s] physics step."""
 DEFAULT_FRAME_SKIP = 10
 """Physics steps per env step (a 20 ms control step)."""
-DEFAULT_RESIDUAL_SCALE = 0.1
-"""Residual mode: an action of ±1 adds ±0.1 τ_max to the expert (see the README for the choice)."""
+DEFAULT_RESIDUAL_SCALE = 0.05
+"""Residual mode: an action of ±1 adds ±5 % of τ_max to the expert. Chosen so that SB3's default
+PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under such noise the
+expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
+at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
 
 OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
@@ -212,7 +215,7 @@ class HRP2WalkEnv(gym.Env):
     |-----------------------|------------------------------------------------------------------------|
     | ``"torque"`` (default)| torque ``τ_j = a_j · τ_max,j`` [N m], held over the control step       |
     | ``"residual"``        | ``τ_j = clip(a*_j + σ_r a_j, −1, 1) · τ_max,j``, a* the expert action, |
-    |                       | σ_r = ``residual_scale`` (default 0.1: ±1 adds ±10 % of the range)    |
+    |                       | σ_r = ``residual_scale`` (default 0.05: ±1 adds ±5 % of the range)    |
     | ``"pd"``              | target ``q̂_j + 0.5 a_j`` [rad] about the reference; at every physics  |
     |                       | step ``τ = τ̂ + K_p (target − q) − K_d q̇``, clipped to ``±τ_max``,    |
     |                       | ``K_p = τ_max / 0.25 rad`` [N m/rad], ``K_d = K_p / 50`` [N m s/rad]   |
@@ -310,7 +313,7 @@ class HRP2WalkEnv(gym.Env):
     | ``reset_noise_scale``   | 0.01         | uniform noise ±scale on joint angles [rad] and all  |
     |                         |              | velocities [rad/s, m/s] at reset (>= 0)             |
     | ``action_mode``         | ``"torque"`` | ``"torque"``, ``"residual"`` or ``"pd"``            |
-    | ``residual_scale``      | 0.1          | σ_r of the residual mode, in (0, 2]                 |
+    | ``residual_scale``      | 0.05         | σ_r of the residual mode, in (0, 2]                 |
     | ``random_start``        | False        | probability (or bool) of a random start time        |
     | ``reward_weights``      | defaults     | :class:`RewardWeights` or a dict of its fields      |
     | ``max_episode_steps``   | None         | truncate after this many steps (None: reference end)|

@@ -86,7 +86,10 @@ def as_settings(cls, value, name: str):
         unknown = set(value) - known
         if unknown:
             raise ValueError(f"{name} has unknown keys {sorted(unknown)}; known: {sorted(known)}")
-        return cls(**value)
+        try:
+            return cls(**value)
+        except ValueError as exc:
+            raise ValueError(f"{name}: {exc}") from None
     raise ValueError(f"{name} must be None, a bool, a dict or a {cls.__name__}, got {value!r}")
 
 

@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 
 from envs import robot
-from planner.centroidal import GRAVITY, CentroidalProblem, CentroidalSettings, CentroidalSolution
+from planner.centroidal import GRAVITY, CentroidalProblem, CentroidalSettings
 from planner.consensus import Consensus
 from planner.errors import PlanningError
 from planner.gait import GaitParameters, build_gait
@@ -165,7 +165,7 @@ def test_failed_solve_raises_planning_error(hrp2):
     with pytest.raises(PlanningError, match="centroidal solve failed") as info:
         small.solve_initial()
     assert info.value.subproblem == "centroidal"
-    assert isinstance(CentroidalSolution, type)
+    assert "Maximum_Iterations_Exceeded" in str(info.value)  # IPOPT's status, named
 
 
 def test_span_form_generators_lie_in_the_face_form_cone(problem):

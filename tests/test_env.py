@@ -214,13 +214,208 @@ def test_falling_terminates_and_end_truncates():
 
 
 def test_rgb_array_render():
-    pytest.importorskip("mujoco")
+    """Offscreen rendering works here (MUJOCO_GL=osmesa, set by conftest): a frame of the asked
+    size that shows the robot, and a different frame when the robot's pose changes."""
     e = HRP2WalkEnv(render_mode="rgb_array", width=160, height=120)
     e.reset(seed=0)
-    try:
-        frame = e.render()
-    except Exception as exc:  # no OpenGL backend here
-        pytest.skip(f"no rendering backend: {exc}")
+    frame = e.render()
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    again = e.render()  # (the tracking camera may still settle a little)
+    e.data.qpos[7 + 3] += 1.0  # bend the right knee by 1 rad
+    import mujoco
+    mujoco.mj_forward(e.model, e.data)
+    bent = e.render()
+    changed = lambda a, b: np.abs(a.astype(int) - b.astype(int)).sum(axis=2).astype(bool).mean()  # noqa: E731
+    assert changed(again, bent) > 0.002 and changed(again, bent) > 5 * changed(frame, again)
     e.close()
     assert e._renderer is None
+
+
+# ---------------------------------------------------------------- strict inputs (issue 9)
+def _modified(tmp_path, name, **changes):
+    """The default walk saved with some arrays replaced (``None``: key removed from the file)."""
+    data = dict(np.load(default_reference_path(), allow_pickle=False))
+    for key, value in changes.items():
+        data[key] = value(data[key]) if callable(value) else value
+    path = tmp_path / f"{name}.npz"
+    np.savez(path, **data)
+    return path
+
+
+def _nan_at(index):
+    def change(arr):
+        arr = arr.astype(float).copy()
+        arr[index] = np.nan
+        return arr
+    return change
+
+
+MALFORMED = {
+    # name: (key named in the error, changes)
+    "q_columns": ("q", {"q": lambda a: a[:, :-1]}),
+    "v_columns": ("v", {"v": lambda a: np.hstack([a, a[:, :1]])}),
+    "tau_columns": ("tau", {"tau": lambda a: a[:, :10]}),
+    "q_nan": ("q", {"q": _nan_at((5, 9))}),
+    "v_inf": ("v", {"v": lambda a: np.where(np.arange(a.shape[1]) == 3, np.inf, a)}),
+    "tau_nan": ("tau", {"tau": _nan_at((0, 0))}),
+    "com_nan": ("com", {"com": _nan_at((3, 2))}),
+    "wrenches_nan": ("wrenches", {"wrenches": _nan_at((1, 0, 2))}),
+    "t_offset": ("t", {"t": lambda a: a + 1.0}),
+    "t_non_uniform": ("t", {"t": lambda a: np.concatenate([a[:10], a[10:] + 0.005])}),
+    "t_decreasing": ("t", {"t": lambda a: a[::-1].copy()}),
+    "t_repeated": ("t", {"t": lambda a: np.concatenate([a[:5], a[4:-1]])}),
+    "footsteps_shape": ("footsteps", {"footsteps": lambda a: a[:, :, :2]}),
+    "footsteps_empty": ("footsteps", {"footsteps": lambda a: a[:0]}),
+    "contacts_shape": ("contacts", {"contacts": lambda a: a[:, :1]}),
+    "quaternion_norm": ("q", {"q": lambda a: np.hstack([a[:, :3], 2 * a[:, 3:7], a[:, 7:]])}),
+}
+
+
+@pytest.mark.parametrize("case", list(MALFORMED))
+def test_malformed_reference_file_raises_naming_the_key(tmp_path, case):
+    key, changes = MALFORMED[case]
+    path = _modified(tmp_path, case, **changes)
+    with pytest.raises(ReferenceFileError, match=f"'{key}'"):
+        HRP2WalkEnv(reference=path)
+
+
+def test_reference_with_fewer_than_two_knots_raises(tmp_path):
+    ref = standing_reference(0.02)  # one interval: two knots, accepted
+    HRP2WalkEnv(reference=ref).close()
+    one = {key: getattr(ref, key)[:1] for key in ("t", "q", "v", "contacts", "com", "momentum",
+                                                  "centroidal_com", "centroidal_momentum",
+                                                  "sole_positions")}
+    one.update(tau=ref.tau[:0], wrenches=ref.wrenches[:0], centroidal_wrenches=ref.centroidal_wrenches[:0])
+    path = _modified(tmp_path, "one_knot", **one)
+    with pytest.raises(ReferenceFileError, match="'t'.*two knots"):
+        HRP2WalkEnv(reference=path)
+
+
+def test_malformed_in_memory_reference_raises(tmp_path):
+    ref = standing_reference(0.5)
+    ref.v[3, 2] = np.nan
+    with pytest.raises(ReferenceFileError, match="'v'"):
+        HRP2WalkEnv(reference=ref)
+
+
+def test_one_malformed_file_in_a_folder_fails_at_construction(tmp_path):
+    shutil.copy(default_reference_path(), tmp_path / "good.npz")
+    _modified(tmp_path, "bad", t=lambda a: a + 0.5)
+    with pytest.raises(ReferenceFileError, match="bad.npz.*'t'"):
+        HRP2WalkEnv(reference=tmp_path)
+
+
+BAD_ARGUMENTS = [
+    ("timestep", 0.0), ("timestep", -0.002), ("timestep", np.nan), ("frame_skip", 0),
+    ("frame_skip", 2.5), ("reset_noise_scale", -0.01), ("reset_noise_scale", np.inf),
+    ("width", 1281), ("height", 721), ("width", 0), ("max_episode_steps", 0),
+    ("min_base_height", -1.0), ("max_tilt", 0.0), ("max_tilt", 4.0), ("residual_scale", 0.0),
+    ("residual_scale", -0.1), ("random_start", 1.5), ("random_start", -0.1),
+    ("reward_weights", {"joint_pos": 0.9}),  # sum 1.55
+    ("reward_weights", {"joint_pos": -0.35, "joint_vel": 0.8}),  # sum 1, a negative weight
+    ("reward_weights", {"k_com": -1.0}), ("reward_weights", {"joint_angles": 0.35}),
+    ("domain_randomization", {"mass_scale": (1.1, 0.9)}), ("domain_randomization", {"gravity": 1}),
+    ("push", {"force": (-10.0, 10.0)}), ("push", {"duration": 0.0}),
+]
+
+
+@pytest.mark.parametrize("name, value", BAD_ARGUMENTS)
+def test_argument_out_of_range_raises_naming_it(name, value):
+    with pytest.raises(ValueError, match=name):
+        HRP2WalkEnv(**{name: value})
+
+
+def test_human_render_without_display_raises_at_construction(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="display"):
+        HRP2WalkEnv(render_mode="human")
+    with pytest.raises(RuntimeError, match="display"):
+        gym.make("HRP2Walk-v0", render_mode="human")
+
+
+def test_unknown_reset_option_raises(env):
+    with pytest.raises(ValueError, match="start_tme"):
+        env.reset(seed=0, options={"start_tme": 1.0})
+
+
+# ---------------------------------------------------------------- conventions (issue 9)
+def test_spec_max_episode_steps_is_the_default_walks_length():
+    e = gym.make("HRP2Walk-v0")
+    steps = round(load_default_reference().duration / e.unwrapped.dt)
+    assert e.spec.max_episode_steps == steps
+    e.reset(seed=0)
+    n, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = e.step(e.unwrapped.expert_action())
+        n, done = n + 1, terminated or truncated
+    assert truncated and not terminated and n == steps
+    e.close()
+
+
+@pytest.mark.parametrize("frame_skip", [3, 10, 20])
+def test_render_fps_is_one_over_the_control_step(frame_skip):
+    e = HRP2WalkEnv(frame_skip=frame_skip)
+    assert e.metadata["render_fps"] == pytest.approx(1.0 / (e.model.opt.timestep * frame_skip), rel=1e-12)
+    assert HRP2WalkEnv.metadata["render_fps"] == pytest.approx(1.0 / HRP2WalkEnv().dt)
+
+
+def test_step_after_terminal_step_raises():
+    e = HRP2WalkEnv()
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(np.zeros(12))  # before the first reset
+    e.reset(seed=0)
+    terminated = False
+    for _ in range(500):
+        _, _, terminated, truncated, _ = e.step(np.zeros(12))
+        if terminated or truncated:
+            break
+    assert terminated
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(np.zeros(12))
+    e.reset(seed=0)
+    e.step(np.zeros(12))  # fine again
+    e = HRP2WalkEnv(reference=standing_reference(0.1))
+    e.reset(seed=0)
+    assert [e.step(e.expert_action())[3] for _ in range(5)] == [False] * 4 + [True]
+    with pytest.raises(RuntimeError, match="reset"):
+        e.step(e.expert_action())
+
+
+def test_saved_meta_is_strict_json(tmp_path):
+    import json
+    ref = standing_reference(0.2)
+    ref.meta["residuals"] = [1.0, float("nan"), float("inf")]
+    ref.meta["nested"] = {"gap": np.float64("nan"), "n": np.int64(3)}
+    path = ref.save(tmp_path / "walk.npz")
+    text = str(np.load(path)["meta"])
+
+    def reject(constant):
+        raise ValueError(f"non-strict JSON constant {constant}")
+    meta = json.loads(text, parse_constant=reject)
+    assert meta["residuals"] == [1.0, None, None] and meta["nested"] == {"gap": None, "n": 3}
+
+
+@pytest.mark.parametrize("mode", ["torque", "residual", "pd"])
+def test_env_pickles_at_any_time(mode):
+    """Before reset, after reset, after expert calls and mid-episode: the copy continues exactly
+    like the original (MuJoCo state, RNG, expert)."""
+    import pickle
+    e = HRP2WalkEnv(action_mode=mode, push=True, domain_randomization=True)
+    pickle.loads(pickle.dumps(e)).close()  # before reset
+    e.reset(seed=5)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-0.1, 0.1, (30, 12)).astype(np.float32)
+    for a in actions[:10]:
+        e.expert_action()
+        e.step(a)
+    copy = pickle.loads(pickle.dumps(e))
+    for a in actions[10:]:
+        out = [env.step(np.clip(env.expert_action() + a, -1, 1) if mode == "torque" else a)
+               for env in (e, copy)]
+        assert np.array_equal(out[0][0], out[1][0]) and out[0][1] == out[1][1]
+        assert out[0][4]["expert_status"] == out[1][4]["expert_status"]
+        if out[0][2] or out[0][3]:
+            break
+    obs = [env.reset()[0] for env in (e, copy)]  # same RNG stream after the copy
+    assert np.array_equal(obs[0], obs[1])

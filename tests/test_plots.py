@@ -20,6 +20,12 @@ def test_figures_are_written(short_plan, tmp_path):
     names = sorted(p.name for p in paths)
     assert names == ["fig2_residual.png", "fig3_com_xy.png", "fig4_residue_time.png",
                      "methods_comparison.png"]
+    import matplotlib.image
     for path in paths:
-        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert path.stat().st_size > 10_000
+        image = matplotlib.image.imread(path)  # decodes: a real PNG
+        assert image.ndim == 3 and image.shape[0] >= 300 and image.shape[1] >= 400, path.name
+        rgb = image[..., :3]
+        # drawn on: well beyond the axes' frame, and in more than black and white
+        not_white = (rgb < 0.95).any(axis=2).mean()
+        coloured = (rgb.max(axis=2) - rgb.min(axis=2) > 0.2).mean()
+        assert not_white > 0.02 and coloured > 0.002, (path.name, not_white, coloured)
