@@ -164,7 +164,8 @@ class SolverSettings:
     """Outer iterations per proxsuite call between two checks of the time limit."""
     time_limit: float = 0.010
     """[s] no further chunk is started once this much time has been spent in the call (half of
-    it for the hard QP)."""
+    it for the hard QP). A call this limit cuts short depends on the machine's speed (it is
+    then usually ``"failed"``); all others depend on the state only."""
     eps_abs: float = 1e-6
     """proxsuite's absolute tolerance on the primal and dual residuals, hard QP."""
     eps_abs_soft: float = 1e-4

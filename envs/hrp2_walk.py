@@ -446,8 +446,7 @@ class HRP2WalkEnv(gym.Env):
         self._steps = 0
         self._needs_reset = True
         self._version = 0  # counts states: the expert's answer is cached per state
-        self._expert_cache: tuple[int, np.ndarray] | None = None
-        self._expert_status_version = -1
+        self._expert_cache: tuple | None = None  # (state version, action, ExpertStatus)
         self._push_force = np.zeros(3)
         self._push_end = -math.inf
         self._next_push = math.inf
@@ -604,7 +603,8 @@ class HRP2WalkEnv(gym.Env):
                                "or before the first reset(); call reset() first")
         action = self._check_action(action)
         m, d = self.model, self.data
-        expert_called = self._expert_status_version == self._version
+        cache = self._expert_cache
+        status = cache[2] if cache is not None and cache[0] == self._version else None
         if self.push_settings is not None or self._push_end > -math.inf:
             self._update_push()
         if self.action_mode == "pd":
@@ -619,7 +619,7 @@ class HRP2WalkEnv(gym.Env):
         else:
             if self.action_mode == "residual":
                 action = np.clip(self.expert_action() + self.residual_scale * action, -1.0, 1.0)
-                expert_called = True
+                status = self._expert_cache[2]
             d.ctrl[:] = action * self.tau_max
             mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
@@ -628,7 +628,6 @@ class HRP2WalkEnv(gym.Env):
         self._version += 1
         self.time = self.start_time + self._steps * self.dt
         obs, reward, info = self._observe()
-        status = self._expert.last_status if expert_called else None
         counts = self._expert.counts
         info["expert_status"] = "none" if status is None else status.status
         info["expert_slack"] = 0.0 if status is None else status.slack
@@ -657,8 +656,8 @@ class HRP2WalkEnv(gym.Env):
         cache = self._expert_cache
         if cache is None or cache[0] != self._version:
             action = self._expert.action(self.data.qpos, self.data.qvel, self.time)
-            cache = self._expert_cache = (self._version, action.astype(np.float32))
-            self._expert_status_version = self._version
+            cache = self._expert_cache = (self._version, action.astype(np.float32),
+                                          self._expert.last_status)
         return cache[1].copy()
 
     # ------------------------------------------------------------------ observation

@@ -3,7 +3,12 @@
 Acceptance: 20/20 episodes with reset noise (seeds 0-19) reach the end of the walk without
 falling, with a CoM tracking error RMS < 2 cm and a final base position within 5 cm of the plan,
 for the default walk and two other planned walks, at control steps of 10 ms, the env's default
-20 ms and 40 ms (the longest that works), all with 2 ms physics.
+20 ms and 40 ms (the longest that works), all with 2 ms physics; and at 20 ms with domain
+randomisation at its default ranges.
+
+Off the plan (issue 9), driven by the expert's action plus noise of std 1 or by uniform random
+actions, every call stays under the iteration cap, returns finite torques within the limits and
+reports its status; ``scripts/bench_expert.py`` times the worst call.
 """
 
 from __future__ import annotations
@@ -12,7 +17,9 @@ import numpy as np
 import pytest
 
 from envs.default_reference import load_default_reference, standing_reference
-from envs.expert import InverseDynamicsController, wrench_cone
+from collections import Counter
+
+from envs.expert import EXPERT_STATUSES, InverseDynamicsController, SolverSettings, wrench_cone
 from envs.hrp2_walk import HRP2WalkEnv
 
 CONTROL_STEPS = {  # name: (physics step [s], frame_skip)
@@ -94,6 +101,78 @@ def test_kkt_shortcut_equals_full_qp():
         env.step(tau / env.tau_max)
     assert shortcut > 100
     assert full.failures == 0
+    assert full.counts["failed"] == 0 and full.counts["optimal"] > 100
+
+
+def drive_off_plan(env, driver: str, episodes: int = 20):
+    """Run ``episodes`` episodes driven by ``driver`` ("noisy": the expert's action plus N(0, 1)
+    noise; "uniform": uniform random actions), checking each expert call and its report in
+    ``info``; returns the statuses counted."""
+    st = env.expert.solver
+    rng = np.random.default_rng(0)
+    statuses = Counter()
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        seen = Counter()
+        while True:
+            action = env.expert_action()
+            status = env.expert.last_status
+            assert status.status in EXPERT_STATUSES
+            assert status.outer_iterations <= st.max_iter_hard + st.max_iter
+            assert status.iterations <= status.outer_iterations * st.max_iter_in
+            tau = env.expert.torques(env.data.qpos, env.data.qvel, env.time)
+            assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= env.tau_max)
+            assert action.dtype == np.float32 and np.all(np.abs(action) <= 1.0)
+            seen[status.status] += 1
+            if driver == "noisy":
+                executed = np.clip(action + rng.normal(0.0, 1.0, 12), -1.0, 1.0)
+            else:
+                executed = rng.uniform(-1.0, 1.0, 12)
+            _, _, terminated, truncated, info = env.step(executed)
+            assert info["expert_status"] == status.status
+            assert info["expert_slack"] == status.slack and info["expert_iterations"] == status.iterations
+            assert info["expert_relaxed"] == 2 * seen["relaxed"]  # (each state was solved twice)
+            assert info["expert_failed"] == 2 * seen["failed"]
+            if terminated or truncated:
+                break
+        statuses.update(seen)
+    return statuses
+
+
+@pytest.mark.parametrize("driver", ["noisy", "uniform"])
+def test_expert_is_bounded_and_reports_off_the_plan(driver):
+    statuses = drive_off_plan(HRP2WalkEnv(), driver)
+    # the noise does take the robot where the hard QP fails: the soft QP is exercised
+    assert statuses["relaxed"] > 0.2 * sum(statuses.values()), statuses
+
+
+def test_expert_caps_hold_when_tight():
+    """With caps of one iteration and a negligible time limit the expert still returns finite
+    torques within the limits, and says it failed."""
+    tight = SolverSettings(max_iter_hard=1, max_iter=1, chunk_iter=1, time_limit=1e-9)
+    statuses = drive_off_plan(HRP2WalkEnv(expert_solver=tight), "noisy", episodes=3)
+    assert statuses["failed"] > 0, statuses
+    limited = SolverSettings(time_limit=1e-9, chunk_iter=2)
+    env = HRP2WalkEnv(expert_solver=limited)
+    drive_off_plan(env, "uniform", episodes=3)  # one chunk per QP: at most 2 + 2 outer iterations
+    assert env.expert.last_status.outer_iterations <= 4
+
+
+def test_expert_status_is_none_when_not_called(env=None):
+    env = HRP2WalkEnv()
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(12))
+    assert info["expert_status"] == "none" and info["expert_slack"] == 0.0
+    env.expert_action()
+    _, _, _, _, info = env.step(np.zeros(12))
+    assert info["expert_status"] in EXPERT_STATUSES
+
+
+def test_solver_settings_out_of_range_raise():
+    for name, value in [("max_iter", 0), ("chunk_iter", 1.5), ("time_limit", 0.0),
+                        ("w_slack", -1.0), ("eps_abs", float("nan"))]:
+        with pytest.raises(ValueError, match=name):
+            SolverSettings(**{name: value})
 
 
 @pytest.mark.slow
@@ -108,3 +187,14 @@ def test_expert_walks_twenty_noisy_episodes(planned_walks, walk, control):
     assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
     assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
     assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("walk", ["default", *OTHER_WALKS])
+def test_expert_walks_twenty_noisy_episodes_with_domain_randomization(planned_walks, walk):
+    env = HRP2WalkEnv(reference=planned_walks[walk], reset_noise_scale=0.01,
+                      domain_randomization=True)
+    results = [run_episode(env, seed) for seed in range(20)]
+    assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
+    assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
+    assert len({r[2]["floor_friction"] for r in results}) == 20  # each episode randomised anew
