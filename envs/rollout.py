@@ -129,3 +129,35 @@ def write_video(frames: list, path: str | Path, fps: float) -> Path:
         for frame in frames:
             writer.append_data(frame)
     return path
+
+
+def survives_push(env, force, start_time: float, duration: float, seed: int = 0) -> bool:
+    """Whether the expert walks ``env``'s reference to its end when the base is pushed with
+    ``force`` (3,) [N, world] from ``start_time`` [s] for ``duration`` [s] (reset with ``seed``)."""
+    env.reset(seed=seed)
+    u = env.unwrapped
+    while True:
+        if abs(u.time - start_time) < 0.5 * u.dt:
+            u.apply_push(force, duration)
+        _, _, terminated, truncated, _ = env.step(u.expert_action())
+        if terminated or truncated:
+            return not terminated
+
+
+def max_survived_push(env, direction, start_time: float, duration: float = 0.1,
+                      high: float = 2000.0, resolution: float = 5.0, seed: int = 0) -> float:
+    """The largest push magnitude [N] along the horizontal unit ``direction`` that the expert
+    survives (bisection on [0, ``high``] to ``resolution``; assumes survival is monotonic in the
+    magnitude, which bisection cannot check)."""
+    direction = np.asarray(direction, dtype=float)
+    direction = direction / np.linalg.norm(direction)
+    lo, hi = 0.0, float(high)
+    if survives_push(env, hi * direction, start_time, duration, seed):
+        return hi
+    while hi - lo > resolution:
+        mid = 0.5 * (lo + hi)
+        if survives_push(env, mid * direction, start_time, duration, seed):
+            lo = mid
+        else:
+            hi = mid
+    return lo

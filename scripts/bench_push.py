@@ -1,0 +1,68 @@
+"""How hard a push the expert survives: single and double support, four directions.
+
+For the default walk (or ``--reference``), a push of ``--duration`` (0.1 s) on the base starts
+in the middle of the first single-support phase minus half the duration, and in the middle of
+the first double-support phase between two steps; for each direction (forward +x, backward −x,
+left +y, right −y, world frame: the walk goes along +x) the largest magnitude after which the
+expert still walks the reference to its end is found by bisection (5 N). Prints a Markdown
+table and writes JSON (``--out``).
+
+    python scripts/bench_push.py --out out/bench_push.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
+from envs.rollout import max_survived_push  # noqa: E402
+
+DIRECTIONS = {"forward": (1, 0, 0), "backward": (-1, 0, 0), "left": (0, 1, 0), "right": (0, -1, 0)}
+
+
+def phase_midpoints(reference) -> dict[str, float]:
+    """Mid-times [s] of the first single-support phase and of the first double-support phase
+    that lies between two steps (not the initial or final stance)."""
+    both = np.asarray(reference.contacts).all(axis=1)
+    t = np.asarray(reference.t)
+    edges = np.flatnonzero(np.diff(both.astype(int))) + 1  # knots where the phase changes
+    phases = np.split(np.arange(len(t)), edges)
+    single = next(p for p in phases if not both[p[0]])
+    double = next(p for p in phases[1:-1] if both[p[0]])
+    return {"single support": 0.5 * (t[single[0]] + t[single[-1] + 1]),
+            "double support": 0.5 * (t[double[0]] + t[double[-1] + 1])}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reference", default=None, help="reference .npz (default: the default walk)")
+    parser.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed (reset noise)")
+    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    args = parser.parse_args(argv)
+    env = HRP2WalkEnv(reference=args.reference)
+    results = {"duration_s": args.duration, "seed": args.seed, "table_N": {}}
+    for phase, mid in phase_midpoints(env.reference).items():
+        start = env.dt * round((mid - 0.5 * args.duration) / env.dt)
+        row = {name: max_survived_push(env, d, start, args.duration, seed=args.seed)
+               for name, d in DIRECTIONS.items()}
+        results["table_N"][phase] = {"push_start_s": start, **row}
+    print(f"| phase (push start) | {' | '.join(DIRECTIONS)} |")
+    print(f"|---|{'---|' * len(DIRECTIONS)}")
+    for phase, row in results["table_N"].items():
+        print(f"| {phase} ({row['push_start_s']:.2f} s) | "
+              + " | ".join(f"{row[d]:.0f} N" for d in DIRECTIONS) + " |")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+if __name__ == "__main__":
+    main()
