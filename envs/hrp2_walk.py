@@ -34,6 +34,9 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
+_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37])
+"""Starts of the CoM, left sole, right sole, quaternion, joints, rates and base position
+parts of the env's packed reward vector (``_Track.packed``)."""
 
 OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
     ("base_height", 1, "m", "base height above the floor"),
@@ -124,9 +127,17 @@ class _Track:
         # last knot so that rows k+1..k+N_PREVIEW always exist
         pre = np.concatenate([self.joints, self.com, self.soles.reshape(-1, 6)], axis=1)
         self.preview = np.vstack([pre, np.repeat(pre[-1:], N_PREVIEW, axis=0)])
-        # everything the reward interpolates, in one table (one lerp per step)
+        # the same, split: joint angles (n+1+N, 12) and points (n+1+N, 3, 3): CoM, soles
+        self.preview_joints = np.ascontiguousarray(self.preview[:, :NJ])
+        self.preview_points = np.ascontiguousarray(self.preview[:, NJ:]).reshape(-1, 3, 3)
+        # everything the reward interpolates, in one table (one lerp per step): CoM (3), soles
+        # (6), base quaternion (w, x, y, z) (4), joints (12), joint rates (12), base position
+        # (3); the layout of the env's "current" vector (see HRP2WalkEnv._observe)
         self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
                                       self.joint_vel, self.base_pos], axis=1)
+        self.packed_diff = np.diff(self.packed, axis=0)
+        self.contacts_list = self.contacts.astype(float).tolist()
+        self.inv_dt = 1.0 / self.dt
 
     def index(self, time: float) -> tuple[int, float]:
         k = int(time / self.dt + 1e-9)
@@ -421,16 +432,14 @@ class HRP2WalkEnv(gym.Env):
         bad_geom = np.ones(self.model.ngeom, dtype=bool)
         bad_geom[allowed] = False
         bad_geom[self._floor] = False
-        # _bad_pair[g1, g2]: a contact between these geoms is a fall (non-sole geom on the floor)
-        self._bad_pair = np.zeros((self.model.ngeom, self.model.ngeom), dtype=bool)
-        self._bad_pair[bad_geom, self._floor] = True
-        self._bad_pair[self._floor, bad_geom] = True
+        self._bad_geom_list = bad_geom.tolist()  # a contact of one of these (with the floor) is a fall
         self._joint_qpos = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
             self.model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES])
         assert np.array_equal(self._joint_qpos, np.arange(7, 7 + NJ)), "joint order"
         self.kp = self.tau_max / 0.25
         self.kd = self.kp / 50.0
         self.pd_range = 0.5
+        self._views()
         self._randomizer = ModelRandomizer(self.model, self._floor)
         self._dr_info: dict[str, Any] = {}
 
@@ -567,12 +576,12 @@ class HRP2WalkEnv(gym.Env):
         return obs, info
 
     def _check_action(self, action) -> np.ndarray:
-        action = np.asarray(action, dtype=np.float64)
+        action = np.array(action, dtype=np.float64)  # a copy: clipped in place below
         if action.shape != (NJ,):
             raise ValueError(f"action must have shape ({NJ},), got shape {action.shape}")
         if not math.isfinite(action.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
             raise ValueError(f"action must be finite, got {action}")
-        return action.clip(-1.0, 1.0)
+        return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
 
     def apply_push(self, force, duration: float) -> None:
         """Push the base body (at its CoM) with ``force`` (3,) [N, world frame] for ``duration``
@@ -661,89 +670,92 @@ class HRP2WalkEnv(gym.Env):
         return cache[1].copy()
 
     # ------------------------------------------------------------------ observation
-    def _base(self):
+    def _views(self) -> None:
+        """Numpy views of the MjData buffers read every step (each attribute access of MjData
+        builds a new array object: ~0.2 µs apiece, ~20 of them a step)."""
         d = self.data
-        rot = d.xmat[self._base_id].reshape(3, 3)
-        return d.qpos[:3], rot
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._rot = d.xmat[self._base_id].reshape(3, 3)
+        self._com_row = d.subtree_com[self._base_id]
+        left, right = self._sole_sites  # rows [left, right] of site_xpos, as a view
+        step = right - left
+        stop = right + (1 if step > 0 else -1)
+        self._soles = d.site_xpos[left:stop if stop >= 0 else None:step]
+        assert np.array_equal(self._soles, d.site_xpos[self._sole_sites])
 
     def _observe(self) -> tuple[np.ndarray, float, dict[str, Any]]:
-        """Observation, reward and info of the current state (one reference lookup)."""
-        k, s = self.track.index(self.time)
-        pos, rot = self._base()
-        reward, info = self._get_info_and_reward(k, s, pos, rot)
-        return self._get_obs(k, pos, rot), reward, info
-
-    def _get_obs(self, k: int, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
-        d, tr = self.data, self.track
-        obs = np.empty(OBS_DIM)
-        obs[0] = pos[2]
-        obs[1:4] = -rot[2]  # world -z in base frame: rot.T @ (0, 0, -1)
-        obs[4:7] = rot.T @ d.qvel[:3]
-        obs[7:10] = d.qvel[3:6]
-        obs[10:22] = d.qpos[7:]
-        obs[22:34] = d.qvel[6:]
-        phase = 2 * np.pi * self.time / tr.duration
-        obs[34] = math.sin(phase)
-        obs[35] = math.cos(phase)
-        obs[36] = tr.duration - self.time
-        obs[37:39] = tr.contacts[min(int(self.time / tr.dt + 1e-9), tr.n)]
-        preview = tr.preview[k + 1:k + 1 + N_PREVIEW].copy()  # (N_PREVIEW, 21)
-        preview[:, :NJ] -= d.qpos[7:]
-        points = preview[:, NJ:].reshape(3 * N_PREVIEW, 3)  # CoM, left sole, right sole
-        preview[:, NJ:] = ((points - pos) @ rot).reshape(N_PREVIEW, 9)
-        obs[39:] = preview.ravel()
-        return obs
-
-    def _get_info_and_reward(self, k: int, s: float, pos: np.ndarray, rot: np.ndarray
-                             ) -> tuple[float, dict[str, Any]]:
-        d, tr = self.data, self.track
-        ref = tr.lerp(tr.packed, k, s)
-        com_ref, soles_ref, quat_ref = ref[0:3], ref[3:9].reshape(2, 3), ref[9:13]
-        com = d.subtree_com[self._base_id].copy()
-        soles = d.site_xpos[self._sole_sites]
-        e = d.qpos[7:] - ref[13:25]
-        joint_err2 = float(e @ e)
-        e = d.qvel[6:] - ref[25:37]
-        vel_err2 = float(e @ e)
-        e = com - com_ref
-        com_err2 = float(e @ e)
-        e = soles - soles_ref
-        sole_err = np.sqrt((e * e).sum(axis=1))
-        dot = abs(float(quat_ref @ d.qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
+        """Observation, reward and info of the current state (one reference lookup, the
+        errors of all reward terms from one vector difference)."""
+        tr, t, d = self.track, self.time, self.data
+        qpos, qvel, rot = self._qpos, self._qvel, self._rot
+        k = min(max(int(t * tr.inv_dt + 1e-9), 0), tr.n - 1)
+        s = min(max((t - tr.t[k]) * tr.inv_dt, 0.0), 1.0)
+        ref = tr.packed[k] + s * tr.packed_diff[k]
+        soles = self._soles
+        # current values in the layout of tr.packed: CoM, soles, quaternion + joints, rates, base
+        cur = np.concatenate((self._com_row, soles.ravel(), qpos[3:], qvel[6:], qpos[:3]))
+        e = cur - ref
+        com2, left2, right2, _, joint2, vel2, base2 = np.add.reduceat(e * e, _SEGMENTS).tolist()
+        quat_ref = ref[9:13]
+        dot = abs(float(quat_ref @ qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
         angle = 2.0 * math.acos(min(dot, 1.0))
-        errors = (joint_err2, vel_err2, com_err2, float(sole_err @ sole_err), angle * angle)
-        info: dict[str, Any] = {"time": self.time, "start_time": self.start_time}
-        reward = 0.0
-        for term, (weight, sharpness), err2 in zip(RewardWeights.TERMS, self._terms, errors):
-            value = weight * math.exp(-sharpness * err2)
-            info["reward_" + term] = value
-            reward += value
-        base_ref = ref[37:40]
-        e = pos - base_ref
+        (w0, k0), (w1, k1), (w2, k2), (w3, k3), (w4, k4) = self._terms
+        r0 = w0 * math.exp(-k0 * joint2)
+        r1 = w1 * math.exp(-k1 * vel2)
+        r2 = w2 * math.exp(-k2 * com2)
+        r3 = w3 * math.exp(-k3 * (left2 + right2))
+        r4 = w4 * math.exp(-k4 * angle * angle)
+        z = float(qpos[2])
         tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
-        info.update(
-            com_error_m=math.sqrt(com_err2), sole_error_m=0.5 * float(sole_err[0] + sole_err[1]),
-            joint_error_rad=math.sqrt(joint_err2 / NJ), base_orientation_error_rad=angle,
-            base_position_error_m=math.sqrt(float(e @ e)),
-            com=com, com_ref=com_ref, soles=soles.copy(), soles_ref=soles_ref,
-            base_position=pos.copy(), base_position_ref=base_ref, tilt_rad=tilt,
-            fell=bool(pos[2] < self.min_base_height or tilt > self.max_tilt or self._bad_contact()))
-        if self._dr_info:
-            info.update(self._dr_info)
-        return reward, info
+        info: dict[str, Any] = {
+            "time": t, "start_time": self.start_time,
+            "reward_joint_pos": r0, "reward_joint_vel": r1, "reward_com": r2, "reward_soles": r3,
+            "reward_base_orientation": r4,
+            "com_error_m": math.sqrt(com2),
+            "sole_error_m": 0.5 * (math.sqrt(left2) + math.sqrt(right2)),
+            "joint_error_rad": math.sqrt(joint2 / NJ), "base_orientation_error_rad": angle,
+            "base_position_error_m": math.sqrt(base2),
+            "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
+            "soles_ref": ref[3:9].reshape(2, 3), "base_position": cur[37:40],
+            "base_position_ref": ref[37:40], "tilt_rad": tilt,
+            "fell": bool(z < self.min_base_height or tilt > self.max_tilt or self._bad_contact()),
+        }
+        if self._dr_info:  # (copies: infos must not share objects)
+            info.update({key: (value.copy() if isinstance(value, np.ndarray) else value)
+                         for key, value in self._dr_info.items()})
+        # observation (see OBS_LAYOUT)
+        phase = 2.0 * math.pi * t / tr.duration
+        kc = min(int(t * tr.inv_dt + 1e-9), tr.n)
+        obs = np.empty(OBS_DIM)
+        obs[:10] = np.concatenate((qpos[2:3], -rot[2], rot.T @ qvel[:3], qvel[3:6]))
+        obs[10:34] = np.concatenate((qpos[7:], qvel[6:]))
+        obs[34:39] = (math.sin(phase), math.cos(phase), tr.duration - t, *tr.contacts_list[kc])
+        preview = obs[39:].reshape(N_PREVIEW, NJ + 9)  # a view: written in place
+        np.subtract(tr.preview_joints[k + 1:k + 1 + N_PREVIEW], qpos[7:], out=preview[:, :NJ])
+        points = (tr.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) - qpos[:3]) @ rot
+        preview[:, NJ:] = points.reshape(N_PREVIEW, 9)
+        return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _bad_contact(self) -> bool:
-        d = self.data
-        if d.ncon == 0:
+        """Whether a geom other than a sole touches the floor (the robot's geoms collide with
+        the floor only, so any contact of such a geom is with the floor)."""
+        n = self.data.ncon
+        if n == 0:
             return False
-        geoms = d.contact.geom[:d.ncon]
-        return bool(self._bad_pair[geoms[:, 0], geoms[:, 1]].any())
+        bad = self._bad_geom_list
+        return any(bad[g] for g in self.data.contact.geom[:n].ravel().tolist())
 
     # ------------------------------------------------------------------ pickling
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = state["_viewer"] = state["_camera"] = None  # rebuilt on demand
+        for key in ("_qpos", "_qvel", "_rot", "_com_row", "_soles"):  # views of self.data
+            del state[key]
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._views()
 
     # ------------------------------------------------------------------ rendering
     def _tracking_camera(self) -> mujoco.MjvCamera:

@@ -1,10 +1,16 @@
-"""Benchmark HRP2Walk-v0 env steps per second against Gymnasium's Humanoid-v5, in one run.
+"""Benchmark HRP2Walk-v0 env steps per second against Gymnasium's Humanoid-v5 and against
+MuJoCo alone (the physics floor), in one run.
 
 Measures (same machine, same process, one core): HRP2Walk-v0 with random actions, HRP2Walk-v0
 with the inverse-dynamics expert choosing every action, and Humanoid-v5 with random actions;
-prints the ratios and writes them as JSON (``--out``). Also where an expert step's time goes:
-the expert call, the physics (``frame_skip`` × ``mj_step``) and the rest of ``env.step``
-(observation, reward, info). Best of ``--repeats`` runs (the machine may be shared).
+and, for each HRP2Walk-v0 run, the **physics floor**: the same episodes replayed with
+``mj_step`` alone (the recorded initial states and torques, so the very same physics steps
+and contacts), whose rate is what an env with no Python at all would reach. Prints the ratios
+(env / floor, env / Humanoid-v5) and writes them as JSON (``--out``). Also where an expert
+step's time goes: the expert call, the physics (``frame_skip`` × ``mj_step``) and the rest of
+``env.step`` (observation, reward, info). Best of ``--repeats`` runs (the machine may be shared).
+Goals (issue 9): ≥ 80 % of the floor with random actions, ≥ 50 % with the expert, ≥ 1×
+Humanoid-v5.
 
     python scripts/bench_env.py --steps 5000 --out bench.json
 """
@@ -25,15 +31,58 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import envs  # noqa: E402,F401  (registers HRP2Walk-v0)
 
 
+def random_actions(env, steps: int, seed: int = 0):
+    """A policy replaying ``steps`` uniform random actions drawn up front (drawing them one by
+    one with ``action_space.sample()`` costs ~50 µs a step here, which is not the env's time)."""
+    low, high = env.action_space.low, env.action_space.high
+    actions = np.random.default_rng(seed).uniform(low, high, (steps,) + low.shape).astype(low.dtype)
+    return iter(actions).__next__
+
+
 def steps_per_second(env, steps: int, policy, seed: int = 0) -> float:
     env.reset(seed=seed)
-    env.action_space.seed(seed)
     start = time.perf_counter()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(policy())
         if terminated or truncated:
             env.reset()
     return steps / (time.perf_counter() - start)
+
+
+def record(env, steps: int, policy, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, list]]:
+    """The episodes of :func:`steps_per_second` (same seeds, so the same trajectories): for
+    each, the initial (qpos, qvel) and the torques (``ctrl``) of every step."""
+    import mujoco  # noqa: F401
+    env.reset(seed=seed)
+    d = env.unwrapped.data
+    episodes = [(d.qpos.copy(), d.qvel.copy(), [])]
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(policy())
+        episodes[-1][2].append(d.ctrl.copy())
+        if terminated or truncated:
+            env.reset()
+            episodes.append((d.qpos.copy(), d.qvel.copy(), []))
+    return episodes
+
+
+def physics_steps_per_second(env, episodes) -> float:
+    """Env steps per second of ``mj_step`` alone replaying ``episodes`` (see :func:`record`):
+    per episode a reset to its initial state (``mj_forward``), per step the torques and
+    ``frame_skip`` physics steps."""
+    import mujoco
+    m, d = env.unwrapped.model, env.unwrapped.data
+    frame_skip = env.unwrapped.frame_skip
+    n = sum(len(ctrls) for _, _, ctrls in episodes)
+    start = time.perf_counter()
+    for qpos, qvel, ctrls in episodes:
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        mujoco.mj_forward(m, d)
+        for ctrl in ctrls:
+            d.ctrl[:] = ctrl
+            mujoco.mj_step(m, d, nstep=frame_skip)
+    return n / (time.perf_counter() - start)
 
 
 def breakdown(env, steps: int, repeats: int) -> dict:
@@ -87,14 +136,25 @@ def main(argv=None) -> dict:
     humanoid = gym.make("Humanoid-v5").unwrapped
     best = lambda f: max(f() for _ in range(args.repeats))  # noqa: E731
     results = {
-        "hrp2_random_steps_per_s": best(lambda: steps_per_second(hrp2, args.steps, hrp2.action_space.sample)),
+        "hrp2_random_steps_per_s": best(lambda: steps_per_second(hrp2, args.steps, random_actions(hrp2, args.steps))),
         "hrp2_expert_steps_per_s": best(lambda: steps_per_second(hrp2, args.expert_steps, hrp2.expert_action)),
         "humanoid_v5_random_steps_per_s": best(
-            lambda: steps_per_second(humanoid, args.steps, humanoid.action_space.sample)),
+            lambda: steps_per_second(humanoid, args.steps, random_actions(humanoid, args.steps))),
     }
+    random_episodes = record(hrp2, args.steps, random_actions(hrp2, args.steps))
+    expert_episodes = record(hrp2, args.expert_steps, hrp2.expert_action)
+    results["physics_floor_random_steps_per_s"] = best(lambda: physics_steps_per_second(hrp2, random_episodes))
+    results["physics_floor_expert_steps_per_s"] = best(lambda: physics_steps_per_second(hrp2, expert_episodes))
+    results["ratio_random_vs_physics"] = results["hrp2_random_steps_per_s"] / results["physics_floor_random_steps_per_s"]
+    results["ratio_expert_vs_physics"] = results["hrp2_expert_steps_per_s"] / results["physics_floor_expert_steps_per_s"]
+    results["python_us_per_random_step"] = 1e6 * (1 / results["hrp2_random_steps_per_s"]
+                                                  - 1 / results["physics_floor_random_steps_per_s"])
     results.update(breakdown(hrp2, args.expert_steps, args.repeats))
     results["ratio_random_vs_humanoid"] = results["hrp2_random_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
     results["ratio_expert_vs_humanoid"] = results["hrp2_expert_steps_per_s"] / results["humanoid_v5_random_steps_per_s"]
+    results["goals_met"] = {"random_vs_physics_0.8": results["ratio_random_vs_physics"] >= 0.8,
+                            "expert_vs_physics_0.5": results["ratio_expert_vs_physics"] >= 0.5,
+                            "random_vs_humanoid_1": results["ratio_random_vs_humanoid"] >= 1.0}
     results["hrp2_control_dt_s"] = hrp2.dt
     results["humanoid_control_dt_s"] = humanoid.dt
     results["machine"] = platform.platform()
