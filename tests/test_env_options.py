@@ -381,3 +381,17 @@ def test_sb3_subproc_vec_env():
         assert all(i["expert_status"] in ("optimal", "relaxed", "failed") for i in infos)
     assert not dones.any()  # the expert (zero residual) does not fall in 10 steps
     venv.close()
+
+
+@pytest.mark.slow
+def test_default_ppo_in_residual_mode_runs_without_stalling():
+    """A short smoke version of ``scripts/check_ppo.py`` (which runs 20k steps): SB3's default
+    PPO settings but one 512-step rollout per update; the episodes reach the walk's end."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.monitor import Monitor
+    env = Monitor(gym.make("HRP2Walk-v0", action_mode="residual"))
+    model = PPO("MlpPolicy", env, n_steps=512, batch_size=64, seed=0, device="cpu")
+    model.learn(total_timesteps=1024)
+    assert model.num_timesteps >= 1024
+    lengths = env.get_episode_lengths()
+    assert len(lengths) >= 4 and np.mean(lengths) > 150, lengths

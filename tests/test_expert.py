@@ -120,9 +120,9 @@ def drive_off_plan(env, driver: str, episodes: int = 20):
             assert status.status in EXPERT_STATUSES
             assert status.outer_iterations <= st.max_iter_hard + st.max_iter
             assert status.iterations <= status.outer_iterations * st.max_iter_in
-            tau = env.expert.torques(env.data.qpos, env.data.qvel, env.time)
-            assert np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= env.tau_max)
-            assert action.dtype == np.float32 and np.all(np.abs(action) <= 1.0)
+            # (torques = action · τ_max: finite and within the limits)
+            assert action.dtype == np.float32 and np.all(np.isfinite(action))
+            assert np.all(np.abs(action) <= 1.0)
             seen[status.status] += 1
             if driver == "noisy":
                 executed = np.clip(action + rng.normal(0.0, 1.0, 12), -1.0, 1.0)
@@ -131,8 +131,8 @@ def drive_off_plan(env, driver: str, episodes: int = 20):
             _, _, terminated, truncated, info = env.step(executed)
             assert info["expert_status"] == status.status
             assert info["expert_slack"] == status.slack and info["expert_iterations"] == status.iterations
-            assert info["expert_relaxed"] == 2 * seen["relaxed"]  # (each state was solved twice)
-            assert info["expert_failed"] == 2 * seen["failed"]
+            assert info["expert_relaxed"] == seen["relaxed"]
+            assert info["expert_failed"] == seen["failed"]
             if terminated or truncated:
                 break
         statuses.update(seen)
