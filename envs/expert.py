@@ -47,32 +47,41 @@ otherwise (10-20 % of the steps at a 40 ms control step, mostly around touch-dow
 many cone rows active at once) the full QP is solved with ``proxsuite.proxqp.dense``,
 warm-started from the KKT solution (its sizes never change, so contact switches change only
 its data; a fresh proxsuite object per solve, ~10 µs, keeps each result a function of the state
-alone). A primal-dual active-set loop on
-the KKT system was tried instead and settled only ~40 % of those steps (degenerate cone rows).
+alone). A primal-dual active-set loop on the KKT system was tried instead and settled only ~40 %
+of those steps (degenerate cone rows).
 
 Bounded time, any state (issue 9). Away from the plan (a learner's or a noisy action) the stance
 rows ``J_i a + J̇_i v = −K_c J_i v`` can be incompatible with the friction cones and the torque
 limits: the hard QP is then infeasible, and proxsuite used to iterate for minutes
 (12.9 million iterations, 187 s for one call) before returning a garbage iterate. So
 
-- the full QP carries a **slack** ``s_i ∈ R⁶`` on each stance sole's rows,
-  ``J_i a + J̇_i v + K_c J_i v = s_i``, weighted ``w_slack ‖s‖²`` (:class:`SolverSettings`).
-  With it the QP is always feasible: ``f = 0`` satisfies the cones, and for any torques in
-  the limits the floating-base rows give an acceleration (forward dynamics). These are the
-  only rows that can become infeasible (swinging soles' ``f_i = 0`` and the floating-base rows
-  always hold together with some ``a``);
-- proxsuite runs under an **iteration cap** (``max_iter`` outer × ``max_iter_in`` inner) and a
-  **time limit** (``time_limit``): it is run in chunks of ``chunk_iter`` outer iterations,
-  each warm-started from the previous one, and stops when solved, when the cap is reached or
-  when the time is spent;
+- the full QP is first tried as it is (the **hard QP**, proxsuite's default settings, warm
+  start from the KKT solution), under a cap of ``max_iter_hard`` outer iterations and half the
+  time limit. On the plan it always solves (``"optimal"``);
+- if it does not (declared infeasible, capped or late), a **soft QP** carries a slack
+  ``s_i ∈ R⁶`` on each stance sole's rows, ``J_i a + J̇_i v + K_c J_i v = s_i``, weighted
+  ``w_slack ‖s‖²`` (:class:`SolverSettings`). It is always feasible: ``f = 0`` satisfies the
+  cones, and for any torques in the limits the floating-base rows give an acceleration (forward
+  dynamics). These are the only rows that can become infeasible (swinging soles' ``f_i = 0``
+  and the floating-base rows always hold together with some ``a``). On 228 such off-plan
+  problems proxsuite's default BCL penalty update left 25 % (weight 10⁴) to 74 % (10⁶) unsolved
+  within 60 outer iterations, some wrongly declared infeasible; so the soft QP uses the plain
+  update (``bcl_update=False``), a looser tolerance (``eps_abs_soft``), a weight of 10⁴ and
+  resumes after an infeasibility verdict too, which settles > 99 % of them;
+- proxsuite has no time limit of its own: it is run in chunks of ``chunk_iter`` outer
+  iterations, each resumed from the previous iterate, and stops when solved, at the cap
+  (``max_iter_hard`` + ``max_iter`` outer iterations, each of at most ``max_iter_in`` inner
+  ones) or once ``time_limit`` is spent;
 - the result is always **finite torques inside the limits**: the iterate's torques clipped to
   ``±τ_max``, or the reference torques if the iterate is not finite.
 
 Each call's outcome is :attr:`InverseDynamicsController.last_status`
-(:class:`ExpertStatus`): ``"optimal"`` (the KKT shortcut, or the QP solved with a slack below
-``slack_tolerance``), ``"relaxed"`` (the QP solved, but only by using the slack: the stance
-soles are allowed to accelerate) or ``"failed"`` (proxsuite stopped at the cap or the time
-limit: its last iterate is used). :attr:`InverseDynamicsController.counts` counts each status
+(:class:`ExpertStatus`): ``"optimal"`` (the KKT shortcut, the hard QP, or the soft QP with a
+slack below ``slack_tolerance``), ``"relaxed"`` (the soft QP solved, but only by using the slack:
+the stance soles are allowed to accelerate) or ``"failed"`` (the soft QP stopped at the cap or
+the time limit: its last iterate is used). Driven by the expert's action plus noise of std 1,
+or by uniform random actions (20 episodes each, ``scripts/bench_expert.py``), ~25 % of the
+calls are optimal, ~75 % relaxed and < 1 % failed, the worst call 11 ms. :attr:`InverseDynamicsController.counts` counts each status
 since :meth:`~InverseDynamicsController.reset` (the env resets it every episode).
 """
 
