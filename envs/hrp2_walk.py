@@ -137,7 +137,16 @@ class _Track:
                                       self.joint_vel, self.base_pos], axis=1)
         self.packed_diff = np.diff(self.packed, axis=0)
         self.contacts_list = self.contacts.astype(float).tolist()
+        self._start_states: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.inv_dt = 1.0 / self.dt
+
+    def start_state(self, time: float) -> tuple[np.ndarray, np.ndarray]:
+        """(qpos, qvel) in MuJoCo's convention of the reference at ``time`` (copies; cached)."""
+        state = self._start_states.get(time)
+        if state is None:
+            sample = self.reference.at(time)
+            state = self._start_states[time] = pin_to_mj(sample.q, sample.v)
+        return state[0].copy(), state[1].copy()
 
     def index(self, time: float) -> tuple[int, float]:
         k = int(time / self.dt + 1e-9)
@@ -549,8 +558,7 @@ class HRP2WalkEnv(gym.Env):
         if self.domain_randomization is not None:
             self._dr_info = self._randomizer.apply(self.domain_randomization, rng)
             mujoco.mj_setConst(m, d)
-        sample = ref.at(start)
-        qpos, qvel = pin_to_mj(sample.q, sample.v)
+        qpos, qvel = self.track.start_state(start)
         noise = self.reset_noise_scale
         qpos[7:] += rng.uniform(-noise, noise, NJ)
         qvel += rng.uniform(-noise, noise, qvel.shape)
