@@ -134,19 +134,28 @@ def main(argv=None) -> dict:
     kwargs = {} if args.frame_skip is None else {"frame_skip": args.frame_skip}
     hrp2 = gym.make("HRP2Walk-v0", **kwargs).unwrapped
     humanoid = gym.make("Humanoid-v5").unwrapped
-    best = lambda f: max(f() for _ in range(args.repeats))  # noqa: E731
-    results = {
-        "hrp2_random_steps_per_s": best(lambda: steps_per_second(hrp2, args.steps, random_actions(hrp2, args.steps))),
-        "hrp2_expert_steps_per_s": best(lambda: steps_per_second(hrp2, args.expert_steps, hrp2.expert_action)),
-        "humanoid_v5_random_steps_per_s": best(
-            lambda: steps_per_second(humanoid, args.steps, random_actions(humanoid, args.steps))),
-    }
     random_episodes = record(hrp2, args.steps, random_actions(hrp2, args.steps))
     expert_episodes = record(hrp2, args.expert_steps, hrp2.expert_action)
-    results["physics_floor_random_steps_per_s"] = best(lambda: physics_steps_per_second(hrp2, random_episodes))
-    results["physics_floor_expert_steps_per_s"] = best(lambda: physics_steps_per_second(hrp2, expert_episodes))
-    results["ratio_random_vs_physics"] = results["hrp2_random_steps_per_s"] / results["physics_floor_random_steps_per_s"]
-    results["ratio_expert_vs_physics"] = results["hrp2_expert_steps_per_s"] / results["physics_floor_expert_steps_per_s"]
+    # each repeat measures the env, its physics floor and Humanoid-v5 back to back, so that a
+    # change in the machine's load affects all three alike; best of the repeats for each rate,
+    # and the median of the per-repeat ratios to the floor
+    runs = {key: [] for key in ("hrp2_random", "hrp2_expert", "floor_random", "floor_expert",
+                                "humanoid")}
+    for _ in range(args.repeats):
+        runs["hrp2_random"].append(steps_per_second(hrp2, args.steps, random_actions(hrp2, args.steps)))
+        runs["floor_random"].append(physics_steps_per_second(hrp2, random_episodes))
+        runs["hrp2_expert"].append(steps_per_second(hrp2, args.expert_steps, hrp2.expert_action))
+        runs["floor_expert"].append(physics_steps_per_second(hrp2, expert_episodes))
+        runs["humanoid"].append(steps_per_second(humanoid, args.steps, random_actions(humanoid, args.steps)))
+    results = {
+        "hrp2_random_steps_per_s": max(runs["hrp2_random"]),
+        "hrp2_expert_steps_per_s": max(runs["hrp2_expert"]),
+        "humanoid_v5_random_steps_per_s": max(runs["humanoid"]),
+        "physics_floor_random_steps_per_s": max(runs["floor_random"]),
+        "physics_floor_expert_steps_per_s": max(runs["floor_expert"]),
+        "ratio_random_vs_physics": float(np.median(np.divide(runs["hrp2_random"], runs["floor_random"]))),
+        "ratio_expert_vs_physics": float(np.median(np.divide(runs["hrp2_expert"], runs["floor_expert"]))),
+    }
     results["python_us_per_random_step"] = 1e6 * (1 / results["hrp2_random_steps_per_s"]
                                                   - 1 / results["physics_floor_random_steps_per_s"])
     results.update(breakdown(hrp2, args.expert_steps, args.repeats))
