@@ -56,7 +56,7 @@ def test_start_time_starts_on_the_reference_state(walk, noise):
 
 def test_episode_from_a_start_time_truncates_at_the_reference_end(walk):
     e = HRP2WalkEnv()
-    start = 2.0
+    start = e.dt * round(0.5 * walk.duration / e.dt)  # mid-walk, on the control grid
     e.reset(seed=1, options={"start_time": start})
     steps, done = 0, False
     while not done:
