@@ -8,7 +8,9 @@ and, for each HRP2Walk-v0 run, the **physics floor**: the same episodes replayed
 and contacts), whose rate is what an env with no Python at all would reach. Prints the ratios
 (env / floor, env / Humanoid-v5) and writes them as JSON (``--out``). Also where an expert
 step's time goes: the expert call, the physics (``frame_skip`` × ``mj_step``) and the rest of
-``env.step`` (observation, reward, info). Best of ``--repeats`` runs (the machine may be shared).
+``env.step`` (observation, reward, info). Each of ``--repeats`` rounds measures the env, its
+floor and Humanoid-v5 back to back; rates are the best round's, ratios to the floor the median
+of the rounds' (the machine may be shared).
 Goals (issue 9): ≥ 80 % of the floor with random actions, ≥ 50 % with the expert, ≥ 1×
 Humanoid-v5.
 
@@ -125,7 +127,7 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per measurement")
     parser.add_argument("--expert-steps", type=int, default=2000, help="env steps with the expert")
-    parser.add_argument("--repeats", type=int, default=3, help="best of this many runs")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds of measurements")
     parser.add_argument("--frame-skip", type=int, default=None,
                         help="HRP2Walk-v0 physics steps per env step (default: the env's)")
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
