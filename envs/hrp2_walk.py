@@ -144,6 +144,8 @@ class _Track:
         """(qpos, qvel) in MuJoCo's convention of the reference at ``time`` (copies; cached)."""
         state = self._start_states.get(time)
         if state is None:
+            if len(self._start_states) >= 4096:  # (arbitrary start times: keep it bounded)
+                self._start_states.clear()
             sample = self.reference.at(time)
             state = self._start_states[time] = pin_to_mj(sample.q, sample.v)
         return state[0].copy(), state[1].copy()
@@ -547,7 +549,7 @@ class HRP2WalkEnv(gym.Env):
         rng = self.np_random
         if len(self._reference_pool) > 1:
             self._select_reference(int(rng.integers(len(self._reference_pool))))
-        ref, m, d = self.reference, self.model, self.data
+        m, d = self.model, self.data
         duration = self.track.duration
         last_start = duration - self.dt
         if options.get("start_time") is not None:
