@@ -79,7 +79,15 @@ def main(argv=None) -> int:
         print(f"planning failed: {exc}", file=sys.stderr)
         return 1
     path = result.reference.save(args.out)
-    print(f"wrote {path} ({result.wall_time:.2f} s of planning)")
+    print(f"wrote {path} ({result.wall_time:.2f} s of planning; {result.reference.meta['stop_reason']})")
+    from envs import robot
+    from planner.audit import audit
+    report = audit(kwargs["model"], result.reference, robot.SOLE_FRAMES, ("RLEG_JOINT3", "LLEG_JOINT3"),
+                   sole_half_size=robot.SOLE_HALF_SIZE)
+    print(f"audit (Pinocchio, from the saved q, v): knees >= {report.min_knee_flexion:.2f} rad, CoM height "
+          f"within {100 * report.com_height_peak_to_peak:.1f} cm, stance soles still to "
+          f"{1e3 * report.stance_sole_drift:.2f} mm, touch-down speed {report.touchdown_speed:.3f} m/s, "
+          f"final rest {report.final_rest:.1e}, CoM gap {1e3 * report.com_gap:.2f} mm")
     if args.plots is not None:
         for figure in write_figures(result, args.plots, baselines or None):
             print(f"wrote {figure}")
