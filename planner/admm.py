@@ -66,7 +66,9 @@ class ADMMSettings:
     barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
     the penalty, as the ADMM step of eq. (9)-(10) does. 0: the penalty alone, the literal
     reading of section V-A ("for subsequent iterations, we solely minimize the dual terms"),
-    which leaves nothing on the centroidal side to hold the CoM height."""
+    which leaves nothing on the centroidal side to hold the CoM height. 0.01 is chosen here
+    (not in the paper): with the paper's ρ and a factor of 1 the objectives of the two sides
+    pull apart (CoM gap 12 mm after 10 iterations, 0.9 mm with 0.01)."""
     hierarchical_weights: ConsensusWeights = ConsensusWeights(com=1e4, momentum=1.0, wrench=1e-2)
     """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
     1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
@@ -101,9 +103,9 @@ class ADMMSettings:
     this many iterations, converged or not; it must still be dynamically feasible (FDDP keeps a
     feasible warm start feasible), else the step fails. None: solve every step to convergence.
     The first whole-body solve (line 2, the hierarchical plan) is always solved to convergence.
-    Measured on the default walk (10 iterations): primal residual 4.457 / 0.289 / 0.0130 at
-    iterations 1 / 3 / 10 with 2, against 4.457 / 0.303 / 0.0129 with exact steps, the
-    whole-body time of iterations 2-10 falling from ~1.6 s to ~0.7 s."""
+    Measured on the default walk: with a cap of 2 the steps take 1-2 FDDP iterations and the
+    residual is that of exact steps (7.1e-4 at iteration 20 either way); a cap of 1 gives
+    1.4e-2 instead of 7.6e-3 at iteration 10."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,10 @@ class IterationRecord:
     iterations_wholebody: int
     time_centroidal: float
     time_wholebody: float
+    primal_tolerance: float = float("nan")
+    """Boyd's ε_pri at this iteration (NaN where the test does not apply)."""
+    dual_tolerance: float = float("nan")
+    """Boyd's ε_dual at this iteration (NaN where the test does not apply)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -159,7 +165,8 @@ class PlanResult:
 
 def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
             weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
-            wholebody: WholeBodySolution) -> IterationRecord:
+            wholebody: WholeBodySolution,
+            tolerances: tuple[float, float] = (float("nan"), float("nan"))) -> IterationRecord:
     residual = phi_c - phi_l
     stats = residual.stats()
     dual = (phi_l - phi_l_previous).scaled_norm(weights, dt) if phi_l_previous is not None else float("nan")
@@ -172,6 +179,7 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         cost_centroidal=float(centroidal.cost), cost_wholebody=float(wholebody.cost),
         iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
+        primal_tolerance=float(tolerances[0]), dual_tolerance=float(tolerances[1]),
     )
 
 
@@ -278,8 +286,9 @@ class ConsensusPlanner:
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
-        def log(iteration, d_c, d_l, phi_l_previous):
-            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l)
+        def log(iteration, d_c, d_l, phi_l_previous, tolerances=(float("nan"), float("nan"))):
+            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
+                             tolerances)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
@@ -326,26 +335,27 @@ class ConsensusPlanner:
             # line 7: dual update (no dual for the direct-feedback baseline)
             if method == "admm":
                 phi_d = phi_d + phi_hat - phi_l
-            record = log(iteration, d_c, d_l, phi_l_previous)
-            if method == "admm" and self._converged(record, phi_c, phi_l, phi_d):
+            tolerances = self._tolerances(phi_c, phi_l, phi_d) if method == "admm" else (float("nan"),) * 2
+            record = log(iteration, d_c, d_l, phi_l_previous, tolerances)
+            if record.primal <= record.primal_tolerance and record.dual <= record.dual_tolerance:
                 stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
-                               f"{record.primal:.3e} <= {self._eps_primal:.3e}, dual {record.dual:.3e} "
-                               f"<= {self._eps_dual:.3e})")
+                               f"{record.primal:.3e} <= {record.primal_tolerance:.3e}, dual {record.dual:.3e} "
+                               f"<= {record.dual_tolerance:.3e})")
                 break
         else:
             stop_reason = f"iteration limit ({iterations}) reached before Boyd's test was met"
         return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
 
-    def _converged(self, record: IterationRecord, phi_c: Consensus, phi_l: Consensus,
-                   phi_d: Consensus) -> bool:
-        """Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see ADMMSettings)."""
+    def _tolerances(self, phi_c: Consensus, phi_l: Consensus, phi_d: Consensus) -> tuple[float, float]:
+        """(ε_pri, ε_dual) of Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see
+        ADMMSettings.absolute_tolerance)."""
         admm, dt = self.settings.admm, self.gait.dt
         w, n = admm.weights, self.gait.n_knots
         root_p = float(np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n)))
-        self._eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
+        eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
             phi_c.scaled_norm(w, dt), phi_l.scaled_norm(w, dt))
-        self._eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
-        return record.primal <= self._eps_primal and record.dual <= self._eps_dual
+        eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
+        return eps_primal, eps_dual
 
     # ------------------------------------------------------------------ output
     def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,

@@ -53,6 +53,10 @@ def residual_figure(result: "PlanResult", path: Path) -> Path:
     dual = [(h.iteration, h.dual) for h in result.history if np.isfinite(h.dual)]
     if dual:
         ax.semilogy(*zip(*dual), "s--", label="dual ‖ΔΦ_l‖_ρ")
+    for name, style, color in (("primal_tolerance", ":", "C0"), ("dual_tolerance", ":", "C1")):
+        level = [(h.iteration, getattr(h, name)) for h in result.history if np.isfinite(getattr(h, name))]
+        if level:
+            ax.semilogy(*zip(*level), style, color=color, label=f"Boyd's ε_{name.split('_')[0][:4]}")
     return _finish(fig, path, "ADMM iteration", "residual norm", "Fig. 2: consensus residual")
 
 

@@ -223,3 +223,16 @@ def test_plan_script_writes_nothing_on_failure(tmp_path, monkeypatch):
     # and a bad parameter is a clear error, before any solve
     assert plan_script.main(["--out", str(out), "--dt", "0.03"]) == 2
     assert not out.exists()
+
+
+def test_boyd_stopping_test_stops_the_loop_and_says_why():
+    """With loose tolerances the loop stops early, at the first iteration whose residuals are
+    both under their recorded thresholds; the reference says why it stopped."""
+    settings = PlannerSettings(admm=ADMMSettings(absolute_tolerance=1e-2, relative_tolerance=1e-2))
+    result = make_planner(settings=settings).plan("admm")
+    last = result.history[-1]
+    assert len(result.history) < settings.admm.max_iterations
+    assert last.primal <= last.primal_tolerance and last.dual <= last.dual_tolerance
+    for record in result.history[1:-1]:
+        assert record.primal > record.primal_tolerance or record.dual > record.dual_tolerance
+    assert result.reference.meta["stop_reason"].startswith(f"converged: Boyd's test met at iteration {last.iteration}")
