@@ -126,12 +126,16 @@ class WholeBodySettings:
     """Facets of the friction pyramid (inner approximation) (chosen here)."""
     min_normal_force: float = 0.0
     """Lower bound of each stance sole's normal force in its cone [N] (chosen here)."""
-    baumgarte_gains: tuple[float, float] = (900.0, 60.0)
-    """Contact stabilisation gains [position 1/s², velocity 1/s] of the 6D sole contacts,
-    critically damped (K_d = 2 √K_p; chosen here). The contact acceleration is
-    a = −K_p e − K_d ė, e the sole's placement error from its footstep: the position gain
-    holds each stance sole on its footstep (drift < 0.5 mm; with [0, 50], as Crocoddyl's
-    biped utilities, it sinks by ~3 mm over a walk). K_d dt must stay well below 2."""
+    baumgarte_gains: tuple[float, float] | None = None
+    """Contact stabilisation gains [position 1/s², velocity 1/s] of the 6D sole contacts. The
+    contact acceleration is a = −K_p e − K_d ė, e the sole's placement error from its
+    footstep: the position gain holds each stance sole on its footstep (drift < 0.5 mm; with
+    [0, 50], as Crocoddyl's biped utilities, it sinks by ~3 mm over a walk). None (default,
+    chosen here): critically damped, K_d = 1.2 / dt and K_p = (K_d / 2)², i.e. [900, 60] at
+    dt = 20 ms; the discrete contact dynamics needs K_d dt < 2, and gains much below these
+    leave more drift on long steps (0.6 mm at [400, 40] on 0.8 m steps)."""
+    contact_gain_dt: float = 1.2
+    """K_d dt of the default gains (see ``baumgarte_gains``; chosen here)."""
     impulse_damping: float = 1e-12
     """``JMinvJt_damping`` of the touch-down impulse models (as Crocoddyl's biped example)."""
     max_iterations: int = 100
@@ -213,10 +217,16 @@ class WholeBodyProblem:
         q0 = np.asarray(q0, dtype=float).copy()
         if q0.shape != (model.nq,):
             raise ValueError(f"q0 must have shape ({model.nq},), got {q0.shape}")
-        kp, kd = (float(g) for g in settings.baumgarte_gains)
+        if settings.baumgarte_gains is None:
+            kd = settings.contact_gain_dt / self.dt
+            kp = (kd / 2) ** 2
+        else:
+            kp, kd = (float(g) for g in settings.baumgarte_gains)
         if not (kp >= 0 and kd >= 0 and kd * self.dt < 2.0):
-            raise ValueError(f"settings.baumgarte_gains {settings.baumgarte_gains} must be "
-                             f"non-negative with K_d dt < 2 (dt = {self.dt} s)")
+            raise ValueError(f"contact gains [{kp}, {kd}] (settings.baumgarte_gains / contact_gain_dt) "
+                             f"must be non-negative with K_d dt < 2 (dt = {self.dt} s)")
+        self.contact_gains = np.array([kp, kd])
+        """[K_p, K_d] of the sole contacts."""
         self.q0 = q0
         self.x0 = np.concatenate([q0, np.zeros(model.nv)])
         self.sole_names = (left_sole, right_sole)
@@ -311,7 +321,7 @@ class WholeBodyProblem:
             if active[side]:
                 contact = crocoddyl.ContactModel6D(
                     self.state, self.sole_ids[side], self.footstep_placement(k, side),
-                    pin.LOCAL_WORLD_ALIGNED, self.nu, np.array(self.settings.baumgarte_gains, dtype=float))
+                    pin.LOCAL_WORLD_ALIGNED, self.nu, self.contact_gains.copy())
                 contacts.addContact(self._contact_name(side), contact)
         return contacts
 
