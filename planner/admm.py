@@ -80,10 +80,6 @@ class ADMMSettings:
     switch, where a sole's wrench reaches the cone's apex and the barrier is active, and are
     off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
     every barrier on in every step. The audit checks the final whole-body wrenches."""
-    relaxation: float = 1.0
-    """Over-relaxation α of Boyd et al. (2011), section 3.4.3: lines 6-7 of Algorithm 1 use
-    α Φ_c + (1 − α) Φ_l^k in place of Φ_c; 1 is Algorithm 1 as printed, 1.5-1.8 often
-    converges faster."""
     discretisation_correction: bool = True
     """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
     (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler
@@ -324,17 +320,13 @@ class ConsensusPlanner:
                          if admm.discretisation_correction else None)
             d_c = self._centroidal(iteration, history, target_c, fixed_l, remainder)
             phi_c = d_c.consensus
-            # over-relaxation (Boyd et al. 2011, section 3.4.3): α Φ_c + (1 − α) Φ_l stands for
-            # Φ_c in lines 6-7; α = 1 is Algorithm 1 as printed
-            alpha = admm.relaxation if method == "admm" else 1.0
-            phi_hat = phi_c if alpha == 1.0 else phi_c.scaled(alpha) + phi_l.scaled(1.0 - alpha)
             # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
             # contact-force reference)
-            d_l = self._wholebody(iteration, history, phi_hat + phi_d)
+            d_l = self._wholebody(iteration, history, phi_c + phi_d)
             phi_l_previous, phi_l = phi_l, d_l.consensus
             # line 7: dual update (no dual for the direct-feedback baseline)
             if method == "admm":
-                phi_d = phi_d + phi_hat - phi_l
+                phi_d = phi_d + phi_c - phi_l
             tolerances = self._tolerances(phi_c, phi_l, phi_d) if method == "admm" else (float("nan"),) * 2
             record = log(iteration, d_c, d_l, phi_l_previous, tolerances)
             if record.primal <= record.primal_tolerance and record.dual <= record.dual_tolerance:

@@ -62,9 +62,6 @@ class Consensus:
         return Consensus(self.com - other.com, self.momentum - other.momentum,
                          self.wrenches - other.wrenches)
 
-    def scaled(self, factor: float) -> "Consensus":
-        return Consensus(factor * self.com, factor * self.momentum, factor * self.wrenches)
-
     def scaled_norm(self, weights: ConsensusWeights, dt: float) -> float:
         """sqrt(Σ_k dt ρ ‖r_k‖²): the norm of the ADMM penalty term (8) on this residual."""
         return float(np.sqrt(dt * (weights.com * np.sum(self.com ** 2)
