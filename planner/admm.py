@@ -36,6 +36,7 @@ from planner.centroidal import CentroidalProblem, CentroidalSettings, Centroidal
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
 from planner.gait import Gait, GaitParameters, build_gait
+from planner.reference import FORMAT_VERSION
 from planner.reference import WalkingReference
 from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolution
 
@@ -202,15 +203,32 @@ class ConsensusPlanner:
         self.robot_meta = dict(robot_meta or {})
         data = model.createData()
         self.mass = float(pin.computeTotalMass(model))
-        self.com0 = pin.centerOfMass(model, data, self.q0).copy()
         leg = _leg_length(model, data, right_sole)
         if isinstance(gait, GaitParameters):
-            gait = build_gait(gait, leg_length=leg, start=self._sole_midpoint(data))
+            width = self._sole_width(data)
+            if abs(width - gait.step_width) > 1e-9 and (gait.turn != 0 or gait.lateral != 0):
+                # turning and sideways walks start standing step_width apart (their soles'
+                # clearance is checked from the first knot); straight walks keep q0 as given
+                self.q0 = stance_configuration(model, self.q0, left_sole, right_sole, gait.step_width)
+                width = self._sole_width(data)
+            gait = build_gait(gait, leg_length=leg, start=self._sole_midpoint(data),
+                              sole_half_size=sole_half_size,
+                              # the soles start where q0 stands them (the historical
+                              # ±step_width/2 when that is where they stand)
+                              initial_width=None if abs(width - gait.step_width) < 1e-9 else width)
+        self.com0 = pin.centerOfMass(model, data, self.q0).copy()
         self.gait = gait
         self.centroidal = CentroidalProblem(gait, self.mass, self.com0, sole_half_size, leg,
                                             settings.centroidal, settings.admm.weights)
         self.wholebody = WholeBodyProblem(model, gait, left_sole, right_sole, self.q0,
                                           settings.wholebody, settings.admm.weights)
+
+    def _sole_width(self, data: pin.Data) -> float:
+        """Lateral distance [m] between the soles at q0 (world y)."""
+        pin.framesForwardKinematics(self.model, data, self.q0)
+        left = data.oMf[self.model.getFrameId(self.left_sole)].translation
+        right = data.oMf[self.model.getFrameId(self.right_sole)].translation
+        return float(abs(left[1] - right[1]))
 
     def _sole_midpoint(self, data: pin.Data) -> np.ndarray:
         pin.framesForwardKinematics(self.model, data, self.q0)
@@ -362,6 +380,7 @@ class ConsensusPlanner:
             "mass": self.mass,
             "sole_frames": [self.left_sole, self.right_sole],
             "version": __version__,
+            "format_version": FORMAT_VERSION,
         }
         reference = WalkingReference(
             t=self.gait.t.copy(), q=d_l.q.copy(), v=d_l.v.copy(), tau=d_l.tau.copy(),
@@ -369,8 +388,54 @@ class ConsensusPlanner:
             com=d_l.consensus.com.copy(), momentum=d_l.consensus.momentum.copy(),
             centroidal_com=d_c.com.copy(), centroidal_momentum=d_c.momentum.copy(),
             centroidal_wrenches=d_c.wrenches.copy(), footsteps=self.gait.footsteps.copy(),
-            sole_positions=self.gait.sole_positions.copy(), meta=meta)
+            sole_positions=self.gait.sole_positions.copy(), meta=meta,
+            sole_rotations=self.gait.sole_rotations() + 0.0,  # (+ 0.0: no signed zeros)
+            footstep_yaws=self.gait.footstep_yaws.copy())
         return PlanResult(reference, d_c, d_l, history, consensus_history, wall)
+
+
+def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right_sole: str,
+                         width: float, iterations: int = 50, tolerance: float = 1e-12) -> np.ndarray:
+    """A copy of ``q0`` with the soles moved ``width`` [m] apart (world y), symmetrically
+    about their midpoint, flat and at their height, the CoM at its place and height and the
+    base at its orientation (Gauss-Newton on the 15 equations, a weak pull toward the joint
+    angles of ``q0`` that keeps the knees' branch). Raises ``ValueError`` naming ``width``
+    when the legs do not reach."""
+    data = model.createData()
+    ids = [model.getFrameId(left_sole), model.getFrameId(right_sole)]
+    pin.framesForwardKinematics(model, data, q0)
+    targets = [pin.SE3(data.oMf[f]) for f in ids]
+    mid = 0.5 * (targets[0].translation + targets[1].translation)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        targets[side].translation = mid + np.array([0.0, sign * width / 2, 0.0])
+    com_target = pin.centerOfMass(model, data, q0).copy()
+    base_target = data.oMi[1].rotation.copy()
+    q, nv = np.asarray(q0, dtype=float).copy(), model.nv
+    J, e = np.zeros((15, nv)), np.zeros(15)
+    weak = 1e-6
+    for _ in range(iterations):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J[:3] = pin.jacobianCenterOfMass(model, data, q, False)
+        e[:3] = com_target - data.com[0]
+        for side in (0, 1):
+            J[3 + 6 * side:9 + 6 * side] = pin.getFrameJacobian(model, data, ids[side], pin.LOCAL)
+            e[3 + 6 * side:9 + 6 * side] = pin.log6(data.oMf[ids[side]].actInv(targets[side])).vector
+        H = J.T @ J
+        H[np.diag_indices(nv)] += weak
+        g = J.T @ e
+        g[6:] += weak * (q0[7:] - q[7:])
+        dq = np.linalg.solve(H, g)
+        q = pin.integrate(model, q, dq)
+        if np.abs(dq).max() < tolerance:
+            break
+    pin.framesForwardKinematics(model, data, q)
+    err = max(float(np.linalg.norm(data.oMf[ids[s]].translation - targets[s].translation)) for s in (0, 1))
+    if err > 1e-6:
+        raise ValueError(f"gait parameter 'step_width' = {width} m: the legs cannot stand the soles "
+                         f"that far apart from q0 (sole error {err:.2e} m)")
+    del base_target
+    return q
 
 
 def _leg_length(model: pin.Model, data: pin.Data, sole: str) -> float:

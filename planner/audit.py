@@ -19,7 +19,10 @@ legged-robotics engineer asks of a walk before a robot takes it:
   ``stored_com_error`` [m], ``stored_momentum_error``.
 
 Frames: world frame, z up; the soles are flat rectangles of half size (hx, hy) whose frame
-origin is the sole centre; wrenches [f; τ] at the sole origin, world-aligned axes.
+origin is the sole centre; wrenches [f; τ] at the sole origin, world-aligned axes. The cone
+check takes each wrench into its sole's frame first, [R_iᵀ f; R_iᵀ τ] with R_i the sole's
+orientation recomputed from q (forward kinematics), so rotated soles (turning walks) are
+checked against their own rectangle.
 """
 
 from __future__ import annotations
@@ -55,17 +58,21 @@ class WalkAudit:
 
 
 def _cone_violation(wrenches: np.ndarray, contacts: np.ndarray, mu: float,
-                    half_size: tuple[float, float]) -> float:
+                    half_size: tuple[float, float], rotations: np.ndarray | None = None) -> float:
     """Largest violation [N or N m] of f_z ≥ 0, |f_x|, |f_y| ≤ μ/√2 f_z (the inner friction
     pyramid), |τ_x| ≤ hy f_z, |τ_y| ≤ hx f_z (CoP in the sole) and the yaw-torque bounds of a
     flat rectangular sole, over stance wrenches; a nonzero wrench on a swinging sole counts in
-    full."""
+    full. ``rotations`` (N+1, 2, 3, 3), world from sole: the wrenches are taken into the sole
+    frames first (identity when not given)."""
     hx, hy = half_size
     worst = 0.0
     n = wrenches.shape[0]
     for k in range(n):
         for side in (0, 1):
             f, tau = wrenches[k, side, :3], wrenches[k, side, 3:]
+            if rotations is not None:
+                R = rotations[k, side]
+                f, tau = R.T @ f, R.T @ tau
             if not contacts[k, side]:
                 worst = max(worst, float(np.abs(wrenches[k, side]).max()))
                 continue
@@ -98,12 +105,14 @@ def audit(model: pin.Model, reference: WalkingReference, sole_frames: tuple[str,
     knee_idx = [model.joints[model.getJointId(name)].idx_q for name in knee_joints]
 
     soles = np.zeros((n + 1, 2, 3))
+    rotations = np.zeros((n + 1, 2, 3, 3))
     com = np.zeros((n + 1, 3))
     momentum = np.zeros((n + 1, 6))
     for k in range(n + 1):
         pin.framesForwardKinematics(model, data, q[k])
         for side in (0, 1):
             soles[k, side] = data.oMf[sole_ids[side]].translation
+            rotations[k, side] = data.oMf[sole_ids[side]].rotation
         com[k] = pin.centerOfMass(model, data, q[k], False)
         momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
 
@@ -144,9 +153,9 @@ def audit(model: pin.Model, reference: WalkingReference, sole_frames: tuple[str,
         linear_momentum_gap=float(np.linalg.norm(c_mom[:, :3] - momentum[:, :3], axis=1).max() / lin_peak),
         angular_momentum_gap=float(np.linalg.norm(c_mom[:, 3:] - momentum[:, 3:], axis=1).max() / ang_peak),
         cone_violation=_cone_violation(np.asarray(reference.wrenches), contacts,
-                                       friction_coefficient, sole_half_size),
+                                       friction_coefficient, sole_half_size, rotations),
         centroidal_cone_violation=_cone_violation(np.asarray(reference.centroidal_wrenches), contacts,
-                                                  friction_coefficient, sole_half_size),
+                                                  friction_coefficient, sole_half_size, rotations),
         stored_com_error=float(np.abs(com - np.asarray(reference.com)).max()),
         stored_momentum_error=float(np.abs(momentum - np.asarray(reference.momentum)).max()),
     )

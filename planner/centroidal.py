@@ -19,8 +19,9 @@ Glossary (units, frames)
 - ``L_k`` [kg m²/s, world axes, about the CoM]: angular momentum at knot k.
 - ``w_ik = [f_ik; τ_ik]`` [N; N m]: wrench exerted by the ground on sole i (order [left,
   right]) on interval k, at the sole frame origin ``p_ik = gait.sole_positions[k, i]``,
-  world-aligned axes (flat feet: the sole frame has the world orientation). It exists only
-  while ``gait.contacts[k, i]``; a swinging sole's wrench is zero (no decision variable).
+  world-aligned axes. The soles are flat; sole i's frame at knot k is rotated by
+  R_ik = R_z(``gait.sole_yaws[k, i]``) (world from sole; identity on straight walks). It exists
+  only while ``gait.contacts[k, i]``; a swinging sole's wrench is zero (no decision variable).
 
 Discretisation (consistent with Crocoddyl's semi-implicit Euler, v⁺ = v + dt a; q⁺ = q + dt v⁺)
 ----------------------------------------------------------------------------------------------
@@ -34,9 +35,13 @@ Constraints
   ``crocoddyl.WrenchCone(I₃, μ, [2 hx, 2 hy], 4, True)`` (the whole-body side uses the same):
   unilaterality f_z ≥ 0, the inner friction pyramid, the CoP inside the sole rectangle
   (|τ_x| ≤ hy f_z, |τ_y| ≤ hx f_z) and the yaw-torque bounds. Infinite bounds are skipped.
-  Default ``cone_form="mixed"``: the wrench decision variables are y = T w, T six independent
-  rows of A, so those rows are variable bounds on y and the other 11 rows stay inequality rows
-  A_R T⁻¹ y (the same polytope; solutions are reported as wrenches w = T⁻¹ y).
+  On a rotated sole the polytope is the same in the sole frame: A_ik = A B(R_ik)ᵀ with
+  B(R) = diag(R, R), which is ``crocoddyl.WrenchCone(R_ik, ...).A`` (checked in the tests).
+  Default ``cone_form="mixed"``: the wrench decision variables are y = T B(R_ik)ᵀ w, T six
+  independent rows of A, so those rows are variable bounds on y and the other 11 rows stay
+  inequality rows A_R T⁻¹ y: in y the polytope does not depend on the sole's rotation (each
+  sole's T_ik = T B(R_ik)ᵀ is handled per stance knot); solutions are reported as wrenches
+  w = B(R_ik) T⁻¹ y. The "face" and "span" forms rotate A and the generators G per sole.
 - Boundary: c_0 = com0, h_0 = 0, L_0 = 0 (the walk starts at rest); h_N = 0, L_N = 0 and
   c_N xy = midpoint of the final footsteps (the walk ends at rest over the final support).
   All boundary conditions are simple variable bounds.
@@ -336,6 +341,12 @@ class CentroidalProblem:
             offset += size
             return sym, idx
 
+        self._B = {}  # B(R_ik) = diag(R_ik, R_ik) of every rotated stance sole
+        for k in range(n):
+            for i in range(2):
+                if contacts[k, i] and self.gait.sole_yaws[k, i] != 0.0:
+                    R = self.gait.sole_rotation(k, i)
+                    self._B[k, i] = np.block([[R, np.zeros((3, 3))], [np.zeros((3, 3)), R]])
         c, h, L = [], [], []
         ic, ih, iL = np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int)
         w = {}
@@ -348,12 +359,13 @@ class CentroidalProblem:
             if k < n:
                 for i in range(2):
                     if contacts[k, i]:
+                        B = self._B.get((k, i))
                         if self.span:
                             beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
-                            w[k, i] = ca.mtimes(ca.DM(self.G), beta)
+                            w[k, i] = ca.mtimes(ca.DM(self.G if B is None else B @ self.G), beta)
                         elif self.mixed:
                             y, iw[k, i] = new(f"y{k}_{i}", 6)
-                            w[k, i] = ca.mtimes(ca.DM(self._T_inv), y)
+                            w[k, i] = ca.mtimes(ca.DM(self._T_inv if B is None else B @ self._T_inv), y)
                         else:
                             w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
         x = ca.vertcat(*blocks)
@@ -399,7 +411,10 @@ class CentroidalProblem:
             rows = self._R_rows
             A = ca.DM(self.cone_A[rows] @ self._T_inv)
         for key in self.stance if not self.span else ():
-            g_cone.append(ca.mtimes(A, self._y[key] if self.mixed else w[key]))
+            if not self.mixed and key in self._B:  # face form on a rotated sole: A B(R)ᵀ
+                g_cone.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._B[key].T), w[key]))
+            else:
+                g_cone.append(ca.mtimes(A, self._y[key] if self.mixed else w[key]))
             lbg += list(self.cone_lb[rows])
             ubg += list(self.cone_ub[rows])
         g = ca.vertcat(*g_dyn, *g_cone)
@@ -459,15 +474,20 @@ class CentroidalProblem:
             a = k / n
             x0[ic[k]] = (1 - a) * self.com0 + a * np.r_[self.final_midpoint[:2], self.com0[2]]
         for (k, i), idx in iw.items():
-            x0[idx] = self._wrench_to_x(np.r_[0.0, 0.0, m * 9.81 / contacts[k].sum(), 0, 0, 0])
+            x0[idx] = self._wrench_to_x(np.r_[0.0, 0.0, m * 9.81 / contacts[k].sum(), 0, 0, 0], (k, i))
         self._x_guess = x0
 
-    def _wrench_to_x(self, wrench: np.ndarray) -> np.ndarray:
-        """Decision variables of a wrench (span form: a non-negative least-norm guess)."""
+    def _wrench_to_x(self, wrench: np.ndarray, key: tuple[int, int] | None = None) -> np.ndarray:
+        """Decision variables of the world-axes wrench of stance ``key`` = (k, i) (span form: a
+        non-negative least-norm guess); a rotated sole's wrench is first taken to its frame."""
+        wrench = np.asarray(wrench, dtype=float)
+        B = self._B.get(key) if key is not None else None
+        if B is not None:
+            wrench = B.T @ wrench
         if self.mixed:
-            return self._T @ np.asarray(wrench, dtype=float)
+            return self._T @ wrench
         if not self.span:
-            return np.asarray(wrench, dtype=float)
+            return B @ wrench if B is not None else wrench
         beta = np.maximum(self._G_pinv @ wrench, 0.0)
         return beta + 1e-3 * max(wrench[2], 0.0) / len(beta)
 
@@ -512,6 +532,8 @@ class CentroidalProblem:
         wrenches = np.zeros((self.n, 2, 6))
         for (k, i), idx in self.iw.items():
             wrenches[k, i] = self.G @ x[idx] if self.span else self._T_inv @ x[idx] if self.mixed else x[idx]
+            if (k, i) in self._B and (self.span or self.mixed):  # from the sole frame to world axes
+                wrenches[k, i] = self._B[k, i] @ wrenches[k, i]
         return com, momentum, wrenches
 
     def _pack_x(self, com, momentum, wrenches) -> np.ndarray:
@@ -520,7 +542,7 @@ class CentroidalProblem:
         x[self.ih] = momentum[:, :3]
         x[self.iL] = momentum[:, 3:]
         for (k, i), idx in self.iw.items():
-            x[idx] = self._wrench_to_x(wrenches[k, i])
+            x[idx] = self._wrench_to_x(wrenches[k, i], (k, i))
         return x
 
     def _run(self, p: np.ndarray, const: float, lbx, ubx, x0, lam_x0=None, lam_g0=None) -> CentroidalSolution:

@@ -21,10 +21,23 @@ key                      shape          meaning
 ``centroidal_wrenches``  (N, 2, 6)      centroidal contact wrenches, same convention as ``wrenches``
 ``footsteps``            (S+1, 2, 3)    sole positions [m, world] after each of the S steps
 ``sole_positions``       (N+1, 2, 3)    nominal sole positions of the gait [m, world]
+``sole_rotations``       (N+1, 2, 3, 3) nominal sole orientations of the gait: rotation matrix
+                                        world from sole (column j = sole axis j in world axes;
+                                        sole x forward, z up out of the sole), [left, right];
+                                        flat soles: R_z(yaw), yaw positive to the left (about
+                                        world z); the identity on straight walks
+``footstep_yaws``        (S+1, 2)       sole headings [rad, about world z, + left] after each of
+                                        the S steps, beside ``footsteps``
 ``meta``                 ()             JSON string: robot file name and SHA-256, gait parameters,
                                         solver settings, per-iteration residuals and timings,
-                                        package version
+                                        package version, ``format_version``
 =======================  =============  ==========================================================
+
+Format versions (``meta["format_version"]``, :data:`FORMAT_VERSION`): 1 (no such entry) has no
+``sole_rotations`` or ``footstep_yaws``: such a file loads with identity sole rotations and zero
+footstep headings (its walks were straight and flat; a file of version 1 whose ``meta`` says
+it turned is refused). 2 adds both keys. A file of a later version than this code reads is
+refused with :class:`ReferenceFileError`.
 """
 
 from __future__ import annotations
@@ -43,7 +56,11 @@ from planner.errors import ReferenceFileError
 
 ARRAY_KEYS = ("t", "q", "v", "tau", "contacts", "wrenches", "com", "momentum",
               "centroidal_com", "centroidal_momentum", "centroidal_wrenches",
-              "footsteps", "sole_positions")
+              "footsteps", "sole_positions", "sole_rotations", "footstep_yaws")
+ORIENTATION_KEYS = ("sole_rotations", "footstep_yaws")
+"""The keys format version 2 added (absent from version-1 files)."""
+FORMAT_VERSION = 2
+"""The reference file format this code writes (``meta["format_version"]``)."""
 
 
 @dataclass(frozen=True)
@@ -106,14 +123,29 @@ class WalkingReference:
     footsteps: np.ndarray
     sole_positions: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
+    sole_rotations: np.ndarray | None = None
+    """(N+1, 2, 3, 3), world from sole; None: the identity (a straight, flat walk)."""
+    footstep_yaws: np.ndarray | None = None
+    """(S+1, 2) [rad]; None: zeros."""
 
     def __post_init__(self) -> None:
         n = len(self.t) - 1
+        if self.sole_rotations is None:
+            self.sole_rotations = np.broadcast_to(np.eye(3), (n + 1, 2, 3, 3)).copy()
+        if self.footstep_yaws is None:
+            self.footstep_yaws = np.zeros(np.shape(self.footsteps)[:2])
+        self.sole_rotations = np.asarray(self.sole_rotations, dtype=float)
+        self.footstep_yaws = np.asarray(self.footstep_yaws, dtype=float)
+        if self.footstep_yaws.shape != np.shape(self.footsteps)[:2]:
+            raise ReferenceFileError(
+                f"walking reference field 'footstep_yaws' has shape {self.footstep_yaws.shape}, "
+                f"expected {np.shape(self.footsteps)[:2]} (one per footstep)")
         expected = {
             "q": (n + 1, None), "v": (n + 1, None), "tau": (n, None), "contacts": (n + 1, 2),
             "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
             "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
             "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
+            "sole_rotations": (n + 1, 2, 3, 3),
         }
         for key, shape in expected.items():
             arr = getattr(self, key)
@@ -134,6 +166,12 @@ class WalkingReference:
     @property
     def duration(self) -> float:
         return float(self.t[-1])
+
+    @property
+    def sole_yaws(self) -> np.ndarray:
+        """(N+1, 2) sole headings [rad, about world z, + left] from ``sole_rotations``."""
+        R = self.sole_rotations
+        return np.arctan2(R[..., 1, 0], R[..., 0, 0])
 
     @property
     def robot_sha256(self) -> str | None:
@@ -186,22 +224,37 @@ class WalkingReference:
         """Read a reference written by :meth:`save`.
 
         Raises :class:`ReferenceFileError` when the file is missing, truncated or corrupt, lacks
-        a key, or (with ``robot_sha256``) was made for another robot file.
+        a key, is of a later format version, or (with ``robot_sha256``) was made for another
+        robot file. Version-1 files (no sole orientations) load with identity orientations.
         """
         path = Path(path)
         if not path.is_file():
             raise ReferenceFileError(f"walking reference {path} does not exist")
         try:
             with np.load(path, allow_pickle=False) as data:
-                missing = [key for key in ARRAY_KEYS + ("meta",) if key not in data.files]
+                meta = json.loads(str(data["meta"])) if "meta" in data.files else None
+                version = meta.get("format_version", 1) if isinstance(meta, dict) else None
+                if isinstance(version, int) and version > FORMAT_VERSION:
+                    raise ReferenceFileError(
+                        f"walking reference {path} has format version {version}; this code reads "
+                        f"versions up to {FORMAT_VERSION}: update the package")
+                required = ARRAY_KEYS if version != 1 else tuple(
+                    key for key in ARRAY_KEYS if key not in ORIENTATION_KEYS)
+                missing = [key for key in required + ("meta",) if key not in data.files]
                 if missing:
                     raise ReferenceFileError(f"walking reference {path} lacks the keys {missing}")
-                arrays = {key: data[key] for key in ARRAY_KEYS}
-                meta = json.loads(str(data["meta"]))
+                arrays = {key: data[key] for key in ARRAY_KEYS if key in data.files}
         except ReferenceFileError:
             raise
         except (zipfile.BadZipFile, EOFError, OSError, ValueError, json.JSONDecodeError) as exc:
             raise ReferenceFileError(f"walking reference {path} is truncated or corrupt: {exc}") from exc
+        if version == 1 and "sole_rotations" not in arrays:
+            gait = meta.get("gait", {}) if isinstance(meta.get("gait"), dict) else {}
+            if gait.get("turn", 0) or gait.get("lateral", 0):
+                raise ReferenceFileError(
+                    f"walking reference {path} is of format version 1 (no sole orientations) but "
+                    f"its gait turns or steps sideways (turn {gait.get('turn')}, lateral "
+                    f"{gait.get('lateral')}): re-plan it")
         arrays["contacts"] = arrays["contacts"].astype(bool)
         reference = cls(**arrays, meta=meta)
         if robot_sha256 is not None and reference.robot_sha256 != robot_sha256:

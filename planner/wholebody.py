@@ -69,7 +69,7 @@ import pinocchio as pin
 
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
-from planner.gait import LEFT, RIGHT, SIDE_NAMES, Gait
+from planner.gait import LEFT, RIGHT, SIDE_NAMES, Gait, yaw_rotation
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,8 @@ class WholeBodySettings:
     want the same height; the walk keeps its CoM within a few centimetres, as a pattern
     generator's walk does, instead of rising onto straight legs."""
     base_orientation_weight: float = 20.0
-    """Free-flyer orientation toward the identity, SO(3) log residual (paper V-A.2: 20)."""
+    """Free-flyer orientation toward upright with the soles' mean heading (the identity on
+    straight walks), SO(3) log residual (paper V-A.2: 20)."""
     velocity_weight: float = 1e-1
     """Generalised velocity regularisation toward 0 (chosen here: conditions FDDP)."""
     control_weight: float = 1e-4
@@ -300,10 +301,24 @@ class WholeBodyProblem:
     def _contact_name(self, side: int) -> str:
         return f"{SIDE_NAMES[side]}_contact"
 
+    def sole_rotation(self, k: int, side: int) -> np.ndarray:
+        """(3, 3) rotation of sole ``side`` at knot k, world from sole: R_z(gait.sole_yaws[k, side])
+        (flat soles; exactly the identity on straight walks)."""
+        if self.gait.sole_yaws[k, side] == 0.0:
+            return np.eye(3)
+        return self.gait.sole_rotation(k, side)
+
+    def base_rotation(self, k: int) -> np.ndarray:
+        """(3, 3) reference rotation of the base at knot k: upright, heading the mean of the two
+        sole headings (the identity on straight walks)."""
+        yaw = float(np.mean(self.gait.sole_yaws[k]))
+        return np.eye(3) if yaw == 0.0 else yaw_rotation(yaw)
+
     def footstep_placement(self, k: int, side: int) -> pin.SE3:
-        """Placement of sole ``side``'s footstep at knot k [m, world]: where it stands in
-        stance (flat: the world orientation)."""
-        return pin.SE3(np.eye(3), np.asarray(self.gait.sole_positions[k, side], dtype=float).copy())
+        """Placement of sole ``side`` at knot k [m, world]: its footstep in stance, its swing
+        path in swing (position and heading, flat)."""
+        return pin.SE3(self.sole_rotation(k, side),
+                       np.asarray(self.gait.sole_positions[k, side], dtype=float).copy())
 
     def _contacts(self, k: int, active: np.ndarray) -> crocoddyl.ContactModelMultiple:
         contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
@@ -315,7 +330,7 @@ class WholeBodyProblem:
                 contacts.addContact(self._contact_name(side), contact)
         return contacts
 
-    def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float, nu: int) -> None:
+    def _regularisation(self, costs: crocoddyl.CostModelSum, scale: float, nu: int, k: int) -> None:
         s, nv = self.settings, self.model.nv
         # posture (weight on the joint rows of x ⊖ x0) and velocity (its velocity rows) share
         # one state residual: w_p/2 ‖q_j − q0_j‖² + w_v/2 ‖v‖², one state difference per knot
@@ -325,7 +340,7 @@ class WholeBodyProblem:
             crocoddyl.ResidualModelState(self.state, self.x0, nu))
         costs.addCost("state_regularisation", state, scale)
         base = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, np.eye(3), nu))
+            self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, self.base_rotation(k), nu))
         costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
         if s.com_height_weight > 0:
             height = crocoddyl.CostModelResidual(
@@ -337,7 +352,7 @@ class WholeBodyProblem:
         s, gait = self.settings, self.gait
         active = gait.contacts[k]
         costs = crocoddyl.CostModelSum(self.state, self.nu)
-        self._regularisation(costs, 1.0, self.nu)
+        self._regularisation(costs, 1.0, self.nu, k)
         costs.addCost("control", crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelControl(self.state, self.nu)), s.control_weight)
         hx, hy = s.sole_half_size
@@ -345,7 +360,9 @@ class WholeBodyProblem:
         for side in (LEFT, RIGHT):
             fid, name = self.sole_ids[side], SIDE_NAMES[side]
             if active[side]:
-                cone = crocoddyl.WrenchCone(np.eye(3), s.friction_coefficient, np.array([2 * hx, 2 * hy]),
+                # the cone of the rotated sole, for the LOCAL_WORLD_ALIGNED wrench:
+                # A B(R)ᵀ with B(R) = diag(R, R) (crocoddyl.WrenchCone's R, world from sole)
+                cone = crocoddyl.WrenchCone(self.sole_rotation(k, side), s.friction_coefficient, np.array([2 * hx, 2 * hy]),
                                             s.wrench_cone_facets, True, s.min_normal_force)
                 cone_cost = crocoddyl.CostModelResidual(
                     self.state,
@@ -361,6 +378,12 @@ class WholeBodyProblem:
                     self.state, crocoddyl.ResidualModelFrameTranslation(
                         self.state, fid, gait.sole_positions[k, side].copy(), self.nu))
                 costs.addCost(f"{name}_swing", track, s.swing_tracking_weight)
+                if gait.turns:  # the heading along the swing (turning walks only: straight
+                    # walks keep their historical problem); same weight as the position
+                    heading = crocoddyl.CostModelResidual(
+                        self.state, crocoddyl.ResidualModelFrameRotation(
+                            self.state, fid, self.sole_rotation(k, side), self.nu))
+                    costs.addCost(f"{name}_swing_heading", heading, s.swing_tracking_weight)
                 if self._knots_to_touchdown(k, side) <= s.soft_landing_knots:
                     target = pin.Motion(gait.sole_velocities[k, side].copy(), np.zeros(3))
                     landing = crocoddyl.CostModelResidual(
@@ -405,14 +428,14 @@ class WholeBodyProblem:
                 self.state, crocoddyl.ResidualModelFrameVelocity(
                     self.state, self.sole_ids[side], pin.Motion.Zero(), pin.LOCAL_WORLD_ALIGNED, 0))
             costs.addCost(f"{SIDE_NAMES[side]}_impact_velocity", arrival, self.settings.impact_velocity_weight)
-        self._regularisation(costs, self.dt, 0)
+        self._regularisation(costs, self.dt, 0, k)
         model = crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs, 0.0,
                                                         self.settings.impulse_damping, True)
         return model
 
     def _terminal_model(self) -> crocoddyl.IntegratedActionModelEuler:
         costs = crocoddyl.CostModelSum(self.state, self.nu)
-        self._regularisation(costs, self.dt, self.nu)
+        self._regularisation(costs, self.dt, self.nu, self.n_knots)
         nv = self.model.nv
         rest = crocoddyl.CostModelResidual(
             self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
@@ -439,8 +462,8 @@ class WholeBodyProblem:
         """(xs, us): a kinematic fit of the CoM trajectory ``com`` (N+1, 3) [m, world].
 
         At each knot, Gauss-Newton from the previous knot's solution fits the 18 equations
-        CoM(q) = com[k], each sole on its gait placement (footstep, or swing path; flat) and the
-        base upright, with a weak pull of the joints toward q0 (``posture_weight``) that keeps
+        CoM(q) = com[k], each sole on its gait placement (footstep, or swing path; flat, with its
+        heading) and the base upright with the soles' mean heading (:meth:`base_rotation`), with a weak pull of the joints toward q0 (``posture_weight``) that keeps
         the legs on the bent-knee branch where the CoM is out of reach; it stops when a step is
         below ``tolerance``.
         Velocities are the finite differences the integrator implies (q_{k+1} = q_k ⊕ dt v_{k+1}),
@@ -455,6 +478,7 @@ class WholeBodyProblem:
         qs = np.zeros((self.n_knots + 1, model.nq))
         J = np.zeros((18, nv))
         e = np.zeros(18)
+        base_targets = [self.base_rotation(k) for k in range(self.n_knots + 1)]
         for k in range(self.n_knots + 1):
             targets = [self.footstep_placement(k, side) for side in (LEFT, RIGHT)]
             for _ in range(iterations):
@@ -467,7 +491,7 @@ class WholeBodyProblem:
                     J[3 + 6 * side:9 + 6 * side] = pin.getFrameJacobian(model, data, fid, pin.LOCAL)
                     e[3 + 6 * side:9 + 6 * side] = pin.log6(data.oMf[fid].actInv(targets[side])).vector
                 J[15:] = pin.getFrameJacobian(model, data, self.base_id, pin.LOCAL)[3:]
-                e[15:] = pin.log3(data.oMf[self.base_id].rotation.T)
+                e[15:] = pin.log3(data.oMf[self.base_id].rotation.T @ base_targets[k])
                 H = J.T @ J
                 H[6:, 6:][np.diag_indices(nv - 6)] += posture_weight
                 H[:6, :6][np.diag_indices(6)] += 1e-9
