@@ -34,9 +34,9 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
-_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37])
-"""Starts of the CoM, left sole, right sole, quaternion, joints, rates and base position
-parts of the env's packed reward vector (``_Track.packed``)."""
+_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40])
+"""Starts of the CoM, left sole, right sole, quaternion, joints, rates, base position and
+sole quaternions parts of the env's packed reward vector (``_Track.packed``)."""
 
 OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
     ("base_height", 1, "m", "base height above the floor"),
@@ -49,6 +49,8 @@ OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
     ("time_left", 1, "s", "T − t"),
     ("contacts", 2, "-", "reference contact flags now [left, right] (1 in contact)"),
     ("preview", N_PREVIEW * (NJ + 3 + 6), "rad, m", "next reference knots k+1..k+3 (see docstring)"),
+    ("preview_sole_headings", N_PREVIEW * 2, "rad",
+     "reference sole headings at knots k+1..k+3 in the base frame, [left, right] per knot"),
 )
 """The observation's named parts, in order: (name, size, unit, meaning)."""
 
@@ -63,7 +65,9 @@ def _layout_slices() -> dict[str, slice]:
 
 OBS_SLICES: dict[str, slice] = _layout_slices()
 """``OBS_SLICES[name]``: where each part of :data:`OBS_LAYOUT` lies in the observation."""
-OBS_DIM = OBS_SLICES["preview"].stop
+OBS_DIM = OBS_SLICES["preview_sole_headings"].stop
+_HEADINGS = OBS_SLICES["preview_sole_headings"]
+_PREVIEW = OBS_SLICES["preview"]
 
 
 @dataclass(frozen=True)
@@ -85,7 +89,11 @@ class RewardWeights:
     k_com: float = 100.0
     """[1/m²], err² = ‖c − ĉ‖²."""
     k_soles: float = 40.0
-    """[1/m²], err² = Σ_soles ‖p − p̂‖²."""
+    """[1/m²], err² = Σ_soles ‖p − p̂‖² (plus the orientation term below, in the same exponential)."""
+    k_sole_orientation: float = 10.0
+    """[1/rad²] on Σ_soles (angle of R̂ᵀ R)², the soles' orientation errors, in the ``soles``
+    term: ``w_soles exp(−k_soles Σ‖p − p̂‖² − k_sole_orientation Σ θ²)`` (chosen here, as
+    ``k_base_orientation``; turning walks need it, their soles' headings are part of the walk)."""
     k_base_orientation: float = 10.0
     """[1/rad²], err² = (angle of R̂ᵀ R)²."""
 
@@ -133,8 +141,21 @@ class _Track:
         # everything the reward interpolates, in one table (one lerp per step): CoM (3), soles
         # (6), base quaternion (w, x, y, z) (4), joints (12), joint rates (12), base position
         # (3); the layout of the env's "current" vector (see HRP2WalkEnv._observe)
+        # sole orientations (w, x, y, z) [left, right], hemisphere-continuous
+        rotations = np.asarray(reference.sole_rotations, dtype=float)
+        sole_quat = np.zeros((self.n + 1, 2, 4))
+        for k in range(self.n + 1):
+            for i in range(2):
+                mujoco.mju_mat2Quat(sole_quat[k, i], rotations[k, i].ravel())
+                if k and np.dot(sole_quat[k, i], sole_quat[k - 1, i]) < 0:
+                    sole_quat[k, i] = -sole_quat[k, i]
+        self.sole_quat = sole_quat
+        # preview sole headings: the soles' x axes (world) at each knot, padded like the preview
+        axes = rotations[:, :, :, 0]
+        self.preview_sole_axes = np.ascontiguousarray(
+            np.vstack([axes, np.repeat(axes[-1:], N_PREVIEW, axis=0)]))
         self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
-                                      self.joint_vel, self.base_pos], axis=1)
+                                      self.joint_vel, self.base_pos, sole_quat.reshape(-1, 8)], axis=1)
         self.packed_diff = np.diff(self.packed, axis=0)
         self.contacts_list = self.contacts.astype(float).tolist()
         self._start_states: dict[float, tuple[np.ndarray, np.ndarray]] = {}
@@ -248,7 +269,7 @@ class HRP2WalkEnv(gym.Env):
 
     ## Observation space
 
-    ``Box(-inf, inf, (102,), float64)``; "base frame" = the waist body's frame. Named slices:
+    ``Box(-inf, inf, (108,), float64)``; "base frame" = the waist body's frame. Named slices:
     :data:`OBS_SLICES` (from :data:`OBS_LAYOUT`).
 
     | index   | name                      | observation                                      | unit  |
@@ -268,6 +289,9 @@ class HRP2WalkEnv(gym.Env):
     |         |                           | minus base position, base frame (3) [m];         |       |
     |         |                           | reference sole positions minus base position,    |       |
     |         |                           | base frame, [left, right] (6) [m]                |       |
+    | 102-107 | ``preview_sole_headings`` | the same knots' reference sole headings in the   | rad   |
+    |         |                           | base frame (atan2 of the sole x axis there),     |       |
+    |         |                           | [left, right] per knot                           |       |
 
     The current knot's joint errors, the reference joint velocities and the previous action were
     tried as extra entries: a behaviour clone from DART-noised demonstrations walked no further
@@ -277,7 +301,8 @@ class HRP2WalkEnv(gym.Env):
 
     ``reward = Σ_i w_i exp(−k_i err_i²)`` over the terms of :class:`RewardWeights`
     (``joint_pos``, ``joint_vel``, ``com``, ``soles``, ``base_orientation``), errors against the
-    reference at the current time. Each weighted term is reported as ``info["reward_<term>"]``
+    reference at the current time; the ``soles`` term counts each sole's position and
+    orientation error (the reference's ``sole_positions`` and ``sole_rotations``). Each weighted term is reported as ``info["reward_<term>"]``
     and their sum equals the reward; the weights are ≥ 0 and sum to 1, so it lies in [0, 1].
 
     ## Episode end
@@ -311,7 +336,7 @@ class HRP2WalkEnv(gym.Env):
     ## Info
 
     ``time`` (reference time [s]), ``reward_<term>``, ``com_error_m``, ``sole_error_m`` (mean
-    over both soles), ``joint_error_rad`` (RMS), ``base_orientation_error_rad``,
+    over both soles), ``sole_orientation_error_rad`` (mean over both soles), ``joint_error_rad`` (RMS), ``base_orientation_error_rad``,
     ``base_position_error_m``, ``com`` and ``com_ref`` (3,) [m, world], ``soles`` and
     ``soles_ref`` (2, 3), ``base_position`` and ``base_position_ref`` (3,), ``tilt_rad``,
     ``fell`` (bool), ``start_time`` [s]; from :meth:`step` also ``expert_status``
@@ -415,6 +440,8 @@ class HRP2WalkEnv(gym.Env):
             raise ValueError(f"reward_weights must be None, a dict or a RewardWeights, got "
                              f"{reward_weights!r}")
         self.reward_weights = reward_weights
+        self._k_sole_orientation = float(reward_weights.k_sole_orientation)
+        self._sole_quat = np.zeros((2, 4))
         self._terms = tuple((getattr(reward_weights, t), getattr(reward_weights, "k_" + t))
                             for t in RewardWeights.TERMS)
         self.domain_randomization = as_settings(DomainRandomization, domain_randomization,
@@ -707,17 +734,26 @@ class HRP2WalkEnv(gym.Env):
         ref = tr.packed[k] + s * tr.packed_diff[k]
         soles = self._soles
         # current values in the layout of tr.packed: CoM, soles, quaternion + joints, rates, base
-        cur = np.concatenate((self._com_row, soles.ravel(), qpos[3:], qvel[6:], qpos[:3]))
+        sole_quat = self._sole_quat
+        for i, site in enumerate(self._sole_sites):
+            mujoco.mju_mat2Quat(sole_quat[i], d.site_xmat[site])
+        cur = np.concatenate((self._com_row, soles.ravel(), qpos[3:], qvel[6:], qpos[:3], sole_quat.ravel()))
         e = cur - ref
-        com2, left2, right2, _, joint2, vel2, base2 = np.add.reduceat(e * e, _SEGMENTS).tolist()
+        com2, left2, right2, _, joint2, vel2, base2, _ = np.add.reduceat(e * e, _SEGMENTS).tolist()
         quat_ref = ref[9:13]
         dot = abs(float(quat_ref @ qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
         angle = 2.0 * math.acos(min(dot, 1.0))
+        sole_angles = []
+        for i in range(2):
+            qr = ref[40 + 4 * i:44 + 4 * i]
+            dot = abs(float(qr @ sole_quat[i])) / math.sqrt(float(qr @ qr))
+            sole_angles.append(2.0 * math.acos(min(dot, 1.0)))
+        sole_angle2 = sole_angles[0] ** 2 + sole_angles[1] ** 2
         (w0, k0), (w1, k1), (w2, k2), (w3, k3), (w4, k4) = self._terms
         r0 = w0 * math.exp(-k0 * joint2)
         r1 = w1 * math.exp(-k1 * vel2)
         r2 = w2 * math.exp(-k2 * com2)
-        r3 = w3 * math.exp(-k3 * (left2 + right2))
+        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation * sole_angle2)
         r4 = w4 * math.exp(-k4 * angle * angle)
         z = float(qpos[2])
         tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
@@ -727,6 +763,7 @@ class HRP2WalkEnv(gym.Env):
             "reward_base_orientation": r4,
             "com_error_m": math.sqrt(com2),
             "sole_error_m": 0.5 * (math.sqrt(left2) + math.sqrt(right2)),
+            "sole_orientation_error_rad": 0.5 * (sole_angles[0] + sole_angles[1]),
             "joint_error_rad": math.sqrt(joint2 / NJ), "base_orientation_error_rad": angle,
             "base_position_error_m": math.sqrt(base2),
             "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
@@ -744,10 +781,13 @@ class HRP2WalkEnv(gym.Env):
         obs[:10] = np.concatenate((qpos[2:3], -rot[2], rot.T @ qvel[:3], qvel[3:6]))
         obs[10:34] = np.concatenate((qpos[7:], qvel[6:]))
         obs[34:39] = (math.sin(phase), math.cos(phase), tr.duration - t, *tr.contacts_list[kc])
-        preview = obs[39:].reshape(N_PREVIEW, NJ + 9)  # a view: written in place
+        preview = obs[_PREVIEW].reshape(N_PREVIEW, NJ + 9)  # a view: written in place
         np.subtract(tr.preview_joints[k + 1:k + 1 + N_PREVIEW], qpos[7:], out=preview[:, :NJ])
         points = (tr.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) - qpos[:3]) @ rot
         preview[:, NJ:] = points.reshape(N_PREVIEW, 9)
+        # reference sole headings in the base frame: the heading of each sole's x axis there
+        axes = tr.preview_sole_axes[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) @ rot
+        obs[_HEADINGS] = np.arctan2(axes[:, 1], axes[:, 0])
         return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _bad_contact(self) -> bool:

@@ -6,12 +6,14 @@ a raw numpy error (issue 9):
 
 - column counts for this robot: ``q`` has ``NQ`` (19), ``v`` ``NV`` (18), ``tau`` ``NJ`` (12)
   columns; ``contacts`` is (N+1, 2); ``wrenches`` (N, 2, 6); ``com`` (N+1, 3);
-  ``sole_positions`` (N+1, 2, 3); ``footsteps`` (S+1, 2, 3) with S ≥ 0;
+  ``sole_positions`` (N+1, 2, 3); ``sole_rotations`` (N+1, 2, 3, 3); ``footsteps`` (S+1, 2, 3)
+  with S ≥ 0 and ``footstep_yaws`` (S+1, 2);
 - at least two knots;
 - a time grid ``t`` that starts at 0, is strictly increasing and uniform (the env and the
   expert both index the reference as ``k = ⌊t / dt⌋``);
 - finite values in every array;
-- unit base quaternions in ``q`` (to 10⁻⁶).
+- unit base quaternions in ``q`` (to 10⁻⁶);
+- rotation matrices in ``sole_rotations`` (RᵀR = I and det R = 1, to 10⁻⁶).
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ def check_reference(reference: WalkingReference, source: str = "(in memory)") ->
         "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
         "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
         "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
+        "sole_rotations": (n + 1, 2, 3, 3),
     }
     for key, shape in expected.items():
         arr = np.asarray(getattr(reference, key))
@@ -52,6 +55,9 @@ def check_reference(reference: WalkingReference, source: str = "(in memory)") ->
     footsteps = np.asarray(reference.footsteps)
     if footsteps.ndim != 3 or footsteps.shape[0] < 1 or footsteps.shape[1:] != (2, 3):
         _fail(source, "footsteps", f"has shape {footsteps.shape}, expected (S+1, 2, 3)")
+    if np.shape(reference.footstep_yaws) != footsteps.shape[:2]:
+        _fail(source, "footstep_yaws", f"has shape {np.shape(reference.footstep_yaws)}, expected "
+                                       f"{footsteps.shape[:2]} (one heading per footstep)")
     for key in ARRAY_KEYS:
         arr = np.asarray(getattr(reference, key))
         if arr.dtype == bool:
@@ -82,6 +88,13 @@ def check_reference(reference: WalkingReference, source: str = "(in memory)") ->
     if np.abs(norms - 1.0).max() > 1e-6:
         k = int(np.argmax(np.abs(norms - 1.0)))
         _fail(source, "q", f"base quaternion (columns 3-6) at knot {k} has norm {norms[k]!r}, not 1")
+    R = np.asarray(reference.sole_rotations, dtype=float)
+    off = np.abs(np.einsum("...ji,...jk->...ik", R, R) - np.eye(3)).max(axis=(-2, -1))
+    off = np.maximum(off, np.abs(np.linalg.det(R) - 1.0))
+    if off.max() > 1e-6:
+        k, i = (int(x) for x in np.unravel_index(np.argmax(off), off.shape))
+        _fail(source, "sole_rotations", f"at knot {k}, sole {i} is not a rotation matrix "
+                                        f"(off by {off.max():.3g})")
 
 
 __all__ = ["check_reference", "GRID_TOLERANCE"]

@@ -136,10 +136,6 @@ class WalkingReference:
             self.footstep_yaws = np.zeros(np.shape(self.footsteps)[:2])
         self.sole_rotations = np.asarray(self.sole_rotations, dtype=float)
         self.footstep_yaws = np.asarray(self.footstep_yaws, dtype=float)
-        if self.footstep_yaws.shape != np.shape(self.footsteps)[:2]:
-            raise ReferenceFileError(
-                f"walking reference field 'footstep_yaws' has shape {self.footstep_yaws.shape}, "
-                f"expected {np.shape(self.footsteps)[:2]} (one per footstep)")
         expected = {
             "q": (n + 1, None), "v": (n + 1, None), "tau": (n, None), "contacts": (n + 1, 2),
             "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),

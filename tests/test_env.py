@@ -284,7 +284,7 @@ def test_reference_with_fewer_than_two_knots_raises(tmp_path):
     HRP2WalkEnv(reference=ref).close()
     one = {key: getattr(ref, key)[:1] for key in ("t", "q", "v", "contacts", "com", "momentum",
                                                   "centroidal_com", "centroidal_momentum",
-                                                  "sole_positions")}
+                                                  "sole_positions", "sole_rotations")}
     one.update(tau=ref.tau[:0], wrenches=ref.wrenches[:0], centroidal_wrenches=ref.centroidal_wrenches[:0])
     path = _modified(tmp_path, "one_knot", **one)
     with pytest.raises(ReferenceFileError, match="'t'.*two knots"):

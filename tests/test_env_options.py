@@ -223,6 +223,10 @@ def test_each_observation_slice_holds_what_it_claims(walk):
             for i in range(2):
                 np.testing.assert_allclose(preview[j, NJ + 3 + 3 * i:NJ + 6 + 3 * i],
                                            R.T @ (walk.sole_positions[kk, i] - p), atol=1e-9)
+                # the reference sole's heading in the base frame (its x axis seen from the base)
+                x_axis = R.T @ walk.sole_rotations[kk, i][:, 0]
+                assert part("preview_sole_headings")[2 * j + i] == pytest.approx(
+                    math.atan2(x_axis[1], x_axis[0]), abs=1e-9)
 
 
 # ---------------------------------------------------------------- robustness options
@@ -355,11 +359,11 @@ def test_noise_injection_executes_the_given_action_in_action_mode():
 def test_gym_make_vec(mode):
     envs_ = gym.make_vec("HRP2Walk-v0", num_envs=2, vectorization_mode=mode)
     obs, info = envs_.reset(seed=[0, 1])
-    assert obs.shape == (2, 102) and not np.array_equal(obs[0], obs[1])
+    assert obs.shape == (2, 108) and not np.array_equal(obs[0], obs[1])
     envs_.action_space.seed(0)
     for _ in range(5):
         obs, reward, terminated, truncated, info = envs_.step(envs_.action_space.sample() * 0.1)
-        assert obs.shape == (2, 102) and reward.shape == (2,) and np.all(np.isfinite(obs))
+        assert obs.shape == (2, 108) and reward.shape == (2,) and np.all(np.isfinite(obs))
         assert set(info["expert_status"]) <= {"none"}
     again = gym.make_vec("HRP2Walk-v0", num_envs=2, vectorization_mode=mode)
     np.testing.assert_array_equal(again.reset(seed=[0, 1])[0], envs_.reset(seed=[0, 1])[0])
@@ -374,7 +378,7 @@ def test_sb3_subproc_vec_env():
     venv = make_vec_env("envs:HRP2Walk-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv,
                         env_kwargs={"action_mode": "residual"})
     obs = venv.reset()
-    assert obs.shape == (2, 102) and not np.array_equal(obs[0], obs[1])
+    assert obs.shape == (2, 108) and not np.array_equal(obs[0], obs[1])
     for _ in range(10):
         obs, rewards, dones, infos = venv.step(np.zeros((2, 12), dtype=np.float32))
         assert np.all(np.isfinite(obs)) and np.all((rewards >= 0) & (rewards <= 1))
