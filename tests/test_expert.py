@@ -21,6 +21,7 @@ from collections import Counter
 
 from envs.expert import EXPERT_STATUSES, InverseDynamicsController, SolverSettings, wrench_cone
 from envs.hrp2_walk import HRP2WalkEnv
+from tests.test_walk_physics import TURNING_WALKS as _TURNING
 
 CONTROL_STEPS = {  # name: (physics step [s], frame_skip)
     "10ms": (0.002, 5),
@@ -32,6 +33,9 @@ OTHER_WALKS = {
     "ss0.6_ds0.1": dict(single_support=0.6, double_support=0.1),
     "step0.8": dict(step_length=0.8),  # the paper's "40 cm steps" read as soles 40 cm apart
 }
+TURNING_WALKS = {name: params.to_dict() for name, params in _TURNING.items()}
+"""Issue 8's turning and sideways walks (tests/test_walk_physics.py), walked at the default
+20 ms control step."""
 
 
 def run_episode(env, seed):
@@ -51,7 +55,7 @@ def planned_walks():
     from planner.gait import GaitParameters
     from scripts._hrp2 import hrp2_planner_arguments
     walks = {"default": load_default_reference()}
-    for name, params in OTHER_WALKS.items():
+    for name, params in {**OTHER_WALKS, **TURNING_WALKS}.items():
         walks[name] = plan_walk(**hrp2_planner_arguments(), gait=GaitParameters(**params),
                                 settings=PlannerSettings()).reference
     return walks
@@ -189,6 +193,20 @@ def test_expert_walks_twenty_noisy_episodes(planned_walks, walk, control):
     assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
     assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
     assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("walk", list(TURNING_WALKS))
+def test_expert_walks_twenty_noisy_episodes_of_turning_walks(planned_walks, walk):
+    """Issue 8: 20/20 with reset noise (seeds 0-19) on each turning or sideways walk, with the
+    same CoM and final-position bounds, and the soles' orientation tracked (< 0.05 rad at the end)."""
+    env = HRP2WalkEnv(reference=planned_walks[walk], reset_noise_scale=0.01)
+    results = [run_episode(env, seed) for seed in range(20)]
+    assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
+    assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
+    assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
+    assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
+    assert max(r[2]["sole_orientation_error_rad"] for r in results) < 0.05, "final sole orientation"
 
 
 @pytest.mark.slow

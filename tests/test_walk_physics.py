@@ -2,15 +2,24 @@
 
 The audit (planner/audit.py) recomputes every quantity from the reference's own ``q``, ``v``
 and wrenches with Pinocchio's kinematics and momentum, independently of the solvers.
-Acceptance, on the default walk, the paper's long-step reading (``step_length=0.8``) and two
-other walks: knees bent ≥ 0.3 rad, CoM height within 3 cm, stance soles still (< 0.5 mm),
-soft touch-downs (< 0.15 m/s one knot before), rest at the end (< 1e-2), and the consensus:
-CoM gap < 5 mm, momentum gaps < 5 % of their peaks, every wrench in its cone.
+Acceptance, on the default walk, the paper's long-step reading (``step_length=0.8``), two
+other walks and the four turning and sideways walks of issue 8: knees bent ≥ 0.3 rad, CoM
+height within 3 cm, stance soles still (< 0.5 mm), soft touch-downs (< 0.15 m/s one knot
+before), rest at the end (< 1e-2), and the consensus: CoM gap < 5 mm, momentum gaps < 5 % of
+their peaks, every wrench in its cone (in each sole's own, rotated frame); the final base
+heading within 2° of n_steps × turn; on the turning walks the soles' rectangles, recomputed from
+the planned q, never intersect.
+
+The turning walks need wider stances than the straight walks' 0.12 m: the model's soles are
+0.14 m wide, so at 0.12 m they overlap in plan view already standing side by side (MuJoCo
+does not collide the robot's own geoms); the planner then starts them from a wider stance
+(``planner.admm.stance_configuration``).
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from envs import robot
@@ -19,11 +28,24 @@ from planner.audit import audit
 from planner.gait import GaitParameters
 from scripts._hrp2 import hrp2_planner_arguments
 
+TURNING_WALKS = {
+    # 90 degrees in 6 steps (--turn 15)
+    "turn90": GaitParameters(n_steps=6, turn=15.0, step_width=0.20),
+    # sideways: 5 cm a step to the left (--lateral 0.05), 15 cm in all
+    "lateral0.05": GaitParameters(lateral=0.05, step_width=0.16),
+    # both: 90 degrees and 18 cm to the left in 6 steps
+    "turn90-lateral0.03": GaitParameters(n_steps=6, turn=15.0, lateral=0.03, step_width=0.20),
+    # a turn on the spot (--step-length 0 --turn 20): 60 degrees in 3 steps
+    "spot-turn20": GaitParameters(step_length=0.0, turn=20.0, step_width=0.22),
+}
+"""Issue 8's walks. Step widths: the narrowest of 0.16, 0.18, 0.20, 0.22 m at which the soles
+never intersect (the turning feet's corners need the room)."""
 WALKS = {
     "default": GaitParameters(),
     "step0.8": GaitParameters(step_length=0.8),
     "4x0.30m": GaitParameters(n_steps=4, step_length=0.30),
     "3x0.50m-fast": GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
+    **TURNING_WALKS,
 }
 KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
 KNOWN_MISSES: dict[tuple[str, str], str] = {
@@ -85,6 +107,45 @@ def test_loop_stops_with_a_reason(planned):
     assert result.reference.meta["stop_reason"].startswith(("converged", "iteration limit"))
     primal = np.array([h.primal for h in result.history])
     assert primal[-1] < 1e-2 * primal[0]
+
+
+def _yaw(R: np.ndarray) -> float:
+    return float(np.degrees(np.arctan2(R[1, 0], R[0, 0])))
+
+
+def test_walk_ends_facing_n_steps_times_turn(planned):
+    """The final base heading (from the saved q) is within 2 degrees of n_steps × turn, and
+    both soles face it too."""
+    result, _, name = planned
+    params = WALKS[name]
+    q = result.reference.q[-1]
+    base = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    target = params.n_steps * params.turn
+    assert abs(_yaw(base) - target) < 2.0
+    model = robot.load_pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    for frame in robot.SOLE_FRAMES:
+        assert abs(_yaw(data.oMf[model.getFrameId(frame)].rotation) - target) < 2.0
+
+
+def test_soles_never_intersect(planned):
+    """At every knot, the two soles' rectangles (0.23 x 0.14 m, placed and turned as the
+    planned q puts them, in plan view: a lifted sole counts as on the ground) are apart."""
+    result, _, name = planned
+    if name not in TURNING_WALKS:
+        pytest.skip("straight walks: 0.14 m soles 0.12 m apart overlap in plan view by design")
+    from planner.gait import _rectangle_gap
+    model = robot.load_pinocchio_model()
+    data = model.createData()
+    ids = [model.getFrameId(frame) for frame in robot.SOLE_FRAMES]
+    gaps = []
+    for q in result.reference.q:
+        pin.framesForwardKinematics(model, data, q)
+        poses = [(data.oMf[f].translation, np.arctan2(data.oMf[f].rotation[1, 0], data.oMf[f].rotation[0, 0]))
+                 for f in ids]
+        gaps.append(_rectangle_gap(poses[0][0], poses[0][1], poses[1][0], poses[1][1], robot.SOLE_HALF_SIZE))
+    assert min(gaps) > 0.0, f"soles overlap by {-min(gaps) * 1000:.1f} mm"
 
 
 def test_audit_sees_a_sinking_sole():
