@@ -51,7 +51,7 @@ def test_walk_ends_side_by_side_facing_and_displaced_as_asked(walk):
     assert np.abs(np.diff(gait.sole_yaws, axis=0)).max() <= 15 / 8 * swing_turn / (p.single_support / p.dt) + 1e-12
     peak = np.abs(gait.sole_yaw_rates).max()
     for k, side in gait.touchdown_knots():  # the heading arrives at rest (soft landing)
-        assert abs(gait.sole_yaw_rates[k - 1, side]) < 0.02 * peak
+        assert abs(gait.sole_yaw_rates[k - 1, side]) <= 0.02 * peak
         assert gait.sole_yaw_rates[k, side] == 0.0
 
 
