@@ -1,7 +1,9 @@
 """Figures of the paper's section V, drawn from a :class:`planner.admm.PlanResult`.
 
 - Fig. 2: total residual norm against the ADMM iteration (log scale);
-- Fig. 3: the CoM in the XY plane, centroidal against whole-body, iterations 1-3;
+- Fig. 3: the CoM in the XY plane, centroidal against whole-body, iterations 1-3, over the
+  footsteps drawn as oriented sole rectangles (turning walks included);
+- the footsteps of a gait alone (:func:`footsteps_figure`, the README's picture);
 - Fig. 4: the CoM and angular-momentum residues against time, one curve per iteration;
 - a comparison of ADMM with the hierarchical and direct-feedback baselines.
 
@@ -56,13 +58,45 @@ def residual_figure(result: "PlanResult", path: Path) -> Path:
     return _finish(fig, path, "ADMM iteration", "residual norm", "Fig. 2: consensus residual")
 
 
-def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] = (1, 2, 3)) -> Path:
-    """Fig. 3: CoM in the XY plane, centroidal (solid) and whole-body (dashed), per iteration."""
+def sole_corners(position: np.ndarray, yaw: float, half_size: tuple[float, float]) -> np.ndarray:
+    """(4, 2) corners [m, world xy] of a flat sole rectangle centred at ``position``, turned by
+    ``yaw`` [rad] about z; ``half_size`` = (half length, half width)."""
+    hx, hy = half_size
+    c, s = np.cos(yaw), np.sin(yaw)
+    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    return np.asarray(position)[:2] + local @ np.array([[c, s], [-s, c]])
+
+
+def _draw_footsteps(ax, footsteps: np.ndarray, yaws: np.ndarray, half_size, label: bool = True) -> None:
+    """Each distinct footstep as its oriented sole rectangle (left blue-grey, right red-grey),
+    numbered by the step that placed it (0: where the walk starts)."""
+    from matplotlib.patches import Polygon
+
+    colors = ("tab:blue", "tab:red")
+    for side in (0, 1):
+        last = None
+        for j in range(len(footsteps)):
+            pose = (tuple(np.round(footsteps[j, side], 9)), round(float(yaws[j, side]), 9))
+            if pose == last:
+                continue
+            last = pose
+            first = label and j == 0
+            ax.add_patch(Polygon(sole_corners(footsteps[j, side], yaws[j, side], half_size), closed=True,
+                                 fill=False, ec=colors[side], lw=1.2,
+                                 label=(("left", "right")[side] + " sole") if first else None))
+            ax.text(*footsteps[j, side][:2], str(j), color=colors[side], fontsize=7, ha="center", va="center")
+
+
+def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] = (1, 2, 3),
+                  sole_half_size: tuple[float, float] = (0.115, 0.07)) -> Path:
+    """Fig. 3: CoM in the XY plane, centroidal (solid) and whole-body (dashed), per iteration,
+    over the footsteps as oriented sole rectangles (``sole_half_size`` [m])."""
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6, 3.5))
+    reference = result.reference
+    extent = np.ptp(reference.footsteps[..., :2].reshape(-1, 2), axis=0)
+    fig, ax = plt.subplots(figsize=(6, 3.5) if extent[1] < 0.5 * extent[0] else (6, 5.5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    footsteps = result.reference.footsteps.reshape(-1, 3)
-    ax.plot(footsteps[:, 0], footsteps[:, 1], "ks", mfc="none", ms=8, label="footsteps")
+    _draw_footsteps(ax, reference.footsteps, reference.footstep_yaws, sole_half_size)
     for n, it in enumerate(iterations):
         if it > len(result.consensus_history):
             break
@@ -73,10 +107,46 @@ def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] 
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("Fig. 3: CoM trajectory in the XY plane")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def footsteps_figure(gaits: Mapping[str, object], path: Path,
+                     sole_half_size: tuple[float, float] = (0.115, 0.07)) -> Path:
+    """The footsteps of each :class:`planner.gait.Gait` in ``gaits`` (title: its key) as
+    oriented sole rectangles, numbered by step, with the swing soles' paths (dotted) and a
+    heading tick every 5 knots of each swing."""
+    plt = _pyplot()
+    n = len(gaits)
+    fig, axes = plt.subplots(1, n, figsize=(3.4 * n, 3.6), squeeze=False)
+    for ax, (title, gait) in zip(axes[0], gaits.items()):
+        _draw_footsteps(ax, gait.footsteps, gait.footstep_yaws, sole_half_size, label=ax is axes[0][0])
+        for side, color in ((0, "tab:blue"), (1, "tab:red")):
+            swing = ~gait.contacts[:, side]
+            p = np.where(swing[:, None], gait.sole_positions[:, side], np.nan)
+            ax.plot(p[:, 0], p[:, 1], ":", color=color, lw=0.8)
+            for k in np.flatnonzero(swing)[::5]:
+                yaw = gait.sole_yaws[k, side]
+                d = 0.05 * np.array([np.cos(yaw), np.sin(yaw)])
+                ax.plot(*np.c_[gait.sole_positions[k, side][:2], gait.sole_positions[k, side][:2] + d],
+                        "-", color=color, lw=0.6)
+        ax.set_title(title, fontsize=9)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.autoscale_view()
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("x [m]")
+    axes[0][0].set_ylabel("y [m]")
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 

@@ -2,6 +2,7 @@
 """Plan a walk of the HRP-2 legs with the ADMM consensus planner (or a baseline).
 
     python scripts/plan.py --steps 3 --step-length 0.4 --out out/walk.npz --plots out/figures
+    python scripts/plan.py --steps 6 --turn 15 --step-width 0.2 --out out/turn90.npz   # 90 deg left
 
 Prints one line per iteration (residuals and times), writes the WalkingReference (only once the
 plan has succeeded) and, with --plots, the paper's Figs. 2-4.
@@ -35,6 +36,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--single-support", type=float, default=DEFAULT.single_support, help="[s]")
     p.add_argument("--double-support", type=float, default=DEFAULT.double_support, help="[s]")
     p.add_argument("--dt", type=float, default=DEFAULT.dt, help="time step [s]")
+    p.add_argument("--turn", type=float, default=DEFAULT.turn, metavar="DEG",
+                   help="heading change per step [deg], positive to the left: the walk ends facing "
+                        "steps x DEG (turning walks need a wider --step-width, e.g. 0.20)")
+    p.add_argument("--lateral", type=float, default=DEFAULT.lateral, metavar="M",
+                   help="sideways displacement per step [m], positive to the left: the walk ends "
+                        "steps x M to the side")
     p.add_argument("--max-iters", type=int, default=ADMMSettings().max_iterations,
                    help="ADMM (or feedback) iterations")
     p.add_argument("--method", choices=METHODS, default="admm")
@@ -60,11 +67,13 @@ def main(argv=None) -> int:
     try:
         gait = GaitParameters(n_steps=args.steps, step_length=args.step_length, step_width=args.step_width,
                               step_height=args.step_height, single_support=args.single_support,
-                              double_support=args.double_support, dt=args.dt)
+                              double_support=args.double_support, dt=args.dt, turn=args.turn,
+                              lateral=args.lateral)
         settings = PlannerSettings(admm=ADMMSettings(max_iterations=args.max_iters,
                                                      dual_initialization=args.dual_init))
         kwargs = dict(hrp2_planner_arguments(), gait=gait, settings=settings)
-        print(f"planning {args.steps} steps of {args.step_length} m with {args.method}", flush=True)
+        print(f"planning {args.steps} steps of {args.step_length} m (turn {args.turn} deg, lateral "
+              f"{args.lateral} m a step) with {args.method}", flush=True)
         result = plan_walk(method=args.method, callback=print_iteration, **kwargs)
         baselines = {}
         if args.compare:

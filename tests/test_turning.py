@@ -243,12 +243,17 @@ def test_straight_walk_plans_as_before():
 
 # ---------------------------------------------------------------- env
 @pytest.fixture(scope="module")
-def turning_reference():
+def turning_plan():
     """A short turn on the spot (2 steps of 15 deg, dt 20 ms), planned once for the env tests."""
     from planner.admm import plan_walk
     from scripts._hrp2 import hrp2_planner_arguments
     gait = GaitParameters(n_steps=2, step_length=0.0, turn=10.0, step_width=0.20, single_support=0.6)
-    return plan_walk(**hrp2_planner_arguments(), gait=gait).reference
+    return plan_walk(**hrp2_planner_arguments(), gait=gait)
+
+
+@pytest.fixture(scope="module")
+def turning_reference(turning_plan):
+    return turning_plan.reference
 
 
 def test_env_observes_sole_headings_and_rewards_sole_orientation(turning_reference):
@@ -303,3 +308,28 @@ def test_soles_reward_falls_with_a_sole_turned_off_its_reference(turning_referen
     _, _, _, _, info2 = turned.step(turned.expert_action())
     assert info2["sole_orientation_error_rad"] == pytest.approx(info["sole_orientation_error_rad"] + 0.2, abs=0.02)
     assert info2["reward_soles"] < base * math.exp(-w.k_sole_orientation * 2 * 0.15 ** 2)
+
+
+# ---------------------------------------------------------------- figures
+def test_sole_corners_are_the_turned_rectangle():
+    from planner.plots import sole_corners
+    corners = sole_corners(np.array([1.0, 2.0, 0.0]), math.pi / 2, (0.115, 0.07))
+    np.testing.assert_allclose(corners[0], [1.0 - 0.07, 2.0 + 0.115], atol=1e-12)  # front-left
+    edges = np.diff(np.vstack([corners, corners[:1]]), axis=0)
+    np.testing.assert_allclose(sorted(np.linalg.norm(edges, axis=1)), [0.14, 0.14, 0.23, 0.23], atol=1e-12)
+
+
+def _drawn(path):
+    import matplotlib.image
+    rgb = matplotlib.image.imread(path)[..., :3]
+    return (rgb < 0.95).any(axis=2).mean(), (rgb.max(axis=2) - rgb.min(axis=2) > 0.2).mean()
+
+
+def test_fig3_and_footsteps_figures_of_a_turning_walk(turning_plan, tmp_path):
+    from planner.plots import com_xy_figure, footsteps_figure
+    fig3 = com_xy_figure(turning_plan, tmp_path / "fig3.png", sole_half_size=robot.SOLE_HALF_SIZE)
+    gaits = {name: _gait(params) for name, params in TURNING_WALKS.items()}
+    steps = footsteps_figure(gaits, tmp_path / "footsteps.png", robot.SOLE_HALF_SIZE)
+    for path in (fig3, steps):
+        not_white, coloured = _drawn(path)
+        assert not_white > 0.02 and coloured > 0.002, (path.name, not_white, coloured)
