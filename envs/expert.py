@@ -15,6 +15,13 @@ with variables a ∈ R¹⁸ (generalised acceleration) and f = [f_left; f_right]
 wrenches [force; torque] at the sole origins, world-aligned axes, the reference's convention);
 the torques τ are eliminated.
 
+Rotated soles (turning walks, issue 8): R_i is sole i's orientation at the current state
+(forward kinematics of the measured q), so its cone, CoP box and yaw-torque rows are those of
+the sole as it stands, turned or not (``A_cone diag(R_iᵀ, R_iᵀ)`` = the rows of
+``crocoddyl.WrenchCone(R_i, ...)``); the stance rows are 6-D in LOCAL_WORLD_ALIGNED, so they
+hold the sole's heading as well as its position; a swinging sole's orientation target is the
+plan's FK(q_ref), which turns with the walk.
+
 Desired quantities = the reference's feed-forward + PD feedback, all taken from the **planned
 motion itself** (q, v and a_k = (v_{k+1} − v_k)/dt of the reference), so that the tasks agree
 with each other when the robot is on the plan:
