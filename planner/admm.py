@@ -398,8 +398,8 @@ def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right
                          width: float, iterations: int = 50, tolerance: float = 1e-12) -> np.ndarray:
     """A copy of ``q0`` with the soles moved ``width`` [m] apart (world y), symmetrically
     about their midpoint, flat and at their height, the CoM at its place and height and the
-    base at its orientation (Gauss-Newton on the 15 equations, a weak pull toward the joint
-    angles of ``q0`` that keeps the knees' branch). Raises ``ValueError`` naming ``width``
+    base at its orientation: Gauss-Newton (damped by 1e-9) on these 18 equations in the 18
+    velocity coordinates, from ``q0``, so it stays on q0's bent-knee branch. Raises ``ValueError`` naming ``width``
     when the legs do not reach."""
     data = model.createData()
     ids = [model.getFrameId(left_sole), model.getFrameId(right_sole)]
@@ -411,8 +411,8 @@ def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right
     com_target = pin.centerOfMass(model, data, q0).copy()
     base_target = data.oMi[1].rotation.copy()
     q, nv = np.asarray(q0, dtype=float).copy(), model.nv
-    J, e = np.zeros((15, nv)), np.zeros(15)
-    weak = 1e-6
+    J, e = np.zeros((18, nv)), np.zeros(18)
+    damping = 1e-9
     for _ in range(iterations):
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
@@ -421,11 +421,11 @@ def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right
         for side in (0, 1):
             J[3 + 6 * side:9 + 6 * side] = pin.getFrameJacobian(model, data, ids[side], pin.LOCAL)
             e[3 + 6 * side:9 + 6 * side] = pin.log6(data.oMf[ids[side]].actInv(targets[side])).vector
+        J[15:] = pin.getJointJacobian(model, data, 1, pin.LOCAL)[3:]
+        e[15:] = pin.log3(data.oMi[1].rotation.T @ base_target)
         H = J.T @ J
-        H[np.diag_indices(nv)] += weak
-        g = J.T @ e
-        g[6:] += weak * (q0[7:] - q[7:])
-        dq = np.linalg.solve(H, g)
+        H[np.diag_indices(nv)] += damping
+        dq = np.linalg.solve(H, J.T @ e)
         q = pin.integrate(model, q, dq)
         if np.abs(dq).max() < tolerance:
             break
@@ -434,7 +434,6 @@ def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right
     if err > 1e-6:
         raise ValueError(f"gait parameter 'step_width' = {width} m: the legs cannot stand the soles "
                          f"that far apart from q0 (sole error {err:.2e} m)")
-    del base_target
     return q
 
 

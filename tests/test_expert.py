@@ -50,14 +50,12 @@ def run_episode(env, seed):
 
 @pytest.fixture(scope="session")
 def planned_walks():
-    """The ADMM plans of two more gaits (a few seconds of planning each)."""
-    from planner.admm import PlannerSettings, plan_walk
+    """The ADMM plans of the other gaits (a few seconds of planning each, shared)."""
     from planner.gait import GaitParameters
-    from scripts._hrp2 import hrp2_planner_arguments
+    from tests.plans import admm_plan  # shared with tests/test_walk_physics.py
     walks = {"default": load_default_reference()}
     for name, params in {**OTHER_WALKS, **TURNING_WALKS}.items():
-        walks[name] = plan_walk(**hrp2_planner_arguments(), gait=GaitParameters(**params),
-                                settings=PlannerSettings()).reference
+        walks[name] = admm_plan(GaitParameters(**params)).reference
     return walks
 
 

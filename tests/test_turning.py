@@ -157,6 +157,53 @@ def test_centroidal_cone_of_a_rotated_sole_is_crocoddyls_rotated_cone():
         assert np.array_equal(np.array(cone.lb)[finite], problem.cone_lb[finite])
 
 
+@pytest.fixture(scope="module")
+def turning_centroidal_solutions():
+    """The first centroidal solve of a 60-degree turn on the spot in each cone form."""
+    from planner.centroidal import CentroidalProblem, CentroidalSettings
+    model = robot.load_pinocchio_model()
+    com0 = pin.centerOfMass(model, model.createData(), robot.half_sitting_configuration()).copy()
+    gait = _gait(GaitParameters(step_length=0.0, turn=20.0, step_width=0.22))
+    out = {}
+    for form in ("mixed", "face", "span"):
+        problem = CentroidalProblem(gait, 58.0, com0, robot.SOLE_HALF_SIZE, LEG,
+                                    CentroidalSettings(cone_form=form))
+        out[form] = problem.solve_initial()
+    return gait, out
+
+
+def test_centroidal_wrenches_of_a_turn_stay_in_their_rotated_soles(turning_centroidal_solutions):
+    """Every stance wrench lies in crocoddyl.WrenchCone(R_sole) and its CoP, taken into the
+    sole's frame, inside the turned 0.23 x 0.14 m rectangle (the CoPs of this walk stay within
+    31 % of the half sizes, so this is a consistency check; the rotation of the rows themselves
+    is checked against crocoddyl with random wrenches above)."""
+    gait, solutions = turning_centroidal_solutions
+    hx, hy = robot.SOLE_HALF_SIZE
+    sol = solutions["mixed"]
+    for k in range(gait.n_knots):
+        for i in range(2):
+            w = sol.wrenches[k, i]
+            if not gait.contacts[k, i]:
+                assert np.all(w == 0.0)
+                continue
+            R = gait.sole_rotation(k, i)
+            cone = crocoddyl.WrenchCone(R, 0.7, np.array([2 * hx, 2 * hy]), 4, True)
+            Aw = np.array(cone.A) @ w
+            assert np.all(Aw >= np.array(cone.lb) - 1e-6) and np.all(Aw <= np.array(cone.ub) + 1e-6)
+            f, tau = R.T @ w[:3], R.T @ w[3:]
+            if f[2] > 1.0:
+                cop = np.array([-tau[1] / f[2], tau[0] / f[2]])
+                assert abs(cop[0]) <= hx + 1e-6 and abs(cop[1]) <= hy + 1e-6
+
+
+def test_centroidal_cone_forms_agree_on_rotated_soles(turning_centroidal_solutions):
+    """The face, mixed and span forms describe the same rotated polytopes: the same optimum."""
+    _, solutions = turning_centroidal_solutions
+    for form in ("face", "span"):
+        assert solutions[form].cost == pytest.approx(solutions["mixed"].cost, rel=1e-5)
+        np.testing.assert_allclose(solutions[form].com, solutions["mixed"].com, atol=1e-5)
+
+
 # ---------------------------------------------------------------- reference format
 def _small_reference(yaw: float = 0.3) -> WalkingReference:
     from tests.test_reference import make_reference
@@ -333,3 +380,57 @@ def test_fig3_and_footsteps_figures_of_a_turning_walk(turning_plan, tmp_path):
     for path in (fig3, steps):
         not_white, coloured = _drawn(path)
         assert not_white > 0.02 and coloured > 0.002, (path.name, not_white, coloured)
+
+
+# ---------------------------------------------------------------- command line
+def _plan_script():
+    import importlib.util
+    from pathlib import Path
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(root / "scripts"))
+    spec = importlib.util.spec_from_file_location("plan_script", root / "scripts" / "plan.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--steps", "6", "--turn", "15"], "'turn'.*intersect"),   # the default 0.12 m stance
+    (["--turn", "nan", "--step-width", "0.2"], "'turn'.*finite"),
+    (["--lateral", "0.2", "--step-width", "0.16"], "'lateral'.*reach"),
+])
+def test_plan_script_refuses_bad_turns_before_solving(argv, match, tmp_path, capsys):
+    plan = _plan_script()
+    out = tmp_path / "walk.npz"
+    assert plan.main(argv + ["--out", str(out)]) == 2
+    import re
+    assert re.search(match, capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_plan_script_passes_turn_and_lateral():
+    args = _plan_script().parse_args(["--turn", "15", "--lateral", "-0.03"])
+    assert (args.turn, args.lateral) == (15.0, -0.03)
+
+
+def test_stance_configuration_widens_the_stance_in_place():
+    """The IK that starts turning walks from their step width: soles flat, ±width/2 about their
+    midpoint, CoM and base where half-sitting has them; an unreachable width raises."""
+    from planner.admm import stance_configuration
+    model = robot.load_pinocchio_model()
+    q0 = robot.half_sitting_configuration()
+    data0, data = model.createData(), model.createData()
+    pin.framesForwardKinematics(model, data0, q0)
+    q = stance_configuration(model, q0, robot.LEFT_SOLE, robot.RIGHT_SOLE, 0.20)
+    pin.framesForwardKinematics(model, data, q)
+    mid = 0.5 * sum(data0.oMf[model.getFrameId(f)].translation for f in robot.SOLE_FRAMES)
+    for frame, sign in zip(robot.SOLE_FRAMES, (1.0, -1.0)):
+        placement = data.oMf[model.getFrameId(frame)]
+        np.testing.assert_allclose(placement.translation, mid + [0, sign * 0.10, 0], atol=1e-9)
+        np.testing.assert_allclose(placement.rotation, data0.oMf[model.getFrameId(frame)].rotation, atol=1e-9)
+    np.testing.assert_allclose(pin.centerOfMass(model, data, q), pin.centerOfMass(model, data0, q0), atol=1e-6)
+    np.testing.assert_allclose(data.oMi[1].rotation, data0.oMi[1].rotation, atol=1e-7)
+    assert q[model.joints[model.getJointId("RLEG_JOINT3")].idx_q] > 0.5  # knees still bent
+    with pytest.raises(ValueError, match="'step_width'"):
+        stance_configuration(model, q0, robot.LEFT_SOLE, robot.RIGHT_SOLE, 1.2)

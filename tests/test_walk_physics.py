@@ -64,9 +64,9 @@ def _goal(walk: str, goal: str, met: bool) -> None:
 
 @pytest.fixture(scope="module", params=list(WALKS))
 def planned(request):
-    planner = ConsensusPlanner(**hrp2_planner_arguments(), gait=WALKS[request.param])
-    result = planner.plan("admm")
-    report = audit(planner.model, result.reference, robot.SOLE_FRAMES, KNEES,
+    from tests.plans import admm_plan
+    result = admm_plan(WALKS[request.param])  # shared with tests/test_expert.py
+    report = audit(robot.load_pinocchio_model(), result.reference, robot.SOLE_FRAMES, KNEES,
                    sole_half_size=robot.SOLE_HALF_SIZE)
     return result, report, request.param
 
