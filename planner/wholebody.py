@@ -35,6 +35,15 @@ Frames and units: wrenches are [force; torque] [N; N m] of each sole at the sole
 origin in world-aligned axes (the contact's LOCAL_WORLD_ALIGNED λ), order [left, right];
 momentum is pinocchio's h_g = A_g(q) v, [linear; angular] about the CoM in world axes.
 
+Sole headings (turning walks, issue 8): every sole placement (:meth:`footstep_placement`: the
+contacts' references, the impulse nodes' placement costs, the kinematic warm start) carries
+the gait's heading R_z(``gait.sole_yaws[k, i]``); the cone barrier of a stance sole is
+``crocoddyl.WrenchCone(R, ...)`` (rows A diag(R, R)ᵀ for the world-aligned λ); a swinging sole
+of a turning walk also tracks its heading (``<side>_swing_heading``, weight
+``swing_tracking_weight``); the base is regularised toward upright with the soles' mean
+heading (:meth:`base_rotation`). On straight walks every rotation is exactly the identity and
+the problem is the one before issue 8.
+
 Cost per FDDP iteration (default walk, 190 knots, one core): ~35-40 ms, of which calc+calcDiff
 ~25-30 ms, the backward pass ~6-7 ms and each line-search rollout ~3-5 ms; a knot's
 calc+calcDiff is ~80-110 µs, about half of it the contact dynamics and half the costs (the
