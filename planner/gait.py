@@ -20,8 +20,8 @@ The walk starts and ends with the feet side by side: the first step is a half st
 (the swing foot moves ``step_length / 2``), the middle steps move a swing foot by
 ``step_length`` (so the soles are ``step_length / 2`` apart in x at each double support)
 and the last step brings the trailing foot beside the leading one. The right foot
-swings first, as in Crocoddyl's biped examples, unless the walk turns or steps to the left
-(then the left foot leads: see below).
+swings first, as in Crocoddyl's biped examples, unless the walk turns or steps sideways
+(then the foot on that side leads: see below).
 
 Turning and sideways walks (``turn`` [deg/step], ``lateral`` [m/step], both positive to the
 left; :func:`footstep_plan`). The walk ends with both feet side by side, facing
@@ -49,8 +49,8 @@ left; :func:`footstep_plan`). The walk ends with both feet side by side, facing
   yaw(s) = φ_start + σ(s) (φ_end − φ_start): the sole leaves and lands flat, at rest, and
   with zero yaw rate.
 
-:func:`validate` rejects walks whose soles (rectangles of ``sole_half_size``) would intersect
-at a footstep or at any knot of a swing, when the walk turns or steps sideways (the straight
+:func:`build_gait` (given ``sole_half_size``) rejects walks whose soles' rectangles would
+intersect at a footstep or at any knot of a swing, when the walk turns or steps sideways (the straight
 walk keeps its historical step width, at which the HRP-2 model's 0.14 m wide soles overlap
 their 0.12 m spacing in plan view; MuJoCo does not collide the robot's own geoms).
 """
