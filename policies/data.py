@@ -1,0 +1,139 @@
+"""Demonstrations as aligned arrays: observations, the expert's clean labels, episode ids.
+
+Behaviour cloning and DAgger consume :class:`Demonstrations`. They come from
+
+- a Minari dataset of the datasets issue (``demos/``): each episode has ``observations``
+  (T+1, 102) and ``infos["expert_action"]`` (T+1, 12), the expert's clean label per observation
+  (:func:`load_minari`);
+- or a direct rollout of the expert with DART noise (:func:`collect_demonstrations`), which the
+  tests use so that they do not depend on the datasets branch;
+- or an ``.npz`` written by :meth:`Demonstrations.save`.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterable, NamedTuple
+
+import numpy as np
+
+
+class Demonstrations(NamedTuple):
+    """N labelled states."""
+
+    observations: np.ndarray
+    """(N, 102) env observations."""
+    labels: np.ndarray
+    """(N, 12) the expert's clean action (normalised torque) at each observation."""
+    episode_ids: np.ndarray
+    """(N,) int, the episode each observation comes from."""
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return len(self.observations)
+
+    @property
+    def n_episodes(self) -> int:
+        return int(len(np.unique(self.episode_ids)))
+
+    def concatenate(self, other: "Demonstrations") -> "Demonstrations":
+        """Both sets, ``other``'s episode ids shifted past this one's."""
+        shift = int(self.episode_ids.max()) + 1 if len(self) else 0
+        return Demonstrations(np.concatenate([self.observations, other.observations]),
+                              np.concatenate([self.labels, other.labels]),
+                              np.concatenate([self.episode_ids, other.episode_ids + shift]))
+
+    def save(self, path: str | Path) -> Path:
+        """Write an ``.npz`` atomically (a temporary file in the same folder, then renamed)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        os.close(fd)
+        with open(tmp, "wb") as f:
+            np.savez(f, observations=self.observations, labels=self.labels,
+                     episode_ids=self.episode_ids)
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Demonstrations":
+        with np.load(path, allow_pickle=False) as data:
+            missing = {"observations", "labels", "episode_ids"} - set(data.files)
+            if missing:
+                raise ValueError(f"{path} is not a Demonstrations file: it lacks {sorted(missing)}")
+            return cls(data["observations"], data["labels"], data["episode_ids"])
+
+    @classmethod
+    def empty(cls, obs_dim: int = 102, act_dim: int = 12) -> "Demonstrations":
+        return cls(np.zeros((0, obs_dim)), np.zeros((0, act_dim), np.float32), np.zeros(0, int))
+
+
+def from_episodes(episodes: Iterable) -> Demonstrations:
+    """:class:`Demonstrations` from Minari-style episodes (objects with ``observations`` and
+    ``infos["expert_action"]``, both with one row per observation)."""
+    obs, labels, ids = [], [], []
+    for i, ep in enumerate(episodes):
+        infos = ep.infos
+        if "expert_action" not in infos:
+            raise ValueError(f"episode {i} has no infos['expert_action'] (the expert's clean "
+                             f"label per observation); its infos keys are {sorted(infos)}")
+        o = np.asarray(ep.observations, dtype=np.float64)
+        a = np.asarray(infos["expert_action"], dtype=np.float32)
+        if len(o) != len(a):
+            raise ValueError(f"episode {i}: {len(o)} observations but {len(a)} expert_action rows "
+                             "(expected one label per observation, T+1 each)")
+        obs.append(o)
+        labels.append(a)
+        ids.append(np.full(len(o), i, dtype=int))
+    if not obs:
+        raise ValueError("no episodes")
+    return Demonstrations(np.concatenate(obs), np.concatenate(labels), np.concatenate(ids))
+
+
+def load_minari(dataset_id: str) -> Demonstrations:
+    """All episodes of the Minari dataset ``dataset_id`` (``minari.load_dataset``; a local
+    dataset under ``MINARI_DATASETS_PATH``), as :class:`Demonstrations`."""
+    import minari
+    dataset = minari.load_dataset(dataset_id)
+    return from_episodes(dataset.iterate_episodes())
+
+
+def load_demonstrations(source: str | Path) -> Demonstrations:
+    """An ``.npz`` path (:meth:`Demonstrations.save`) or a Minari dataset id."""
+    if str(source).endswith(".npz"):
+        if not Path(source).exists():
+            raise FileNotFoundError(f"demonstrations file {source} does not exist")
+        return Demonstrations.load(source)
+    return load_minari(str(source))
+
+
+def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: int = 0,
+                           progress: bool = False) -> Demonstrations:
+    """Roll the env's expert out ``n_episodes`` times with DART noise ``noise_std``
+    (:class:`envs.wrappers.ExpertNoiseInjection`), labelling each observation (the terminal
+    one included) with ``expert_action()``; episode ``e`` is reset with seed ``seed + e``."""
+    from envs.wrappers import ExpertNoiseInjection
+    wrapped = ExpertNoiseInjection(env, noise_std)
+    obs_all, labels, ids = [], [], []
+    episodes = range(n_episodes)
+    if progress:
+        from tqdm import tqdm
+        episodes = tqdm(episodes, desc="demonstrations")
+    for e in episodes:
+        obs, _ = wrapped.reset(seed=seed + e)
+        done = False
+        while not done:
+            obs_all.append(obs)
+            obs, _, terminated, truncated, info = wrapped.step(None)
+            labels.append(info["expert_action"])
+            ids.append(e)
+            done = terminated or truncated
+        obs_all.append(obs)
+        labels.append(env.unwrapped.expert_action())
+        ids.append(e)
+    return Demonstrations(np.asarray(obs_all), np.asarray(labels, np.float32), np.asarray(ids))
+
+
+__all__ = ["Demonstrations", "collect_demonstrations", "from_episodes", "load_demonstrations",
+           "load_minari"]

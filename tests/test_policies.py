@@ -1,0 +1,195 @@
+"""policies/: behaviour cloning, DAgger, PPO fine-tuning and evaluation, at toy scale.
+
+Demonstrations come from the env's expert with DART noise (``policies.data``), so these tests
+do not depend on the datasets branch; the Minari adapter is tested on Minari-shaped episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+
+from envs.hrp2_walk import HRP2WalkEnv
+from policies.bc import BCConfig, NormalizedFeatures, actor_mean, train_bc
+from policies.data import Demonstrations, collect_demonstrations, from_episodes
+
+REPO = Path(__file__).resolve().parents[1]
+TOY_BC = BCConfig(net_arch=(32, 32), max_epochs=40, patience=10, batch_size=128, seed=0)
+EXPERT_SOLVER = {"time_limit": 1e6}  # iteration caps only: labels independent of the load
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a shared 2-core machine: 2 threads are slower here
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def demos() -> Demonstrations:
+    env = HRP2WalkEnv(expert_solver=EXPERT_SOLVER, random_start=0.5)
+    return collect_demonstrations(env, n_episodes=4, noise_std=0.05, seed=0)
+
+
+@pytest.fixture(scope="module")
+def bc_zip(demos, tmp_path_factory) -> tuple[Path, object]:
+    result = train_bc(demos.observations, demos.labels, demos.episode_ids, TOY_BC,
+                      env=HRP2WalkEnv(), extra_config={"dataset": "toy"})
+    path = tmp_path_factory.mktemp("bc") / "bc.zip"
+    result.model.save(str(path))
+    return path, result
+
+
+def test_demonstrations_label_every_observation(demos):
+    assert demos.observations.shape[1] == 102 and demos.labels.shape[1] == 12
+    assert len(demos.observations) == len(demos.labels) == len(demos.episode_ids)
+    assert demos.n_episodes == 4
+    assert np.all(np.abs(demos.labels) <= 1.0)
+
+
+def test_bc_lowers_validation_loss_and_zip_loads_with_normalisation(demos, bc_zip):
+    from stable_baselines3 import PPO
+    path, result = bc_zip
+    assert min(result.val_loss) < 0.8 * result.initial_val_loss, (result.initial_val_loss,
+                                                                  result.val_loss)
+    assert result.train_loss[-1] < result.train_loss[0]
+    loaded = PPO.load(str(path), device="cpu")
+    extractor = loaded.policy.features_extractor
+    assert isinstance(extractor, NormalizedFeatures)
+    # the normalisation is the training split's statistics, and the policy applies it
+    original = result.model.policy.features_extractor
+    assert torch.equal(extractor.obs_mean, original.obs_mean)
+    assert torch.equal(extractor.obs_std, original.obs_std)
+    obs = demos.observations[:50]
+    expected = np.clip((obs - extractor.obs_mean.numpy()) / extractor.obs_std.numpy(), -10, 10)
+    with torch.no_grad():
+        got = extractor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
+    a0 = result.model.predict(obs, deterministic=True)[0]
+    a1 = loaded.predict(obs, deterministic=True)[0]
+    np.testing.assert_array_equal(a0, a1)
+    cfg = loaded.training_config
+    assert cfg["algo"] == "bc" and cfg["bc"]["net_arch"] == [32, 32] and cfg["dataset"] == "toy"
+    assert cfg["best_epoch"] == result.best_epoch
+
+
+def test_bc_is_seeded(demos):
+    small = BCConfig(net_arch=(16,), max_epochs=3, seed=3)
+    a = train_bc(demos.observations, demos.labels, demos.episode_ids, small, env=HRP2WalkEnv())
+    b = train_bc(demos.observations, demos.labels, demos.episode_ids, small, env=HRP2WalkEnv())
+    assert a.val_loss == b.val_loss
+
+
+def test_bc_rejects_misaligned_arrays(demos):
+    with pytest.raises(ValueError, match="aligned"):
+        train_bc(demos.observations, demos.labels[:-1], env=HRP2WalkEnv())
+    with pytest.raises(ValueError, match="observation space"):
+        train_bc(demos.observations[:, :50], demos.labels, env=HRP2WalkEnv())
+
+
+def test_dagger_round_labels_equal_expert_action_and_resumes(bc_zip, tmp_path):
+    from policies.dagger import DAggerConfig, run_dagger
+    path, _ = bc_zip
+    env = HRP2WalkEnv(expert_solver=EXPERT_SOLVER)
+    cfg = DAggerConfig(rounds=1, episodes_per_round=1, beta0=0.5, seed=0)
+    refit = BCConfig(net_arch=(32, 32), max_epochs=3, seed=0)
+    initial = Demonstrations.empty()
+    result = run_dagger(env, path, tmp_path / "dagger", cfg, refit, initial=initial)
+    round0 = tmp_path / "dagger" / "round_000"
+    assert (round0 / "model.zip").exists() and (round0 / "round.json").exists()
+    with np.load(round0 / "data.npz") as data:
+        rd = {k: data[k] for k in data.files}
+    n = len(rd["observations"])
+    assert n >= 2 and result.rounds[0]["states_added"] == n == len(result.dataset)
+    # every visited state's label is what the expert says at that state (a fresh env, the
+    # state set from the saved qpos, qvel and reference time)
+    fresh = HRP2WalkEnv(expert_solver=EXPERT_SOLVER)
+    fresh.reset(seed=0)
+    for k in np.linspace(0, n - 1, 6).astype(int):
+        label = fresh.unwrapped.expert.action(rd["qpos"][k], rd["qvel"][k], float(rd["time"][k]))
+        np.testing.assert_allclose(rd["labels"][k], label, atol=1e-4, err_msg=f"state {k}")
+    # resume: a second run with 2 rounds loads round 0 and runs only round 1
+    before = (round0 / "data.npz").stat().st_mtime_ns
+    cfg2 = DAggerConfig(rounds=2, episodes_per_round=1, beta0=0.5, seed=0)
+    result2 = run_dagger(env, path, tmp_path / "dagger", cfg2, refit, initial=initial)
+    assert (round0 / "data.npz").stat().st_mtime_ns == before
+    assert [r["round"] for r in result2.rounds] == [0, 1]
+    assert len(result2.dataset) == n + result2.rounds[1]["states_added"]
+    assert result2.model.training_config["rounds_done"] == 2
+
+
+def test_ppo_starts_from_clone_and_warmup_freezes_actor(demos, bc_zip):
+    from policies.finetune import PPOConfig, ValueWarmup, actor_parameters, build_finetune_model
+    from policies.finetune import make_vec_env
+    path, result = bc_zip
+    cfg = PPOConfig(n_envs=1, n_steps=64, batch_size=64, n_epochs=2, vec_env="dummy",
+                    warmup_updates=1, total_timesteps=64, learning_rate=1e-3)
+    venv = make_vec_env(None, cfg)
+    model = build_finetune_model(path, venv, cfg)
+    obs = demos.observations[:40]
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0],
+                                  result.model.predict(obs, deterministic=True)[0])
+    assert model.training_config["algo"] == "ppo" and model.training_config["bc"]
+    actor0 = {n: p.detach().clone() for n, p in actor_parameters(model.policy)}
+    critic0 = {n: p.detach().clone() for n, p in model.policy.named_parameters() if n not in actor0}
+    model.learn(total_timesteps=64, callback=ValueWarmup(cfg.warmup_updates))
+    for n, p in actor_parameters(model.policy):
+        assert torch.equal(p.detach(), actor0[n]), f"actor parameter {n} moved during warm-up"
+    assert any(not torch.equal(p.detach(), critic0[n])
+               for n, p in model.policy.named_parameters() if n in critic0), "critic did not train"
+    assert all(p.requires_grad for _, p in actor_parameters(model.policy))
+    venv.close()
+
+
+def test_minari_adapter_from_episodes():
+    eps = [SimpleNamespace(observations=np.ones((4, 102)) * i,
+                           infos={"expert_action": np.full((4, 12), 0.1 * i, np.float32)})
+           for i in range(2)]
+    d = from_episodes(eps)
+    assert d.observations.shape == (8, 102) and list(d.episode_ids) == [0] * 4 + [1] * 4
+    np.testing.assert_allclose(d.labels[4:], 0.1)
+    with pytest.raises(ValueError, match="expert_action"):
+        from_episodes([SimpleNamespace(observations=np.ones((4, 102)), infos={})])
+    with pytest.raises(ValueError, match="one label per observation"):
+        from_episodes([SimpleNamespace(observations=np.ones((4, 102)),
+                                       infos={"expert_action": np.ones((3, 12))})])
+
+
+@pytest.fixture(scope="module")
+def two_walks(tmp_path_factory) -> Path:
+    """The shipped default walk and a one-step walk planned here (~3 s)."""
+    from envs.default_reference import default_reference_path
+    from planner.admm import plan_walk
+    from planner.gait import GaitParameters
+    sys.path.insert(0, str(REPO / "scripts"))
+    from _hrp2 import hrp2_planner_arguments
+    folder = tmp_path_factory.mktemp("walks")
+    shutil.copy(default_reference_path(), folder / "a_default.npz")
+    result = plan_walk(**hrp2_planner_arguments(),
+                       gait=GaitParameters(n_steps=1, step_length=0.2))
+    result.reference.save(folder / "b_one_step.npz")
+    return folder
+
+
+def test_evaluate_script_on_expert_completes_two_walks(two_walks, tmp_path):
+    sys.path.insert(0, str(REPO / "scripts"))
+    import evaluate as evaluate_script
+    out = tmp_path / "eval"
+    evaluate_script.main(["--policy", "expert", "--references", str(two_walks), "--episodes", "1",
+                          "--seed", "0", "--out", str(out)])
+    results = json.loads((out / "results.json").read_text())
+    assert results["summary"]["completion_rate"] == 1.0
+    assert results["summary"]["falls"] == 0
+    assert len(results["walks"]) == 2
+    assert all(w["summary"]["completion_rate"] == 1.0 for w in results["walks"])
+    assert results["summary"]["com_rms_m"] < 0.03
+    assert (out / "results.md").read_text().splitlines()[2].startswith("| expert |")
+    assert (out / "per_walk.png").exists()
