@@ -193,3 +193,19 @@ def test_evaluate_script_on_expert_completes_two_walks(two_walks, tmp_path):
     assert results["summary"]["com_rms_m"] < 0.03
     assert (out / "results.md").read_text().splitlines()[2].startswith("| expert |")
     assert (out / "per_walk.png").exists()
+
+
+def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path):
+    sys.path.insert(0, str(REPO / "scripts"))
+    import train as train_script
+    from stable_baselines3 import PPO
+    out = tmp_path / "bc"
+    metrics = train_script.main(["--algo", "bc", "--demo-episodes", "2", "--max-epochs", "3",
+                                 "--net-arch", "16", "--out", str(out), "--seed", "1"])
+    assert metrics["episodes"] == 2 and len(metrics["val_loss"]) == 3
+    model = PPO.load(str(out / "model.zip"), device="cpu")
+    assert model.training_config["command"].startswith("scripts/train.py --algo bc")
+    assert (out / "learning_curve.png").exists() and (out / "dataset.npz").exists()
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    with pytest.raises(SystemExit, match="needs --init"):
+        train_script.main(["--algo", "ppo", "--out", str(tmp_path / "ppo")])
