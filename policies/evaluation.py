@@ -38,7 +38,8 @@ def load_policy(spec) -> tuple[str, Callable | None]:
         path = Path(spec)
         if not path.exists():
             raise FileNotFoundError(f"policy {path} does not exist (give a PPO .zip or 'expert')")
-        return path.stem, PPO.load(str(path), device="cpu")
+        name = path.parent.name if path.stem == "model" else path.stem  # runs/NAME/model.zip
+        return name, PPO.load(str(path), device="cpu")
     return type(spec).__name__, spec  # an SB3 model already loaded
 
 
@@ -92,7 +93,9 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
     Args:
         policy: ``"expert"``, a PPO zip path or a loaded SB3 model.
         references: the walks (``.npz``), each evaluated ``episodes`` times.
-        env_kwargs: more ``HRP2WalkEnv`` keywords (torque mode always).
+        env_kwargs: more ``HRP2WalkEnv`` keywords (torque mode always). By default the
+            expert's QP has no wall-clock limit (``expert_solver={"time_limit": 1e6}``, only
+            its iteration caps, as the datasets use), so results do not depend on the load.
         video_dir: write the first episode of each walk as ``<walk>.mp4`` there (None: none).
     """
     from envs.hrp2_walk import HRP2WalkEnv
@@ -102,6 +105,7 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
     if not references:
         raise ValueError("no references to evaluate on")
     name, model = load_policy(policy)
+    env_kwargs = {"expert_solver": {"time_limit": 1e6}, **(env_kwargs or {})}
     walks, all_eps = [], []
     items = list(enumerate(references))
     if progress:
@@ -110,7 +114,7 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
     for w, ref in items:
         env = HRP2WalkEnv(reference=str(ref), action_mode="torque",
                           render_mode="rgb_array" if video_dir is not None else None,
-                          **(env_kwargs or {}))
+                          **env_kwargs)
         eps = []
         for e in range(episodes):
             result, frames = run_episode(env, model, seed + 1000 * w + e,
