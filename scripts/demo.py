@@ -2,7 +2,10 @@
 """`make demo`: plan the default walk with ADMM, compare it with the baselines, walk it in MuJoCo.
 
 Writes under --out: the reference (walk.npz), the paper's Figs. 2-4 and the method comparison
-(PNG), the expert's rollout video (expert.mp4) and its tracking plot (expert_tracking.png).
+(PNG), the expert's rollout video (expert.mp4) and its tracking plot (expert_tracking.png);
+then plans evaluation walk 0 (``policies.walks.sample_gaits(1, seed=1)``, never trained on) and
+rolls the shipped policy ``policies/pretrained/hrp2walk.zip`` out on it (policy.mp4,
+policy_tracking.png).
 """
 
 from __future__ import annotations
@@ -20,6 +23,34 @@ from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
 from planner.plots import write_figures  # noqa: E402
+
+
+def _policy_rollout(args, outputs: list) -> dict:
+    """Roll the shipped policy out on evaluation walk 0 (planned here); its summary."""
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.rollout import plot_trajectory, rollout, sb3_policy, write_video
+    from planner.admm import plan_walk
+    from policies.walks import sample_gaits
+    shipped = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip"
+    gait = sample_gaits(1, seed=1)[0]
+    print(f"== the shipped policy ({shipped.name}) on evaluation walk 0: {gait}", flush=True)
+    walk = plan_walk(**hrp2_planner_arguments(), gait=gait).reference
+    walk.save(args.out / "eval_walk.npz")
+    env = HRP2WalkEnv(reference=walk, render_mode=None if args.no_video else "rgb_array",
+                      width=args.width, height=args.height)
+    try:
+        trajectory = rollout(env, sb3_policy(shipped), seed=0, render=not args.no_video)
+        fps = env.metadata["render_fps"]
+    finally:
+        env.close()
+    outputs.append(plot_trajectory(trajectory, args.out / "policy_tracking.png",
+                                   title="shipped policy on evaluation walk 0"))
+    if not args.no_video:
+        outputs.append(write_video(trajectory.frames, args.out / "policy.mp4", fps=fps))
+    summary = trajectory.summary()
+    print(f"policy: {'fell' if summary['terminated'] else 'walked to the end'}, "
+          f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm", flush=True)
+    return summary
 
 
 def main(argv=None) -> int:
@@ -60,6 +91,7 @@ def main(argv=None) -> int:
     if not args.no_video:
         outputs.append(write_video(trajectory.frames, args.out / "expert.mp4", fps=fps))
     summary["rollout_wall_s"] = time.perf_counter() - start
+    summary["policy"] = _policy_rollout(args, outputs)
     summary["planning_wall_s"] = result.wall_time
     summary["final_primal_residual"] = result.history[-1].primal
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))

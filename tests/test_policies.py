@@ -209,3 +209,26 @@ def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path):
     assert list((out / "tb").rglob("events.out.tfevents.*"))
     with pytest.raises(SystemExit, match="needs --init"):
         train_script.main(["--algo", "ppo", "--out", str(tmp_path / "ppo")])
+
+
+@pytest.mark.slow
+def test_shipped_policy_completes_evaluation_walks(tmp_path):
+    """policies/pretrained/hrp2walk.zip on evaluation walks 0-4 (seed 1, never trained on), 2
+    seeds each: at least 90 % complete (issue 11)."""
+    from policies.evaluation import evaluate
+    from policies.walks import plan_walks, sample_gaits
+    shipped = REPO / "policies" / "pretrained" / "hrp2walk.zip"
+    walks = plan_walks({f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(5, seed=1))},
+                       tmp_path / "eval")
+    results = evaluate(shipped, walks, episodes=2, seed=100)
+    assert results["summary"]["completion_rate"] >= 0.9, results["summary"]
+    assert results["summary"]["com_rms_m"] < 0.03
+
+
+def test_walk_samples_are_seeded_and_in_range():
+    from policies.walks import TRAINING_RANGES, sample_gaits
+    a, b = sample_gaits(5, seed=0), sample_gaits(5, seed=0)
+    assert a == b and a != sample_gaits(5, seed=1)
+    for g in a:
+        for name, (low, high) in TRAINING_RANGES.items():
+            assert low - 1e-9 <= getattr(g, name) <= high + 1e-9, (name, getattr(g, name))
