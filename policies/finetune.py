@@ -47,6 +47,9 @@ class PPOConfig:
     target_kl: float | None = 0.02
     warmup_updates: int = 5
     """PPO updates with the actor frozen (value-function warm-up); 0: none."""
+    warmup_critic_lr: float = 1e-3
+    """Learning rate of the extra critic regression during the warm-up (0: none)."""
+    warmup_critic_epochs: int = 10
     random_start: float = 0.5
     domain_randomization: bool = False
     push: bool = False
@@ -69,15 +72,26 @@ def actor_parameters(policy) -> list[tuple[str, torch.nn.Parameter]]:
 
 
 class ValueWarmup(BaseCallback):
-    """Freeze the actor for the first ``warmup_updates`` PPO updates (only the critic trains).
+    """Freeze the actor for the first ``warmup_updates`` PPO updates (only the critic trains),
+    and during them also regress the critic on each rollout's returns with its own optimiser.
 
-    ``_on_rollout_end`` runs just before each ``train()``; parameters without a gradient are
-    skipped by Adam, so a frozen actor stays exactly as it was."""
+    ``_on_rollout_end`` runs after the rollout's returns are computed and just before each
+    ``train()``; parameters without a gradient are skipped by Adam, so a frozen actor stays
+    exactly as it was. With PPO's learning rate alone (1e-4) the critic's loss barely fell in
+    20 updates (issue 11 run: 140 -> ~100), so each warm-up rollout adds ``critic_epochs``
+    epochs of MSE regression of V(s) on the TD(λ) returns at ``critic_lr`` (0: none).
+    """
 
-    def __init__(self, warmup_updates: int):
+    def __init__(self, warmup_updates: int, critic_lr: float = 1e-3, critic_epochs: int = 10,
+                 batch_size: int = 256):
         super().__init__()
         self.warmup_updates = int(warmup_updates)
+        self.critic_lr = float(critic_lr)
+        self.critic_epochs = int(critic_epochs)
+        self.batch_size = int(batch_size)
         self.updates = 0
+        self.critic_losses: list[float] = []
+        self._opt: torch.optim.Optimizer | None = None
 
     def _set_actor(self, trainable: bool) -> None:
         for _, p in actor_parameters(self.model.policy):
@@ -86,8 +100,32 @@ class ValueWarmup(BaseCallback):
     def _on_training_start(self) -> None:
         self._set_actor(self.warmup_updates == 0)
 
+    def _regress_critic(self) -> None:
+        policy = self.model.policy
+        buf = self.model.rollout_buffer
+        obs = torch.as_tensor(buf.observations.reshape(-1, *buf.obs_shape), dtype=torch.float32)
+        returns = torch.as_tensor(buf.returns.reshape(-1), dtype=torch.float32)
+        critic = [p for n, p in policy.named_parameters()
+                  if n.startswith(("mlp_extractor.value_net", "value_net"))]
+        if self._opt is None:
+            self._opt = torch.optim.Adam(critic, lr=self.critic_lr)
+        gen = torch.Generator().manual_seed(int(self.model.seed or 0) + self.updates)
+        for _ in range(self.critic_epochs):
+            perm = torch.randperm(len(obs), generator=gen)
+            for i in range(0, len(obs), self.batch_size):
+                idx = perm[i:i + self.batch_size]
+                loss = torch.mean((policy.predict_values(obs[idx]).flatten() - returns[idx]) ** 2)
+                self._opt.zero_grad()
+                loss.backward()
+                self._opt.step()
+        self.critic_losses.append(float(loss.detach()))
+        self.logger.record("train/warmup_critic_loss", self.critic_losses[-1])
+
     def _on_rollout_end(self) -> None:
-        self._set_actor(self.updates >= self.warmup_updates)
+        warming = self.updates < self.warmup_updates
+        if warming and self.critic_lr > 0 and self.critic_epochs > 0:
+            self._regress_critic()
+        self._set_actor(not warming)
         self.updates += 1
 
     def _on_training_end(self) -> None:
@@ -167,7 +205,8 @@ def finetune(init_model_path: str | Path, reference, config: PPOConfig,
         log = EpisodeLog()
         start = time.perf_counter()
         model.learn(total_timesteps=config.total_timesteps,
-                    callback=[ValueWarmup(config.warmup_updates), log], progress_bar=progress,
+                    callback=[ValueWarmup(config.warmup_updates, config.warmup_critic_lr,
+                                        config.warmup_critic_epochs, config.batch_size), log], progress_bar=progress,
                     tb_log_name="ppo")
         wall = time.perf_counter() - start
     finally:

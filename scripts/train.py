@@ -78,6 +78,9 @@ def main(argv=None) -> dict:
     g.add_argument("--n-steps", type=int, default=1024)
     g.add_argument("--ppo-lr", type=float, default=1e-4)
     g.add_argument("--warmup-updates", type=int, default=5)
+    g.add_argument("--warmup-critic-lr", type=float, default=1e-3,
+                   help="extra critic regression during the warm-up (0: PPO's updates only)")
+    g.add_argument("--warmup-critic-epochs", type=int, default=10)
     g.add_argument("--random-start", type=float, default=0.5)
     g.add_argument("--domain-randomization", action="store_true")
     g.add_argument("--push", action="store_true")
@@ -157,7 +160,10 @@ def main(argv=None) -> dict:
         from policies.finetune import PPOConfig, finetune
         config = PPOConfig(total_timesteps=args.timesteps, n_envs=args.n_envs,
                            n_steps=args.n_steps, learning_rate=args.ppo_lr,
-                           warmup_updates=args.warmup_updates, random_start=args.random_start,
+                           warmup_updates=args.warmup_updates,
+                           warmup_critic_lr=args.warmup_critic_lr,
+                           warmup_critic_epochs=args.warmup_critic_epochs,
+                           random_start=args.random_start,
                            domain_randomization=args.domain_randomization, push=args.push,
                            seed=args.seed)
         result = finetune(args.init, reference, config, tensorboard_log=out / "tb",
