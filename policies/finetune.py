@@ -38,14 +38,15 @@ class PPOConfig:
     """Steps per env per rollout (a rollout is ``n_envs × n_steps`` steps)."""
     batch_size: int = 256
     n_epochs: int = 5
-    learning_rate: float = 1e-4
-    """Smaller than SB3's 3e-4: the actor starts from a good clone."""
+    learning_rate: float = 1e-5
+    """30x smaller than SB3's 3e-4: the actor starts from a good clone. At 1e-4 the fine-tuned
+    DAgger policy completed 55-73 % of the held-out walks (98 % before), at 1e-5 100 %."""
     clip_range: float = 0.1
     gamma: float = 0.99
     gae_lambda: float = 0.95
     ent_coef: float = 0.0
     target_kl: float | None = 0.02
-    warmup_updates: int = 5
+    warmup_updates: int = 10
     """PPO updates with the actor frozen (value-function warm-up); 0: none."""
     warmup_critic_lr: float = 1e-3
     """Learning rate of the extra critic regression during the warm-up (0: none)."""

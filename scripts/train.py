@@ -76,8 +76,8 @@ def main(argv=None) -> dict:
     g.add_argument("--timesteps", type=int, default=100_000)
     g.add_argument("--n-envs", type=int, default=2)
     g.add_argument("--n-steps", type=int, default=1024)
-    g.add_argument("--ppo-lr", type=float, default=1e-4)
-    g.add_argument("--warmup-updates", type=int, default=5)
+    g.add_argument("--ppo-lr", type=float, default=1e-5)
+    g.add_argument("--warmup-updates", type=int, default=10)
     g.add_argument("--warmup-critic-lr", type=float, default=1e-3,
                    help="extra critic regression during the warm-up (0: PPO's updates only)")
     g.add_argument("--warmup-critic-epochs", type=int, default=10)
