@@ -45,6 +45,19 @@ def _plot(path: Path, curves: dict[str, tuple[list, list]], xlabel: str, ylabel:
     plt.close(fig)
 
 
+def _plot_ppo(path: Path, episodes: list) -> None:
+    """Completion and return of the training episodes, moving means over ~1/20 of them (no
+    padding at the ends)."""
+    import numpy as np
+    window = max(1, len(episodes) // 20)
+    kernel = np.ones(window) / window
+    steps = [e[0] for e in episodes][window - 1:]
+    completed = np.convolve([float(e[3]) for e in episodes], kernel, mode="valid").tolist()
+    returns = np.convolve([e[1] / 200 for e in episodes], kernel, mode="valid").tolist()
+    _plot(path, {f"completed (moving mean of {window} episodes)": (steps, completed),
+                 "return / 200": (steps, returns)}, "timestep", "", "PPO fine-tuning")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", required=True, choices=["bc", "dagger", "ppo"])
@@ -171,13 +184,7 @@ def main(argv=None) -> dict:
         result.model.save(str(out / "model.zip"))
         eps = result.episodes
         if eps:
-            steps = [e[0] for e in eps]
-            window = max(1, len(eps) // 20)
-            smooth = lambda v: np.convolve(v, np.ones(window) / window, mode="same").tolist()  # noqa: E731
-            _plot(out / "learning_curve.png",
-                  {f"completed (moving mean of {window})": (steps, smooth([float(e[3]) for e in eps])),
-                   "return / 200": (steps, smooth([e[1] / 200 for e in eps]))},
-                  "timestep", "", "PPO fine-tuning")
+            _plot_ppo(out / "learning_curve.png", eps)
         metrics.update(episodes=len(eps), completed=int(sum(e[3] for e in eps)),
                        train_wall_s=result.wall_s, episode_log=eps)
     metrics["wall_s"] = time.perf_counter() - start
