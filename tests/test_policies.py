@@ -232,3 +232,46 @@ def test_walk_samples_are_seeded_and_in_range():
     for g in a:
         for name, (low, high) in TRAINING_RANGES.items():
             assert low - 1e-9 <= getattr(g, name) <= high + 1e-9, (name, getattr(g, name))
+
+
+def test_load_minari_reads_the_datasets_format(tmp_path, monkeypatch):
+    """A Minari dataset in the datasets issue's format (``demos/export.py``: one EpisodeBuffer
+    per episode, ``infos["expert_action"]`` (T+1, 12)) reads back as its arrays."""
+    minari = pytest.importorskip("minari")
+    pytest.importorskip("h5py")
+    from gymnasium import spaces
+    from minari.data_collector import EpisodeBuffer
+    from envs.wrappers import ExpertNoiseInjection
+    from policies.data import load_minari
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    env = ExpertNoiseInjection(HRP2WalkEnv(expert_solver=EXPERT_SOLVER, random_start=1.0), 0.05)
+    buffers, expected_obs, expected_labels = [], [], []
+    for e in range(2):
+        obs, _ = env.reset(seed=e)
+        observations, actions, labels, rewards, terms, truncs = [obs], [], [], [], [], []
+        for _ in range(15):  # a short episode is enough for the format
+            obs, r, term, trunc, info = env.step(None)
+            observations.append(obs)
+            actions.append(info["executed_action"])
+            labels.append(info["expert_action"])
+            rewards.append(r)
+            terms.append(term)
+            truncs.append(trunc)
+            if term or trunc:
+                break
+        labels.append(env.unwrapped.expert_action())
+        buffers.append(EpisodeBuffer(
+            id=e, seed=e, observations=np.asarray(observations), actions=np.asarray(actions),
+            rewards=np.asarray(rewards), terminations=np.asarray(terms),
+            truncations=np.asarray(truncs), infos={"expert_action": np.asarray(labels)}))
+        expected_obs.append(np.asarray(observations))
+        expected_labels.append(np.asarray(labels))
+    minari.create_dataset_from_buffers(
+        "hrp2walk/toy-v0", buffers, env=None,
+        observation_space=spaces.Box(-np.inf, np.inf, (102,), np.float64),
+        action_space=spaces.Box(-1.0, 1.0, (12,), np.float32), algorithm_name="test",
+        data_format="hdf5")
+    d = load_minari("hrp2walk/toy-v0")
+    np.testing.assert_allclose(d.observations, np.concatenate(expected_obs))
+    np.testing.assert_allclose(d.labels, np.concatenate(expected_labels))
+    assert d.n_episodes == 2
