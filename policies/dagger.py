@@ -130,6 +130,12 @@ class DAggerResult(NamedTuple):
     dataset: Demonstrations
 
 
+def _same_but_rounds(a: dict, b: dict) -> bool:
+    """Two DAgger configs that differ at most in ``rounds`` (a run may be extended)."""
+    return {k: v for k, v in a.items() if k != "rounds"} == {k: v for k, v in b.items()
+                                                              if k != "rounds"}
+
+
 def _round_dir(out: Path, i: int) -> Path:
     return out / f"round_{i:03d}"
 
@@ -153,6 +159,7 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
     dataset = initial if initial is not None else Demonstrations.empty(
         env.observation_space.shape[0], env.action_space.shape[0])
     model = PPO.load(str(init_model_path), device="cpu")
+    n_initial = len(dataset)
     history: list[dict] = []
     iterator = range(config.rounds)
     if progress:
@@ -161,6 +168,15 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
     for i in iterator:
         folder = _round_dir(out, i)
         if (folder / "round.json").exists():  # resume
+            saved = json.loads((folder / "round.json").read_text())
+            run = {"dagger": _jsonable(asdict(config)), "initial_states": n_initial,
+                   "init": str(init_model_path)}
+            for key, value in run.items():
+                if key in saved and saved[key] != value and not (key == "dagger" and _same_but_rounds(
+                        saved[key], value)):
+                    raise ValueError(f"{folder} was written by a run with {key}={saved[key]!r}, "
+                                     f"this run has {value!r}: use another --out or the same "
+                                     "settings to resume")
             data = Demonstrations.load(folder / "data.npz")
             dataset = dataset.concatenate(data) if len(dataset) else data
             model = PPO.load(str(folder / "model.zip"), device="cpu")
@@ -178,7 +194,9 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         entry = {"round": i, "beta": beta, "states_added": int(len(rd.demos)),
                  "aggregate_states": int(len(dataset)),
                  "episodes": config.episodes_per_round, "completed": rd.completed,
-                 "val_mse": float(min([initial_val] + val)), "wall_s": time.perf_counter() - start}
+                 "val_mse": float(min([initial_val] + val)), "wall_s": time.perf_counter() - start,
+                 "dagger": _jsonable(asdict(config)), "initial_states": n_initial,
+                 "init": str(init_model_path)}
         history.append(entry)
         model.training_config = {**getattr(model, "training_config", {}), "algo": "dagger",
                                  "dagger": _jsonable(asdict(config)),

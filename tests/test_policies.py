@@ -124,6 +124,11 @@ def test_dagger_round_labels_equal_expert_action_and_resumes(bc_zip, tmp_path):
     assert [r["round"] for r in result2.rounds] == [0, 1]
     assert len(result2.dataset) == n + result2.rounds[1]["states_added"]
     assert result2.model.training_config["rounds_done"] == 2
+    # resuming with other settings names the mismatch instead of mixing two runs
+    with pytest.raises(ValueError, match="beta0"):
+        run_dagger(env, path, tmp_path / "dagger",
+                   DAggerConfig(rounds=2, episodes_per_round=1, beta0=0.9, seed=0), refit,
+                   initial=initial)
 
 
 def test_ppo_starts_from_clone_and_warmup_freezes_actor(demos, bc_zip):
