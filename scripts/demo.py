@@ -91,14 +91,14 @@ def main(argv=None) -> int:
     if not args.no_video:
         outputs.append(write_video(trajectory.frames, args.out / "expert.mp4", fps=fps))
     summary["rollout_wall_s"] = time.perf_counter() - start
+    print(f"expert: {'fell' if summary['terminated'] else 'walked to the end'}, "
+          f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm, "
+          f"final base error {100 * summary['final_base_error_m']:.2f} cm")
     summary["policy"] = _policy_rollout(args, outputs)
     summary["planning_wall_s"] = result.wall_time
     summary["final_primal_residual"] = result.history[-1].primal
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     outputs.append(args.out / "summary.json")
-    print(f"expert: {'fell' if summary['terminated'] else 'walked to the end'}, "
-          f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm, "
-          f"final base error {100 * summary['final_base_error_m']:.2f} cm")
     print(f"== done; outputs in {args.out.resolve()}:")
     for path in outputs:
         print(f"   {path}")
