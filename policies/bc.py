@@ -14,9 +14,8 @@ Glossary: N observations ``X`` (N, 102), labels ``Y`` (N, 12) in normalised torq
 from __future__ import annotations
 
 import json
-import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable, NamedTuple
 

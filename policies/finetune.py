@@ -14,11 +14,10 @@ with the actor free, PPO's first updates then move the cloned actor along that n
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 

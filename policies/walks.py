@@ -10,9 +10,7 @@ faster timing), reported apart.
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
