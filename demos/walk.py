@@ -1,0 +1,404 @@
+"""One walk of a dataset: sample its gait, plan it with ADMM, roll the expert out on it, store it.
+
+:func:`run_walk` is the unit of work every backend runs (in this process, in a process pool or
+as a Ray task): a pure function of the :class:`GenerationConfig` and the walk's index, so the
+dataset does not depend on the number of workers, the backend or the order walks finish in.
+:func:`write_walk` stores its :class:`WalkRecord` atomically (a folder written under a temporary
+name, then renamed), :func:`read_walk` reads it back.
+
+Glossary of an episode (T env steps of ``frame_skip × timestep`` = 20 ms; arrays aligned as
+Minari aligns them: ``observations[k]`` is the state before action ``k``):
+
+==================  ============  ==============================================================
+field               shape         meaning
+==================  ============  ==============================================================
+``observations``    (T+1, 102)    env observations (``envs.hrp2_walk.OBS_LAYOUT``), reset first
+``actions``         (T, 12)       the action executed at ``observations[k]``: the expert's clean
+                                  label plus N(0, ``noise_std``²) noise, clipped to [−1, 1]
+                                  (normalised torques, ``envs.robot.JOINT_NAMES`` order)
+``rewards``         (T,)          env reward of step k, in [0, 1]
+``terminations``    (T,)          True at the step where the robot fell (last step only)
+``truncations``     (T,)          True at the step where the reference ended (last step only)
+``infos[...]``      (T+1, ...)    per observation, see :data:`INFO_FIELDS`
+==================  ============  ==============================================================
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+
+from demos.distribution import WalkDistribution
+from planner.errors import PlanningError
+from planner.gait import GaitParameters
+from planner.reference import ARRAY_KEYS, WalkingReference
+
+STATUS_CODES = {"none": 0, "optimal": 1, "relaxed": 2, "failed": 3}
+"""``infos["expert_status"]`` codes of the expert's QP outcome (``envs.expert``)."""
+INFO_FIELDS: dict[str, str] = {
+    "time": "(T+1,) reference time of the observation [s]",
+    "expert_action": "(T+1, 12) float32, the expert's clean label at the observation "
+                     "(normalised torque; the DART label to clone)",
+    "expert_status": "(T+1,) int8, outcome of the expert QP giving that label: "
+                     + ", ".join(f"{v} {k}" for k, v in STATUS_CODES.items() if v),
+    "expert_slack": "(T+1,) ‖slack‖∞ of the expert's stance rows [m/s², rad/s²] (0 if none)",
+    "reference_contacts": "(T+1, 2) bool, the reference's contact flags [left, right]",
+    "sole_contacts": "(T+1, 2) bool, whether each sole [left, right] touches the floor in the "
+                     "simulation",
+    "com_error_m": "(T+1,) ‖CoM − reference CoM‖ [m]",
+    "sole_error_m": "(T+1,) mean over both soles of ‖sole − reference sole‖ [m]",
+    "joint_error_rad": "(T+1,) RMS joint-angle error [rad]",
+    "base_orientation_error_rad": "(T+1,) angle between base and reference base [rad]",
+    "base_position_error_m": "(T+1,) ‖base − reference base‖ [m]",
+    "fell": "(T+1,) bool, the env's fall test at the observation",
+}
+"""The per-observation ``infos`` of every episode, with shape, unit and meaning."""
+_ENV_INFO_KEYS = ("time", "com_error_m", "sole_error_m", "joint_error_rad",
+                  "base_orientation_error_rad", "base_position_error_m", "fell")
+_EPISODE_STREAM = 0x7E95
+WALK_OK, WALK_PLANNING_FAILED, WALK_INVALID_GAIT = "ok", "planning_failed", "invalid_gait"
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """Everything that defines a dataset's contents (what ``--seed`` and the rest pick).
+
+    Two runs with equal configs write the same dataset, whatever their workers or backend.
+    """
+
+    n_walks: int
+    """Number of walks sampled (walk indices 0..n_walks−1)."""
+    seed: int = 0
+    """Seeds every walk's gait (:meth:`WalkDistribution.sample`) and episode."""
+    episodes_per_walk: int = 4
+    """K, expert episodes rolled out on each planned walk."""
+    distribution: WalkDistribution = WalkDistribution()
+    noise_std: float = 0.05
+    """DART noise on the executed action, N(0, σ²) per joint in normalised torque (README:
+    the behaviour-clone experiments of issue 9 used 0.05)."""
+    reset_noise_scale: float = 0.01
+    """Env ``reset_noise_scale``: uniform ±scale on joint angles [rad] and velocities at reset."""
+    random_start: float = 0.5
+    """Env ``random_start``: probability that an episode starts at a random reference time."""
+    frame_skip: int = 10
+    """Env ``frame_skip`` (10: a 20 ms control step)."""
+    max_admm_iterations: int | None = None
+    """Cap on ADMM iterations (None: ``ADMMSettings.max_iterations``, with Boyd's stopping test)."""
+    expert_time_limit: float = 1e6
+    """[s] the expert's ``SolverSettings.time_limit``. The env's default (10 ms) stops a solve
+    by wall-clock time, which would make labels depend on the machine's load; a dataset keeps
+    only the iteration caps, so it is reproducible (each call is still bounded by them)."""
+
+    def __post_init__(self) -> None:
+        for name in ("n_walks", "episodes_per_walk", "frame_skip"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not 0.0 <= self.random_start <= 1.0:
+            raise ValueError(f"random_start must be in [0, 1], got {self.random_start!r}")
+        for name in ("noise_std", "reset_noise_scale"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+
+    def env_kwargs(self) -> dict:
+        """Keywords of ``HRP2WalkEnv`` (besides ``reference``) every episode is rolled out with."""
+        return {"reset_noise_scale": self.reset_noise_scale, "random_start": self.random_start,
+                "frame_skip": self.frame_skip,
+                "expert_solver": {"time_limit": self.expert_time_limit}}
+
+    def episode_seed(self, index: int, episode: int) -> int:
+        """Seed of ``reset`` for episode ``episode`` of walk ``index`` (from the indices only)."""
+        state = np.random.SeedSequence([_EPISODE_STREAM, self.seed, int(index), int(episode)])
+        return int(state.generate_state(1, np.uint32)[0])
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["distribution"] = self.distribution.to_dict()
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "GenerationConfig":
+        data = dict(data)
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"generation config has unknown keys {sorted(unknown)}")
+        data["distribution"] = WalkDistribution.from_dict(data.get("distribution", {}))
+        return cls(**data)
+
+
+@dataclass
+class EpisodeRecord:
+    """One expert episode on a walk (see the module glossary for the arrays)."""
+
+    seed: int
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    terminations: np.ndarray
+    truncations: np.ndarray
+    infos: dict[str, np.ndarray]
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.rewards)
+
+    @property
+    def fell(self) -> bool:
+        return bool(self.terminations[-1])
+
+    @property
+    def start_time(self) -> float:
+        return float(self.infos["time"][0])
+
+    def summary(self) -> dict:
+        return {"seed": self.seed, "steps": self.n_steps, "start_time": self.start_time,
+                "fell": self.fell, "return": float(self.rewards.sum())}
+
+
+@dataclass
+class WalkRecord:
+    """A finished walk: its gait, what happened, its reference and episodes, and timings."""
+
+    index: int
+    gait: GaitParameters
+    status: str
+    """``"ok"``, ``"planning_failed"`` (the ADMM planner raised ``PlanningError``) or
+    ``"invalid_gait"`` (the gait was rejected before any solver ran, ``ValueError``)."""
+    reason: str = ""
+    """Why the walk failed (the exception's message), empty when ok."""
+    reference: WalkingReference | None = None
+    episodes: list[EpisodeRecord] = field(default_factory=list)
+    plan_seconds: float = 0.0
+    rollout_seconds: float = 0.0
+
+    @property
+    def reference_sha256(self) -> str | None:
+        return None if self.reference is None else reference_sha256(self.reference)
+
+    def summary(self) -> dict:
+        """The walk's outcome as JSON-able data (``walk.json``)."""
+        return {"index": self.index, "gait": self.gait.to_dict(), "status": self.status,
+                "reason": self.reason, "reference_sha256": self.reference_sha256,
+                "episodes": [e.summary() for e in self.episodes],
+                "plan_seconds": self.plan_seconds, "rollout_seconds": self.rollout_seconds}
+
+
+def reference_sha256(reference: WalkingReference) -> str:
+    """SHA-256 of a reference's arrays (``planner.reference.ARRAY_KEYS``: name, dtype, shape,
+    bytes). ``meta`` is left out: it holds solve timings, which differ between runs of the same
+    plan; every array is the plan itself."""
+    digest = hashlib.sha256()
+    for key in ARRAY_KEYS:
+        arr = np.ascontiguousarray(getattr(reference, key))
+        digest.update(f"{key}:{arr.dtype.str}:{arr.shape};".encode())
+        digest.update(arr.tobytes())
+    return digest.hexdigest()
+
+
+# ---------------------------------------------------------------------- running one walk
+@functools.lru_cache(maxsize=1)
+def _planner_arguments() -> dict:
+    """``plan_walk``'s robot arguments for the HRP-2 legs, built once per process."""
+    from envs import robot
+    return dict(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
+                right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
+                sole_half_size=robot.SOLE_HALF_SIZE,
+                robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+
+
+def plan(gait: GaitParameters, config: GenerationConfig) -> WalkingReference:
+    """Plan ``gait`` with ADMM; raises ``PlanningError`` or ``ValueError`` (invalid gait)."""
+    from planner.admm import ADMMSettings, PlannerSettings, plan_walk
+    settings = PlannerSettings()
+    if config.max_admm_iterations is not None:
+        settings = PlannerSettings(admm=ADMMSettings(max_iterations=config.max_admm_iterations))
+    return plan_walk(**_planner_arguments(), gait=gait, settings=settings).reference
+
+
+def _sole_contacts(env) -> np.ndarray:
+    """(2,) bool: whether each sole geom [left, right] is in a contact now."""
+    import mujoco
+
+    from envs.robot import SOLE_GEOMS
+    ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SOLE_GEOMS]
+    geoms = env.data.contact.geom[:env.data.ncon]
+    return np.array([bool(np.any(geoms == g)) for g in ids])
+
+
+def rollout(env, seed: int) -> EpisodeRecord:
+    """One episode of ``env`` (an ``ExpertNoiseInjection`` around ``HRP2WalkEnv``) from
+    ``reset(seed=seed)`` to termination or truncation."""
+    base = env.unwrapped
+    obs, info = env.reset(seed=seed)
+    observations, infos = [obs], [info]
+    actions, rewards, terminations, truncations = [], [], [], []
+    labels, statuses, slacks, soles = [], [], [], [_sole_contacts(base)]
+    while True:
+        obs, reward, terminated, truncated, info = env.step(None)
+        # the step's label and status are the expert's at the observation it started from
+        labels.append(info["expert_action"])
+        statuses.append(STATUS_CODES[info["expert_status"]])
+        slacks.append(info["expert_slack"])
+        actions.append(info["executed_action"])
+        observations.append(obs)
+        infos.append(info)
+        soles.append(_sole_contacts(base))
+        rewards.append(reward)
+        terminations.append(terminated)
+        truncations.append(truncated)
+        if terminated or truncated:
+            break
+    labels.append(base.expert_action())  # the label at the last observation
+    status = base.expert.last_status
+    statuses.append(STATUS_CODES[status.status])
+    slacks.append(status.slack)
+    observations = np.array(observations)
+    out = {key: np.array([i[key] for i in infos]) for key in _ENV_INFO_KEYS}
+    out["fell"] = out["fell"].astype(bool)
+    out.update(expert_action=np.array(labels, dtype=np.float32),
+               expert_status=np.array(statuses, dtype=np.int8),
+               expert_slack=np.array(slacks, dtype=float),
+               reference_contacts=_reference_contacts(observations),
+               sole_contacts=np.array(soles, dtype=bool))
+    return EpisodeRecord(seed=int(seed), observations=observations,
+                         actions=np.array(actions, dtype=np.float32),
+                         rewards=np.array(rewards, dtype=float),
+                         terminations=np.array(terminations, dtype=bool),
+                         truncations=np.array(truncations, dtype=bool),
+                         infos={key: out[key] for key in INFO_FIELDS})
+
+
+def _reference_contacts(observations: np.ndarray) -> np.ndarray:
+    from envs.hrp2_walk import OBS_SLICES
+    return observations[:, OBS_SLICES["contacts"]] > 0.5
+
+
+def make_env(reference: WalkingReference, config: GenerationConfig, noise: bool = True):
+    """The env episodes of ``config`` are rolled out in (``noise``: inside
+    ``ExpertNoiseInjection``; without it, the bare env, for replaying executed actions)."""
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.wrappers import ExpertNoiseInjection
+    env = HRP2WalkEnv(reference=reference, **config.env_kwargs())
+    return ExpertNoiseInjection(env, config.noise_std) if noise else env
+
+
+def run_walk(config: GenerationConfig, index: int) -> WalkRecord:
+    """Walk ``index`` of ``config``: sample, plan, roll out K episodes. Never raises for a walk
+    that cannot be planned: the record then says why (``status``, ``reason``)."""
+    gait = config.distribution.sample(config.seed, index)
+    start = time.perf_counter()
+    try:
+        reference = plan(gait, config)
+    except PlanningError as exc:
+        return WalkRecord(index, gait, WALK_PLANNING_FAILED, f"PlanningError: {exc}",
+                          plan_seconds=time.perf_counter() - start)
+    except ValueError as exc:
+        return WalkRecord(index, gait, WALK_INVALID_GAIT, f"ValueError: {exc}",
+                          plan_seconds=time.perf_counter() - start)
+    plan_seconds = time.perf_counter() - start
+    start = time.perf_counter()
+    env = make_env(reference, config)
+    episodes = [rollout(env, config.episode_seed(index, j)) for j in range(config.episodes_per_walk)]
+    env.close()
+    return WalkRecord(index, gait, WALK_OK, "", reference, episodes, plan_seconds,
+                      time.perf_counter() - start)
+
+
+# ---------------------------------------------------------------------- storage
+def walk_dir_name(index: int) -> str:
+    return f"walk_{index:06d}"
+
+
+def write_walk(walks_dir: Path, record: WalkRecord) -> Path:
+    """Write ``record`` to ``walks_dir/walk_<index>/`` atomically: ``walk.json`` (outcome,
+    gait, reason, timings), and for a planned walk ``reference.npz`` and ``episodes.npz``
+    (``ep<j>_<field>`` and ``ep<j>_info_<key>`` arrays). The folder is filled under a temporary
+    name and renamed: a reader (or a resumed run) sees the whole walk or nothing. A walk that is
+    already there is left as it is (never written twice)."""
+    walks_dir = Path(walks_dir)
+    walks_dir.mkdir(parents=True, exist_ok=True)
+    final = walks_dir / walk_dir_name(record.index)
+    if final.exists():
+        return final
+    tmp = Path(tempfile.mkdtemp(dir=walks_dir, prefix=f".tmp-{final.name}-"))
+    try:
+        if record.reference is not None:
+            record.reference.save(tmp / "reference.npz")
+            arrays = {}
+            for j, ep in enumerate(record.episodes):
+                for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+                    arrays[f"ep{j}_{name}"] = getattr(ep, name)
+                for key, value in ep.infos.items():
+                    arrays[f"ep{j}_info_{key}"] = value
+                arrays[f"ep{j}_seed"] = np.array(ep.seed)
+            with open(tmp / "episodes.npz", "wb") as f:
+                np.savez(f, **arrays)
+                f.flush()
+                os.fsync(f.fileno())
+        with open(tmp / "walk.json", "w") as f:
+            json.dump(record.summary(), f, indent=1, sort_keys=True)
+            f.flush()
+            os.fsync(f.fileno())
+        os.rename(tmp, final)  # atomic on POSIX; fails if another writer got there first
+    except OSError:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not final.exists():
+            raise
+    return final
+
+
+def read_walk(path: Path) -> WalkRecord:
+    """Read a walk written by :func:`write_walk`."""
+    path = Path(path)
+    summary = json.loads((path / "walk.json").read_text())
+    record = WalkRecord(summary["index"], GaitParameters(**summary["gait"]), summary["status"],
+                        summary["reason"], plan_seconds=summary["plan_seconds"],
+                        rollout_seconds=summary["rollout_seconds"])
+    if summary["status"] == WALK_OK:
+        record.reference = WalkingReference.load(path / "reference.npz")
+        with np.load(path / "episodes.npz", allow_pickle=False) as data:
+            for j in range(len(summary["episodes"])):
+                record.episodes.append(EpisodeRecord(
+                    seed=int(data[f"ep{j}_seed"]),
+                    **{name: data[f"ep{j}_{name}"] for name in
+                       ("observations", "actions", "rewards", "terminations", "truncations")},
+                    infos={key: data[f"ep{j}_info_{key}"] for key in INFO_FIELDS}))
+    return record
+
+
+def finished_walks(walks_dir: Path) -> dict[int, Path]:
+    """Index → folder of every finished walk under ``walks_dir``."""
+    walks_dir = Path(walks_dir)
+    if not walks_dir.is_dir():
+        return {}
+    out = {}
+    for p in walks_dir.glob("walk_*"):
+        if p.is_dir() and (p / "walk.json").is_file():
+            out[int(p.name.split("_")[1])] = p
+    return out
+
+
+def remove_partial_walks(walks_dir: Path) -> int:
+    """Delete the temporary folders a killed run left; returns how many."""
+    walks_dir = Path(walks_dir)
+    stale = list(walks_dir.glob(".tmp-walk_*")) if walks_dir.is_dir() else []
+    for p in stale:
+        shutil.rmtree(p, ignore_errors=True)
+    return len(stale)
+
+
+__all__ = ["GenerationConfig", "WalkRecord", "EpisodeRecord", "run_walk", "write_walk",
+           "read_walk", "finished_walks", "reference_sha256", "make_env", "INFO_FIELDS",
+           "STATUS_CODES"]
