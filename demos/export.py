@@ -1,0 +1,314 @@
+"""Assemble the finished walks of a run into a Minari dataset, with its references, summary,
+dataset card (README.md) and figure.
+
+Minari 0.5.4's ``DataCollector`` imports ``jax`` for a tree map; the dataset is written with
+``minari.create_dataset_from_buffers`` from one ``EpisodeBuffer`` per episode instead. Episodes
+are numbered in walk order (walk 0's K episodes, then walk 1's, ...); each episode's metadata
+(``dataset.storage.get_episode_metadata([i])``) ties it to its walk and reference:
+
+=====================  ========================================================================
+key                    meaning
+=====================  ========================================================================
+``seed``               the ``reset(seed=...)`` of the episode (replay: same env, same seed,
+                       executed actions → same observations)
+``walk_index``         index of the walk in the run
+``episode_in_walk``    0..K−1
+``reference_sha256``   :func:`demos.walk.reference_sha256` of the walk's reference
+``reference_file``     its file, relative to the dataset folder: ``references/<sha256>.npz``
+``start_time``         reference time the episode started at [s]
+``fell``               whether the episode ended by a fall (it is kept: see below)
+=====================  ========================================================================
+
+Fallen episodes are **kept, flagged** (``terminations[-1]`` and ``fell``): an offline-RL learner
+needs the terminal transitions, and an imitation learner can drop them with one test; dropping
+them here would bias the dataset toward easy walks silently. Walks that could not be planned
+have no episodes; they are listed in ``walks.jsonl`` and counted in ``summary.json``.
+
+The dataset folder is built under a temporary root and renamed into place, so a dataset that
+``minari.load_dataset`` opens is always complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import warnings
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from demos.walk import (INFO_FIELDS, STATUS_CODES, WALK_INVALID_GAIT, WALK_OK,
+                        WALK_PLANNING_FAILED, GenerationConfig, WalkRecord, finished_walks,
+                        read_walk)
+
+ALGORITHM_NAME = "ADMM consensus plan (Budhiraja et al. 2019) + inverse-dynamics expert, DART noise"
+
+
+@contextmanager
+def _datasets_path(root: Path):
+    """Point Minari at ``root`` (``MINARI_DATASETS_PATH``) for the duration of the block."""
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+
+
+def _buffers(records: list[WalkRecord]):
+    from minari.data_collector import EpisodeBuffer
+    buffers, metadata = [], []
+    for record in records:
+        sha = record.reference_sha256
+        for j, ep in enumerate(record.episodes):
+            buffers.append(EpisodeBuffer(
+                id=len(buffers), seed=ep.seed, observations=ep.observations,
+                actions=ep.actions, rewards=ep.rewards, terminations=ep.terminations,
+                truncations=ep.truncations, infos=dict(ep.infos)))
+            metadata.append({"walk_index": record.index, "episode_in_walk": j,
+                             "reference_sha256": sha, "reference_file": f"references/{sha}.npz",
+                             "start_time": ep.start_time, "fell": ep.fell})
+    return buffers, metadata
+
+
+def summarise(records: list[WalkRecord], config: GenerationConfig) -> dict:
+    """Counts and rates of the dataset (no timings: equal for equal datasets)."""
+    ok = [r for r in records if r.status == WALK_OK]
+    episodes = [e for r in ok for e in r.episodes]
+    lengths = np.array([e.n_steps for e in episodes]) if episodes else np.zeros(0)
+    fallen = sum(e.fell for e in episodes)
+    statuses = np.concatenate([e.infos["expert_status"] for e in episodes]) if episodes else np.zeros(0)
+    return {
+        "walks": len(records), "walks_planned": len(ok),
+        "walks_planning_failed": sum(r.status == WALK_PLANNING_FAILED for r in records),
+        "walks_invalid_gait": sum(r.status == WALK_INVALID_GAIT for r in records),
+        "planning_success_rate": len(ok) / len(records) if records else 0.0,
+        "episodes": len(episodes), "episodes_fallen": int(fallen),
+        "episode_success_rate": 1.0 - fallen / len(episodes) if episodes else 0.0,
+        "walks_all_episodes_walked": sum(all(not e.fell for e in r.episodes) for r in ok),
+        "steps": int(lengths.sum()),
+        "episode_steps": ({"min": int(lengths.min()), "mean": float(lengths.mean()),
+                           "max": int(lengths.max())} if len(lengths) else None),
+        "control_step_s": 0.002 * config.frame_skip,
+        "expert_status_fractions": {k: float(np.mean(statuses == v)) if len(statuses) else 0.0
+                                    for k, v in STATUS_CODES.items() if v},
+    }
+
+
+def _versions() -> dict:
+    from importlib import metadata
+
+    import planner
+    out = {"planner": planner.__version__}
+    for dist in ("hrp2-consensus-walk", "minari", "mujoco", "crocoddyl", "gymnasium"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = None
+    from envs.robot import robot_sha256
+    out["env"] = "HRP2Walk-v0"
+    out["robot_sha256"] = robot_sha256()
+    return out
+
+
+def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: GenerationConfig,
+                     run: dict | None = None) -> dict:
+    """Build ``out/<dataset_id>`` from the finished walks of the run; returns the summary."""
+    import minari
+    from gymnasium import spaces
+
+    from demos.generate import work_dir
+    from envs.hrp2_walk import OBS_DIM
+    from envs.robot import NJ
+
+    out = Path(out)
+    done = finished_walks(work_dir(out, dataset_id) / "walks")
+    missing = [i for i in range(config.n_walks) if i not in done]
+    if missing:
+        raise RuntimeError(f"cannot assemble {dataset_id}: walks {missing[:10]} "
+                           f"{'...' if len(missing) > 10 else ''}are not finished; run again")
+    records = [read_walk(done[i]) for i in range(config.n_walks)]
+    buffers, episode_metadata = _buffers(records)
+    if not buffers:
+        raise RuntimeError(f"cannot assemble {dataset_id}: none of the {len(records)} walks "
+                           f"was planned (see {work_dir(out, dataset_id) / 'walks'})")
+    summary = {"dataset_id": dataset_id, **summarise(records, config),
+               "versions": _versions(), "run": run or {}}
+    out.mkdir(parents=True, exist_ok=True)
+    tmp_root = Path(tempfile.mkdtemp(dir=out, prefix=".assembly-"))
+    try:
+        with _datasets_path(tmp_root), warnings.catch_warnings():
+            # (Minari's advice to set author, permalink and an env spec: there is no single env
+            # spec, each episode has its own reference; see episode_env)
+            warnings.filterwarnings("ignore", category=UserWarning, module="minari.utils")
+            dataset = minari.create_dataset_from_buffers(
+                dataset_id, buffers, env=None,
+                observation_space=spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64),
+                action_space=spaces.Box(-1.0, 1.0, (NJ,), np.float32),
+                algorithm_name=ALGORITHM_NAME, data_format="hdf5",
+                description=("HRP-2 legs walking ADMM-planned walks in HRP2Walk-v0; actions: "
+                             "executed (expert + DART noise), infos['expert_action']: clean "
+                             "labels; each episode's reference in references/ (see README.md)"),
+                author="hrp2-consensus-walk", requirements=["hrp2-consensus-walk"])
+            dataset.storage.update_episode_metadata(episode_metadata, range(len(buffers)))
+        tmp_dataset = tmp_root / dataset_id
+        _write_beside(tmp_dataset, records, config, summary)
+        final = out / dataset_id
+        final.parent.mkdir(parents=True, exist_ok=True)
+        # namespace metadata files Minari wrote (one per namespace level), if missing at out
+        for meta in tmp_root.rglob("namespace_metadata.json"):
+            target = out / meta.relative_to(tmp_root)
+            if not target.exists():
+                shutil.copy2(meta, target)
+        old = None
+        if final.exists():
+            old = Path(tempfile.mkdtemp(dir=out, prefix=".old-"))
+            os.rename(final, old / "dataset")
+        os.rename(tmp_dataset, final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(tmp_root, ignore_errors=True)
+    return summary
+
+
+def _write_beside(folder: Path, records: list[WalkRecord], config: GenerationConfig,
+                  summary: dict) -> None:
+    refs = folder / "references"
+    refs.mkdir(parents=True, exist_ok=True)
+    with open(folder / "walks.jsonl", "w") as f:
+        for record in records:
+            if record.reference is not None:
+                path = refs / f"{record.reference_sha256}.npz"
+                if not path.exists():
+                    record.reference.save(path)
+            s = record.summary()
+            s.pop("plan_seconds"), s.pop("rollout_seconds")
+            f.write(json.dumps(s, sort_keys=True) + "\n")
+    generation = {"config": config.to_dict(), "env_kwargs": config.env_kwargs(),
+                  "info_fields": INFO_FIELDS, "expert_status_codes": STATUS_CODES}
+    (folder / "generation.json").write_text(json.dumps(generation, indent=1, sort_keys=True))
+    (folder / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True))
+    (folder / "README.md").write_text(dataset_card(summary, config))
+    plot_walks(records, config, folder / "walks.png")
+
+
+def dataset_card(summary: dict, config: GenerationConfig) -> str:
+    """The dataset folder's README.md: distribution, counts, rates, lengths, versions, fields."""
+    dist = config.distribution
+    lines = [f"# {summary['dataset_id']}", "",
+             "Walks of the HRP-2 legs sampled from a distribution of gaits, each planned with the "
+             "ADMM consensus planner (centroidal + whole-body, Budhiraja et al. ICRA 2019) and "
+             f"rolled out {config.episodes_per_walk} times in `HRP2Walk-v0` by its "
+             "inverse-dynamics expert with DART noise injection: the executed action is the "
+             f"expert's label plus N(0, {config.noise_std}²) per joint; the clean label is "
+             "`infos['expert_action']`.", "",
+             "## Walk distribution (uniform; durations on the dt grid)", "",
+             "| parameter | low | high |", "|---|---|---|"]
+    for name, (low, high) in dist.ranges().items():
+        lines.append(f"| `{name}` | {low} | {high} |")
+    lines += [f"| `dt` | {dist.dt} | {dist.dt} |", "",
+              f"Seed {config.seed}; reset noise ±{config.reset_noise_scale}; random start "
+              f"probability {config.random_start}; control step {summary['control_step_s']} s; "
+              f"ADMM iteration cap {config.max_admm_iterations or 'planner default'}.", "",
+              "## Counts", "", "| what | value |", "|---|---|"]
+    lengths = summary["episode_steps"] or {}
+    for label, value in [
+            ("walks sampled", summary["walks"]), ("walks planned", summary["walks_planned"]),
+            ("planning failed (PlanningError)", summary["walks_planning_failed"]),
+            ("invalid gait (ValueError)", summary["walks_invalid_gait"]),
+            ("planning success rate", f"{summary['planning_success_rate']:.3f}"),
+            ("episodes", summary["episodes"]), ("episodes fallen (kept, flagged)",
+                                                summary["episodes_fallen"]),
+            ("episode success rate (walked to the end)", f"{summary['episode_success_rate']:.3f}"),
+            ("steps", summary["steps"]),
+            ("episode length min / mean / max [steps]",
+             f"{lengths.get('min')} / {lengths.get('mean', 0):.1f} / {lengths.get('max')}"),
+            ("expert QP optimal / relaxed / failed",
+             " / ".join(f"{v:.3f}" for v in summary["expert_status_fractions"].values()))]:
+        lines.append(f"| {label} | {value} |")
+    lines += ["", "## Versions", "", "| package | version |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in summary["versions"].items()]
+    lines += ["", "## Files", "",
+              "- `data/`, `metadata.json`: the Minari dataset (`minari.load_dataset(ID)` with "
+              "`MINARI_DATASETS_PATH` set to the folder above the namespace).",
+              "- `references/<sha256>.npz`: each walk's `WalkingReference` (`planner/reference.py`).",
+              "- `walks.jsonl`: one line per sampled walk: gait, status, reason, reference hash, "
+              "episodes.", "- `generation.json`: the generation config (distribution included) and "
+              "the env keywords.", "- `summary.json`, `walks.png`: counts and the figure.", "",
+              "## Fields", "", "- `observations` (T+1, 102): `envs.hrp2_walk.OBS_LAYOUT`.",
+              "- `actions` (T, 12): executed normalised torques (label + noise, clipped).",
+              "- `rewards`, `terminations` (fell), `truncations` (reference ended): (T,).",
+              "- episode metadata: `seed`, `walk_index`, `episode_in_walk`, `reference_sha256`, "
+              "`reference_file`, `start_time`, `fell`.", "- `infos` (per observation):"]
+    lines += [f"  - `{k}`: {v}" for k, v in INFO_FIELDS.items()]
+    lines += ["", "![walks](walks.png)", ""]
+    return "\n".join(lines)
+
+
+def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) -> Path:
+    """PNG: each sampled parameter against the walk index, coloured by outcome (all episodes
+    walked / some fell / planning failed), and each walk's fraction of fallen episodes."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n, (low, high) in config.distribution.ranges().items()]
+    n_panels = len(names) + 1
+    cols = 3
+    rows = -(-n_panels // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.8 * rows), squeeze=False)
+    index = np.array([r.index for r in records])
+
+    def outcome(r: WalkRecord) -> str:
+        if r.status != WALK_OK:
+            return "planning failed"
+        return "some episodes fell" if any(e.fell for e in r.episodes) else "all episodes walked"
+
+    colours = {"all episodes walked": "tab:green", "some episodes fell": "tab:orange",
+               "planning failed": "tab:red"}
+    kinds = np.array([outcome(r) for r in records])
+    for ax, name in zip(axes.flat, names):
+        values = np.array([getattr(r.gait, name) for r in records], dtype=float)
+        for kind, colour in colours.items():
+            sel = kinds == kind
+            if sel.any():
+                ax.scatter(index[sel], values[sel], s=12, c=colour, label=kind)
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("walk index", fontsize=8)
+    ax = axes.flat[len(names)]
+    fallen = [np.mean([e.fell for e in r.episodes]) if r.episodes else np.nan for r in records]
+    ax.bar(index, fallen, color="tab:orange")
+    ax.set_ylim(0, 1)
+    ax.set_title("fraction of episodes fallen", fontsize=9)
+    ax.set_xlabel("walk index", fontsize=8)
+    for ax in list(axes.flat)[n_panels:]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def episode_env(dataset_dir: str | os.PathLike, episode_metadata: dict):
+    """The bare ``HRP2WalkEnv`` an episode was recorded in (its reference, the run's env
+    keywords): ``reset(seed=metadata['seed'])`` then stepping the episode's ``actions``
+    reproduces its observations."""
+    from demos.walk import GenerationConfig, make_env
+    from planner.reference import WalkingReference
+    folder = Path(dataset_dir)
+    generation = json.loads((folder / "generation.json").read_text())
+    config = GenerationConfig.from_dict(generation["config"])
+    reference = WalkingReference.load(folder / episode_metadata["reference_file"])
+    return make_env(reference, config, noise=False)
+
+
+__all__ = ["assemble_dataset", "summarise", "dataset_card", "plot_walks", "episode_env"]
