@@ -1,6 +1,7 @@
 # Two commands do everything on a fresh machine with Python 3.11:
 #   make demo   plan the default walk (ADMM), walk it in MuJoCo, write figures and a video
-#   make test   run the test suite (SKIP_SLOW=1 skips the long integration tests)
+#   make test   run the test suite (SKIP_SLOW=1 skips the long integration tests); installs
+#               the [cluster] extra (ray) too, for the Ray backend's test
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -26,7 +27,7 @@ $(SYSTEM_STAMP):
 
 $(STAMP): $(SYSTEM_STAMP) pyproject.toml constraints.txt
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -c constraints.txt -e ".[dev]"
+	$(BIN)/python -m pip install -q -c constraints.txt -e ".[dev,cluster]"
 	@touch $@
 
 demo: $(STAMP)
