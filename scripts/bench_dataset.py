@@ -1,0 +1,127 @@
+#!/usr/bin/env python3
+"""Benchmark dataset generation: walks per minute per core with 1 and 2 process workers and on a
+local Ray instance (2 CPUs), in one run, and where a walk's time goes (planning vs rollouts).
+
+Each configuration generates the same ``--walks`` walks (same seed: the same work) into its own
+temporary folder, without the Minari assembly, which is timed once at the end. Per
+configuration: the wall time of the walk phase (worker start-up included: spawning processes,
+importing the planner, starting Ray), walks per minute, walks per minute per core (divided by
+the workers), the speed-up over 1 worker, and the summed per-walk planning and rollout times
+(measured inside each walk, so they exclude scheduling). Goals (issue 10): >= 30 walks per
+minute per core, 2 workers >= 1.8x one. The 1-minute load average before and after each
+configuration is recorded: on a shared machine other jobs take cores from the workers.
+
+    python scripts/bench_dataset.py --walks 8 --out bench_dataset.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from demos.distribution import WalkDistribution  # noqa: E402
+from demos.generate import generate, work_dir  # noqa: E402
+from demos.walk import GenerationConfig, finished_walks, read_walk  # noqa: E402
+
+DATASET_ID = "bench/admm-expert-v0"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--walks", type=int, default=8, help="walks per configuration")
+    p.add_argument("--episodes", type=int, default=4, help="episodes per walk (K)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--distribution", type=Path, default=None,
+                   help="JSON of WalkDistribution fields to override (default: the defaults)")
+    p.add_argument("--max-admm-iterations", type=int, default=None,
+                   help="cap on ADMM iterations (default: the planner's, 30 with Boyd's test)")
+    p.add_argument("--no-ray", action="store_true", help="skip the Ray configuration")
+    p.add_argument("--out", type=Path, default=None, help="JSON file for the results")
+    return p.parse_args(argv)
+
+
+def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
+    root = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
+    load_before = os.getloadavg()[0]
+    try:
+        start = time.perf_counter()
+        result = generate(config, root, DATASET_ID, backend=backend, workers=workers,
+                          progress=False, assemble=False)["run"]
+        wall = time.perf_counter() - start
+        records = [read_walk(p) for p in finished_walks(work_dir(root, DATASET_ID) / "walks").values()]
+        assembly = None
+        if backend == "process" and workers == 1:
+            from demos.export import assemble_dataset
+            t0 = time.perf_counter()
+            assemble_dataset(root, DATASET_ID, config)
+            assembly = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    planned = [r for r in records if r.status == "ok"]
+    episodes = [e for r in planned for e in r.episodes]
+    steps = sum(e.n_steps for e in episodes)
+    wpm = 60.0 * len(records) / wall
+    return {
+        "backend": backend, "workers": workers, "walks": len(records),
+        "walks_planned": len(planned), "episodes": len(episodes), "env_steps": steps,
+        "episodes_fallen": sum(e.fell for e in episodes),
+        "wall_s": wall, "walks_per_min": wpm, "walks_per_min_per_core": wpm / workers,
+        "plan_s_total": result["plan_seconds"], "rollout_s_total": result["rollout_seconds"],
+        "plan_s_per_walk": result["plan_seconds"] / max(len(records), 1),
+        "rollout_s_per_walk": result["rollout_seconds"] / max(len(planned), 1),
+        "rollout_steps_per_s": steps / result["rollout_seconds"] if result["rollout_seconds"] else None,
+        "overhead_s": wall - (result["plan_seconds"] + result["rollout_seconds"]) / workers,
+        "assembly_s": assembly,
+        "loadavg_1min_before_after": [load_before, os.getloadavg()[0]],
+    }
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    distribution = WalkDistribution()
+    if args.distribution is not None:
+        distribution = WalkDistribution.from_dict(
+            {**distribution.to_dict(), **json.loads(args.distribution.read_text())})
+    config = GenerationConfig(n_walks=args.walks, seed=args.seed,
+                              episodes_per_walk=args.episodes, distribution=distribution,
+                              max_admm_iterations=args.max_admm_iterations)
+    runs = [("process", 1), ("process", 2)] + ([] if args.no_ray else [("ray", 2)])
+    results = []
+    for backend, workers in runs:
+        r = measure(config, backend, workers)
+        results.append(r)
+        print(f"{backend:8s} x{workers}: {r['walks_per_min']:6.2f} walks/min "
+              f"({r['walks_per_min_per_core']:5.2f} per core), wall {r['wall_s']:.1f} s; "
+              f"per walk: plan {r['plan_s_per_walk']:.2f} s, rollouts {r['rollout_s_per_walk']:.2f} s "
+              f"({r['episodes']} episodes, {r['env_steps']} steps); overhead {r['overhead_s']:.1f} s",
+              flush=True)
+    one = results[0]["walks_per_min"]
+    out = {
+        "machine": {"platform": platform.platform(), "python": platform.python_version(),
+                    "cpus": os.cpu_count()},
+        "config": config.to_dict(), "results": results,
+        "speedup_2_workers": results[1]["walks_per_min"] / one,
+        "speedup_ray_2": results[2]["walks_per_min"] / one if len(results) > 2 else None,
+        "goals": {"walks_per_min_per_core": 30.0, "speedup_2_workers": 1.8},
+        "goal_met_per_core": max(r["walks_per_min_per_core"] for r in results) >= 30.0,
+        "goal_met_speedup": results[1]["walks_per_min"] / one >= 1.8,
+    }
+    print(json.dumps({k: out[k] for k in ("speedup_2_workers", "speedup_ray_2", "goal_met_per_core",
+                                          "goal_met_speedup")}))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
