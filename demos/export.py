@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from demos.distribution import DURATION_FIELDS
 from demos.walk import (INFO_FIELDS, STATUS_CODES, WALK_INVALID_GAIT, WALK_OK,
                         WALK_PLANNING_FAILED, GenerationConfig, WalkRecord, finished_walks,
                         read_walk)
@@ -141,6 +142,8 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
     summary = {"dataset_id": dataset_id, **summarise(records, config),
                "versions": _versions(), "run": run or {}}
     out.mkdir(parents=True, exist_ok=True)
+    for stale in list(out.glob(".assembly-*")) + list(out.glob(".old-*")):  # a killed assembly's
+        shutil.rmtree(stale, ignore_errors=True)
     tmp_root = Path(tempfile.mkdtemp(dir=out, prefix=".assembly-"))
     try:
         with _datasets_path(tmp_root), warnings.catch_warnings():
@@ -280,7 +283,8 @@ def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) 
             sel = kinds == kind
             if sel.any():
                 ax.scatter(index[sel], values[sel], s=12, c=colour, label=kind)
-        ax.set_title(name, fontsize=9)
+        unit = "" if name == "n_steps" else (" [s]" if name in DURATION_FIELDS else " [m]")
+        ax.set_title(name + unit, fontsize=9)
         ax.set_xlabel("walk index", fontsize=8)
     ax = axes.flat[len(names)]
     fallen = [np.mean([e.fell for e in r.episodes]) if r.episodes else np.nan for r in records]

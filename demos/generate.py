@@ -109,13 +109,15 @@ def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRe
 
 def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Iterator[WalkRecord]:
     import multiprocessing
-    with ProcessPoolExecutor(max_workers=workers,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    try:
         pending = {pool.submit(run_walk, config, i) for i in indices}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
                 yield future.result()
+    finally:  # (on an error or Ctrl-C: drop the walks not started, finish those running)
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 def package_root() -> str:
