@@ -219,7 +219,9 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
     lines += [f"| `dt` | {dist.dt} | {dist.dt} |", "",
               f"Seed {config.seed}; reset noise ±{config.reset_noise_scale}; random start "
               f"probability {config.random_start}; control step {summary['control_step_s']} s; "
-              f"ADMM iteration cap {config.max_admm_iterations or 'planner default'}.", "",
+              f"ADMM iteration cap {config.max_admm_iterations or 'planner default'}; domain "
+              f"randomisation {'on' if config.domain_randomization else 'off'}; pushes "
+              f"{'on' if config.push else 'off'}.", "",
               "## Counts", "", "| what | value |", "|---|---|"]
     lengths = summary["episode_steps"] or {}
     for label, value in [

@@ -91,6 +91,11 @@ class GenerationConfig:
     """Env ``random_start``: probability that an episode starts at a random reference time."""
     frame_skip: int = 10
     """Env ``frame_skip`` (10: a 20 ms control step)."""
+    domain_randomization: bool = False
+    """Env ``domain_randomization`` at its default ranges (floor friction, link masses and CoMs,
+    actuator strength, drawn at each reset from the episode's seed)."""
+    push: bool = False
+    """Env ``push`` at its defaults (random horizontal pushes on the base)."""
     max_admm_iterations: int | None = None
     """Cap on ADMM iterations (None: ``ADMMSettings.max_iterations``, with Boyd's stopping test)."""
     expert_time_limit: float = 1e6
@@ -115,6 +120,7 @@ class GenerationConfig:
         """Keywords of ``HRP2WalkEnv`` (besides ``reference``) every episode is rolled out with."""
         return {"reset_noise_scale": self.reset_noise_scale, "random_start": self.random_start,
                 "frame_skip": self.frame_skip,
+                "domain_randomization": self.domain_randomization, "push": self.push,
                 "expert_solver": {"time_limit": self.expert_time_limit}}
 
     def episode_seed(self, index: int, episode: int) -> int:

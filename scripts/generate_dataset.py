@@ -50,6 +50,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="probability of a random start time")
     p.add_argument("--reset-noise", type=float, default=DEFAULT.reset_noise_scale,
                    help="env reset_noise_scale")
+    p.add_argument("--domain-randomization", action="store_true",
+                   help="env domain randomisation at its default ranges")
+    p.add_argument("--push", action="store_true", help="env random pushes at their defaults")
     p.add_argument("--max-admm-iterations", type=int, default=None,
                    help="cap on ADMM iterations (default: the planner's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -67,7 +70,8 @@ def main(argv=None) -> int:
     config = GenerationConfig(n_walks=args.walks, seed=args.seed, episodes_per_walk=args.episodes,
                               distribution=distribution, noise_std=args.noise_std,
                               reset_noise_scale=args.reset_noise, random_start=args.random_start,
-                              max_admm_iterations=args.max_admm_iterations)
+                              max_admm_iterations=args.max_admm_iterations,
+                              domain_randomization=args.domain_randomization, push=args.push)
     summary = generate(config, args.out, args.dataset_id, backend=args.backend,
                        workers=args.workers, ray_address=args.ray_address,
                        progress=not args.no_progress)
