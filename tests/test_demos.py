@@ -170,11 +170,26 @@ def test_one_worker_gives_the_same_dataset(tmp_path, reference_fingerprint):
     assert _fingerprint(tmp_path) == reference_fingerprint
 
 
+def _command(out: Path, *extra: str) -> list[str]:
+    """``scripts/generate_dataset.py`` with :data:`CONFIG`'s arguments."""
+    dist = out / "dist.json"
+    dist.parent.mkdir(parents=True, exist_ok=True)
+    dist.write_text(json.dumps(CONFIG.distribution.to_dict()))
+    return [sys.executable, str(ROOT / "scripts" / "generate_dataset.py"), "--walks",
+            str(CONFIG.n_walks), "--seed", str(CONFIG.seed), "--episodes",
+            str(CONFIG.episodes_per_walk), "--out", str(out), "--distribution", str(dist),
+            "--no-progress", *extra]
+
+
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_dataset(tmp_path, reference_fingerprint):
-    """A local Ray instance with 2 CPUs (~15 s, most of it Ray's start-up)."""
+    """A local Ray instance with 2 CPUs (~20 s, most of it Ray's start-up). Run through the
+    script in a subprocess: Ray in the test process would leave its threads and global state
+    (it reseeds the C library's RNG, which pinocchio.randomConfiguration draws from)."""
     pytest.importorskip("ray")
-    generate(CONFIG, tmp_path, DATASET_ID, backend="ray", workers=2, progress=False)
+    subprocess.run(_command(tmp_path, "--backend", "ray", "--workers", "2"), check=True,
+                   capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]["backend"] == "ray"
     assert _fingerprint(tmp_path) == reference_fingerprint
 
 
@@ -182,11 +197,7 @@ def test_killed_run_resumes_to_the_same_dataset(tmp_path, reference_fingerprint)
     """SIGKILL a run once its first walk is written, start it again: the same dataset as the
     uninterrupted run, with the finished walk kept (not written twice) and the walk that was in
     flight redone."""
-    dist = tmp_path / "dist.json"
-    dist.write_text(json.dumps(CONFIG.distribution.to_dict()))
-    command = [sys.executable, str(ROOT / "scripts" / "generate_dataset.py"), "--walks", "3",
-               "--seed", "7", "--episodes", "2", "--workers", "1", "--out", str(tmp_path),
-               "--distribution", str(dist), "--no-progress"]
+    command = _command(tmp_path, "--workers", "1")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     walks = work_dir(tmp_path, DATASET_ID) / "walks"
     proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
