@@ -65,6 +65,14 @@ class WalkDistribution:
     """Double support before the first step [s]."""
     final_double_support: tuple[float, float] = (0.50, 0.50)
     """Double support after the last step [s]."""
+    turn: tuple[float, float] = (0.0, 0.0)
+    """Heading change per step [deg], positive to the left (issue 8). Straight by default: the
+    gait refuses turns the step width does not leave room for (``planner.gait``), so widen it
+    with ``step_width`` (e.g. turn (-15, 15) with width (0.16, 0.22)); refused gaits are counted
+    as ``invalid_gait`` walks."""
+    lateral: tuple[float, float] = (0.0, 0.0)
+    """Sideways displacement per step [m], positive to the left (issue 8). None by default, as
+    ``turn``."""
     dt: float = 0.02
     """Time step of the plan [s] (fixed: the env's control grid is 20 ms)."""
     resolution: float = 1e-3

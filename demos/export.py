@@ -204,6 +204,7 @@ def _write_beside(folder: Path, records: list[WalkRecord], config: GenerationCon
 
 def dataset_card(summary: dict, config: GenerationConfig) -> str:
     """The dataset folder's README.md: distribution, counts, rates, lengths, versions, fields."""
+    from envs.hrp2_walk import OBS_DIM
     dist = config.distribution
     lines = [f"# {summary['dataset_id']}", "",
              "Walks of the HRP-2 legs sampled from a distribution of gaits, each planned with the "
@@ -247,7 +248,7 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
               "- `walks.jsonl`: one line per sampled walk: gait, status, reason, reference hash, "
               "episodes.", "- `generation.json`: the generation config (distribution included) and "
               "the env keywords.", "- `summary.json`, `walks.png`: counts and the figure.", "",
-              "## Fields", "", "- `observations` (T+1, 102): `envs.hrp2_walk.OBS_LAYOUT`.",
+              "## Fields", "", f"- `observations` (T+1, {OBS_DIM}): `envs.hrp2_walk.OBS_LAYOUT`.",
               "- `actions` (T, 12): executed normalised torques (label + noise, clipped).",
               "- `rewards`, `terminations` (fell), `truncations` (reference ended): (T,).",
               "- episode metadata: `seed`, `walk_index`, `episode_in_walk`, `reference_sha256`, "

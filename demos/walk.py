@@ -12,7 +12,7 @@ Minari aligns them: ``observations[k]`` is the state before action ``k``):
 ==================  ============  ==============================================================
 field               shape         meaning
 ==================  ============  ==============================================================
-``observations``    (T+1, 102)    env observations (``envs.hrp2_walk.OBS_LAYOUT``), reset first
+``observations``    (T+1, D)      env observations, D = ``OBS_DIM`` (``envs.hrp2_walk.OBS_LAYOUT``), reset first
 ``actions``         (T, 12)       the action executed at ``observations[k]``: the expert's clean
                                   label plus N(0, ``noise_std``²) noise, clipped to [−1, 1]
                                   (normalised torques, ``envs.robot.JOINT_NAMES`` order)

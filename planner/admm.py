@@ -36,6 +36,7 @@ from planner.centroidal import CentroidalProblem, CentroidalSettings, Centroidal
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
 from planner.gait import Gait, GaitParameters, build_gait
+from planner.reference import FORMAT_VERSION
 from planner.reference import WalkingReference
 from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolution
 
@@ -66,7 +67,9 @@ class ADMMSettings:
     barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
     the penalty, as the ADMM step of eq. (9)-(10) does. 0: the penalty alone, the literal
     reading of section V-A ("for subsequent iterations, we solely minimize the dual terms"),
-    which leaves nothing on the centroidal side to hold the CoM height."""
+    which leaves nothing on the centroidal side to hold the CoM height. 0.01 is chosen here
+    (not in the paper): with the paper's ρ and a factor of 1 the objectives of the two sides
+    pull apart (CoM gap 12 mm after 10 iterations, 0.9 mm with 0.01)."""
     hierarchical_weights: ConsensusWeights = ConsensusWeights(com=1e4, momentum=1.0, wrench=1e-2)
     """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
     1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
@@ -78,10 +81,6 @@ class ADMMSettings:
     switch, where a sole's wrench reaches the cone's apex and the barrier is active, and are
     off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
     every barrier on in every step. The audit checks the final whole-body wrenches."""
-    relaxation: float = 1.0
-    """Over-relaxation α of Boyd et al. (2011), section 3.4.3: lines 6-7 of Algorithm 1 use
-    α Φ_c + (1 − α) Φ_l^k in place of Φ_c; 1 is Algorithm 1 as printed, 1.5-1.8 often
-    converges faster."""
     discretisation_correction: bool = True
     """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
     (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler
@@ -101,9 +100,9 @@ class ADMMSettings:
     this many iterations, converged or not; it must still be dynamically feasible (FDDP keeps a
     feasible warm start feasible), else the step fails. None: solve every step to convergence.
     The first whole-body solve (line 2, the hierarchical plan) is always solved to convergence.
-    Measured on the default walk (10 iterations): primal residual 4.457 / 0.289 / 0.0130 at
-    iterations 1 / 3 / 10 with 2, against 4.457 / 0.303 / 0.0129 with exact steps, the
-    whole-body time of iterations 2-10 falling from ~1.6 s to ~0.7 s."""
+    Measured on the default walk: with a cap of 2 the steps take 1-2 FDDP iterations and the
+    residual is that of exact steps (7.1e-4 at iteration 20 either way); a cap of 1 gives
+    1.4e-2 instead of 7.6e-3 at iteration 10."""
 
 
 @dataclass(frozen=True)
@@ -139,6 +138,10 @@ class IterationRecord:
     iterations_wholebody: int
     time_centroidal: float
     time_wholebody: float
+    primal_tolerance: float = float("nan")
+    """Boyd's ε_pri at this iteration (NaN where the test does not apply)."""
+    dual_tolerance: float = float("nan")
+    """Boyd's ε_dual at this iteration (NaN where the test does not apply)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -159,7 +162,8 @@ class PlanResult:
 
 def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
             weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
-            wholebody: WholeBodySolution) -> IterationRecord:
+            wholebody: WholeBodySolution,
+            tolerances: tuple[float, float] = (float("nan"), float("nan"))) -> IterationRecord:
     residual = phi_c - phi_l
     stats = residual.stats()
     dual = (phi_l - phi_l_previous).scaled_norm(weights, dt) if phi_l_previous is not None else float("nan")
@@ -172,6 +176,7 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         cost_centroidal=float(centroidal.cost), cost_wholebody=float(wholebody.cost),
         iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
+        primal_tolerance=float(tolerances[0]), dual_tolerance=float(tolerances[1]),
     )
 
 
@@ -202,15 +207,32 @@ class ConsensusPlanner:
         self.robot_meta = dict(robot_meta or {})
         data = model.createData()
         self.mass = float(pin.computeTotalMass(model))
-        self.com0 = pin.centerOfMass(model, data, self.q0).copy()
         leg = _leg_length(model, data, right_sole)
         if isinstance(gait, GaitParameters):
-            gait = build_gait(gait, leg_length=leg, start=self._sole_midpoint(data))
+            width = self._sole_width(data)
+            if abs(width - gait.step_width) > 1e-9 and (gait.turn != 0 or gait.lateral != 0):
+                # turning and sideways walks start standing step_width apart (their soles'
+                # clearance is checked from the first knot); straight walks keep q0 as given
+                self.q0 = stance_configuration(model, self.q0, left_sole, right_sole, gait.step_width)
+                width = self._sole_width(data)
+            gait = build_gait(gait, leg_length=leg, start=self._sole_midpoint(data),
+                              sole_half_size=sole_half_size,
+                              # the soles start where q0 stands them (the historical
+                              # ±step_width/2 when that is where they stand)
+                              initial_width=None if abs(width - gait.step_width) < 1e-9 else width)
+        self.com0 = pin.centerOfMass(model, data, self.q0).copy()
         self.gait = gait
         self.centroidal = CentroidalProblem(gait, self.mass, self.com0, sole_half_size, leg,
                                             settings.centroidal, settings.admm.weights)
         self.wholebody = WholeBodyProblem(model, gait, left_sole, right_sole, self.q0,
                                           settings.wholebody, settings.admm.weights)
+
+    def _sole_width(self, data: pin.Data) -> float:
+        """Lateral distance [m] between the soles at q0 (world y)."""
+        pin.framesForwardKinematics(self.model, data, self.q0)
+        left = data.oMf[self.model.getFrameId(self.left_sole)].translation
+        right = data.oMf[self.model.getFrameId(self.right_sole)].translation
+        return float(abs(left[1] - right[1]))
 
     def _sole_midpoint(self, data: pin.Data) -> np.ndarray:
         pin.framesForwardKinematics(self.model, data, self.q0)
@@ -278,8 +300,9 @@ class ConsensusPlanner:
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
-        def log(iteration, d_c, d_l, phi_l_previous):
-            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l)
+        def log(iteration, d_c, d_l, phi_l_previous, tolerances=(float("nan"), float("nan"))):
+            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
+                             tolerances)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
@@ -315,37 +338,34 @@ class ConsensusPlanner:
                          if admm.discretisation_correction else None)
             d_c = self._centroidal(iteration, history, target_c, fixed_l, remainder)
             phi_c = d_c.consensus
-            # over-relaxation (Boyd et al. 2011, section 3.4.3): α Φ_c + (1 − α) Φ_l stands for
-            # Φ_c in lines 6-7; α = 1 is Algorithm 1 as printed
-            alpha = admm.relaxation if method == "admm" else 1.0
-            phi_hat = phi_c if alpha == 1.0 else phi_c.scaled(alpha) + phi_l.scaled(1.0 - alpha)
             # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
             # contact-force reference)
-            d_l = self._wholebody(iteration, history, phi_hat + phi_d)
+            d_l = self._wholebody(iteration, history, phi_c + phi_d)
             phi_l_previous, phi_l = phi_l, d_l.consensus
             # line 7: dual update (no dual for the direct-feedback baseline)
             if method == "admm":
-                phi_d = phi_d + phi_hat - phi_l
-            record = log(iteration, d_c, d_l, phi_l_previous)
-            if method == "admm" and self._converged(record, phi_c, phi_l, phi_d):
+                phi_d = phi_d + phi_c - phi_l
+            tolerances = self._tolerances(phi_c, phi_l, phi_d) if method == "admm" else (float("nan"),) * 2
+            record = log(iteration, d_c, d_l, phi_l_previous, tolerances)
+            if record.primal <= record.primal_tolerance and record.dual <= record.dual_tolerance:
                 stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
-                               f"{record.primal:.3e} <= {self._eps_primal:.3e}, dual {record.dual:.3e} "
-                               f"<= {self._eps_dual:.3e})")
+                               f"{record.primal:.3e} <= {record.primal_tolerance:.3e}, dual {record.dual:.3e} "
+                               f"<= {record.dual_tolerance:.3e})")
                 break
         else:
             stop_reason = f"iteration limit ({iterations}) reached before Boyd's test was met"
         return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
 
-    def _converged(self, record: IterationRecord, phi_c: Consensus, phi_l: Consensus,
-                   phi_d: Consensus) -> bool:
-        """Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see ADMMSettings)."""
+    def _tolerances(self, phi_c: Consensus, phi_l: Consensus, phi_d: Consensus) -> tuple[float, float]:
+        """(ε_pri, ε_dual) of Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see
+        ADMMSettings.absolute_tolerance)."""
         admm, dt = self.settings.admm, self.gait.dt
         w, n = admm.weights, self.gait.n_knots
         root_p = float(np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n)))
-        self._eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
+        eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
             phi_c.scaled_norm(w, dt), phi_l.scaled_norm(w, dt))
-        self._eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
-        return record.primal <= self._eps_primal and record.dual <= self._eps_dual
+        eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
+        return eps_primal, eps_dual
 
     # ------------------------------------------------------------------ output
     def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,
@@ -362,6 +382,7 @@ class ConsensusPlanner:
             "mass": self.mass,
             "sole_frames": [self.left_sole, self.right_sole],
             "version": __version__,
+            "format_version": FORMAT_VERSION,
         }
         reference = WalkingReference(
             t=self.gait.t.copy(), q=d_l.q.copy(), v=d_l.v.copy(), tau=d_l.tau.copy(),
@@ -369,8 +390,53 @@ class ConsensusPlanner:
             com=d_l.consensus.com.copy(), momentum=d_l.consensus.momentum.copy(),
             centroidal_com=d_c.com.copy(), centroidal_momentum=d_c.momentum.copy(),
             centroidal_wrenches=d_c.wrenches.copy(), footsteps=self.gait.footsteps.copy(),
-            sole_positions=self.gait.sole_positions.copy(), meta=meta)
+            sole_positions=self.gait.sole_positions.copy(), meta=meta,
+            sole_rotations=self.gait.sole_rotations() + 0.0,  # (+ 0.0: no signed zeros)
+            footstep_yaws=self.gait.footstep_yaws.copy())
         return PlanResult(reference, d_c, d_l, history, consensus_history, wall)
+
+
+def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right_sole: str,
+                         width: float, iterations: int = 50, tolerance: float = 1e-12) -> np.ndarray:
+    """A copy of ``q0`` with the soles moved ``width`` [m] apart (world y), symmetrically
+    about their midpoint, flat and at their height, the CoM at its place and height and the
+    base at its orientation: Gauss-Newton (damped by 1e-9) on these 18 equations in the 18
+    velocity coordinates, from ``q0``, so it stays on q0's bent-knee branch. Raises ``ValueError`` naming ``width``
+    when the legs do not reach."""
+    data = model.createData()
+    ids = [model.getFrameId(left_sole), model.getFrameId(right_sole)]
+    pin.framesForwardKinematics(model, data, q0)
+    targets = [pin.SE3(data.oMf[f]) for f in ids]
+    mid = 0.5 * (targets[0].translation + targets[1].translation)
+    for side, sign in ((0, 1.0), (1, -1.0)):
+        targets[side].translation = mid + np.array([0.0, sign * width / 2, 0.0])
+    com_target = pin.centerOfMass(model, data, q0).copy()
+    base_target = data.oMi[1].rotation.copy()
+    q, nv = np.asarray(q0, dtype=float).copy(), model.nv
+    J, e = np.zeros((18, nv)), np.zeros(18)
+    damping = 1e-9
+    for _ in range(iterations):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J[:3] = pin.jacobianCenterOfMass(model, data, q, False)
+        e[:3] = com_target - data.com[0]
+        for side in (0, 1):
+            J[3 + 6 * side:9 + 6 * side] = pin.getFrameJacobian(model, data, ids[side], pin.LOCAL)
+            e[3 + 6 * side:9 + 6 * side] = pin.log6(data.oMf[ids[side]].actInv(targets[side])).vector
+        J[15:] = pin.getJointJacobian(model, data, 1, pin.LOCAL)[3:]
+        e[15:] = pin.log3(data.oMi[1].rotation.T @ base_target)
+        H = J.T @ J
+        H[np.diag_indices(nv)] += damping
+        dq = np.linalg.solve(H, J.T @ e)
+        q = pin.integrate(model, q, dq)
+        if np.abs(dq).max() < tolerance:
+            break
+    pin.framesForwardKinematics(model, data, q)
+    err = max(float(np.linalg.norm(data.oMf[ids[s]].translation - targets[s].translation)) for s in (0, 1))
+    if err > 1e-6:
+        raise ValueError(f"gait parameter 'step_width' = {width} m: the legs cannot stand the soles "
+                         f"that far apart from q0 (sole error {err:.2e} m)")
+    return q
 
 
 def _leg_length(model: pin.Model, data: pin.Data, sole: str) -> float:

@@ -23,6 +23,7 @@ from demos.export import episode_env
 from demos.generate import generate, work_dir
 from demos.walk import (INFO_FIELDS, WALK_INVALID_GAIT, WALK_OK, GenerationConfig,
                         reference_sha256, run_walk)
+from envs.hrp2_walk import OBS_DIM
 from planner.errors import PlanningError
 from planner.gait import GaitParameters
 from planner.reference import WalkingReference
@@ -126,7 +127,7 @@ def test_dataset_reads_back_with_minari_and_replays(two_workers):
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["walks"] == 3 and summary["walks_planned"] == 3
     assert dataset.total_episodes == 3 * 2 == summary["episodes"]
-    assert dataset.observation_space.shape == (102,) and dataset.action_space.shape == (12,)
+    assert dataset.observation_space.shape == (OBS_DIM,) and dataset.action_space.shape == (12,)
     ids = list(range(dataset.total_episodes))
     metas = list(dataset.storage.get_episode_metadata(ids))
     walks = [json.loads(line) for line in (folder / "walks.jsonl").read_text().splitlines()]
@@ -134,7 +135,7 @@ def test_dataset_reads_back_with_minari_and_replays(two_workers):
     starts = []
     for ep, meta in zip(dataset.iterate_episodes(ids), metas):
         T = len(ep.rewards)
-        assert ep.observations.shape == (T + 1, 102) and ep.actions.shape == (T, 12)
+        assert ep.observations.shape == (T + 1, OBS_DIM) and ep.actions.shape == (T, 12)
         assert ep.terminations.shape == ep.truncations.shape == (T,)
         assert ep.terminations[-1] or ep.truncations[-1]
         assert not (ep.terminations[:-1].any() or ep.truncations[:-1].any())
