@@ -7,7 +7,7 @@ mean and standard deviation as registered buffers (and as constructor keywords i
 ``policy_kwargs``), so ``PPO.load`` restores it and PPO fine-tuning keeps it. The training
 configuration is saved in the zip as the model attribute ``training_config`` (a JSON dict).
 
-Glossary: N observations ``X`` (N, 102), labels ``Y`` (N, 12) in normalised torque;
+Glossary: N observations ``X`` (N, obs_dim), labels ``Y`` (N, 12) in normalised torque;
 μ, σ the per-entry mean and standard deviation of ``X`` over the training split.
 """
 
@@ -208,7 +208,7 @@ def fit_policy(policy, observations: np.ndarray, labels: np.ndarray, episode_ids
 def train_bc(observations: np.ndarray, labels: np.ndarray, episode_ids: np.ndarray | None = None,
              config: BCConfig = BCConfig(), env=None, tensorboard_log: str | Path | None = None,
              progress: bool = False, extra_config: dict | None = None) -> BCResult:
-    """Clone ``labels`` (N, 12) at ``observations`` (N, 102) into a new SB3 PPO policy.
+    """Clone ``labels`` (N, 12) at ``observations`` (N, obs_dim) into a new SB3 PPO policy.
 
     Args:
         observations, labels: aligned arrays (e.g. from :func:`policies.data.load_minari`).

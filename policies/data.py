@@ -3,7 +3,7 @@
 Behaviour cloning and DAgger consume :class:`Demonstrations`. They come from
 
 - a Minari dataset of the datasets issue (``demos/``): each episode has ``observations``
-  (T+1, 102) and ``infos["expert_action"]`` (T+1, 12), the expert's clean label per observation
+  (T+1, obs_dim) and ``infos["expert_action"]`` (T+1, 12), the expert's clean label per observation
   (:func:`load_minari`);
 - or a direct rollout of the expert with DART noise (:func:`collect_demonstrations`), which the
   tests use so that they do not depend on the datasets branch;
@@ -24,7 +24,7 @@ class Demonstrations(NamedTuple):
     """N labelled states."""
 
     observations: np.ndarray
-    """(N, 102) env observations."""
+    """(N, obs_dim) env observations (108 for HRP2Walk-v0)."""
     labels: np.ndarray
     """(N, 12) the expert's clean action (normalised torque) at each observation."""
     episode_ids: np.ndarray
@@ -65,7 +65,7 @@ class Demonstrations(NamedTuple):
             return cls(data["observations"], data["labels"], data["episode_ids"])
 
     @classmethod
-    def empty(cls, obs_dim: int = 102, act_dim: int = 12) -> "Demonstrations":
+    def empty(cls, obs_dim: int, act_dim: int = 12) -> "Demonstrations":
         return cls(np.zeros((0, obs_dim)), np.zeros((0, act_dim), np.float32), np.zeros(0, int))
 
 

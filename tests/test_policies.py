@@ -49,7 +49,8 @@ def bc_zip(demos, tmp_path_factory) -> tuple[Path, object]:
 
 
 def test_demonstrations_label_every_observation(demos):
-    assert demos.observations.shape[1] == 102 and demos.labels.shape[1] == 12
+    assert demos.observations.shape[1] == HRP2WalkEnv().observation_space.shape[0]
+    assert demos.labels.shape[1] == 12
     assert len(demos.observations) == len(demos.labels) == len(demos.episode_ids)
     assert demos.n_episodes == 4
     assert np.all(np.abs(demos.labels) <= 1.0)
@@ -101,7 +102,7 @@ def test_dagger_round_labels_equal_expert_action_and_resumes(bc_zip, tmp_path):
     env = HRP2WalkEnv(expert_solver=EXPERT_SOLVER)
     cfg = DAggerConfig(rounds=1, episodes_per_round=1, beta0=0.5, seed=0)
     refit = BCConfig(net_arch=(32, 32), max_epochs=3, seed=0)
-    initial = Demonstrations.empty()
+    initial = Demonstrations.empty(env.observation_space.shape[0], env.action_space.shape[0])
     result = run_dagger(env, path, tmp_path / "dagger", cfg, refit, initial=initial)
     round0 = tmp_path / "dagger" / "round_000"
     assert (round0 / "model.zip").exists() and (round0 / "round.json").exists()
