@@ -22,7 +22,7 @@ import numpy as np
 
 from envs.robot import NJ, NQ, NV
 from planner.errors import ReferenceFileError
-from planner.reference import ARRAY_KEYS, WalkingReference
+from planner.reference import ARRAY_KEYS, WalkingReference, field_shapes
 
 GRID_TOLERANCE = 1e-9
 """[s] the largest accepted deviation of a knot time from ``k · dt`` (and of t[0] from 0)."""
@@ -40,14 +40,7 @@ def check_reference(reference: WalkingReference, source: str = "(in memory)") ->
     if len(t) < 2:
         _fail(source, "t", f"must hold at least two knots, holds {len(t)}")
     n = len(t) - 1
-    expected = {
-        "q": (n + 1, NQ), "v": (n + 1, NV), "tau": (n, NJ), "contacts": (n + 1, 2),
-        "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
-        "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
-        "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
-        "sole_rotations": (n + 1, 2, 3, 3),
-    }
-    for key, shape in expected.items():
+    for key, shape in field_shapes(n, NQ, NV, NJ).items():
         arr = np.asarray(getattr(reference, key))
         if arr.shape != shape:
             _fail(source, key, f"has shape {arr.shape}, expected {shape} for this robot "

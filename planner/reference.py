@@ -63,6 +63,20 @@ FORMAT_VERSION = 2
 """The reference file format this code writes (``meta["format_version"]``)."""
 
 
+def field_shapes(n_knots: int, nq: int | None = None, nv: int | None = None,
+                 nu: int | None = None) -> dict[str, tuple]:
+    """The shape of each per-knot array of a reference of ``n_knots`` intervals (see the module
+    docstring); ``None`` where the robot's nq, nv or actuator count is not given."""
+    n = n_knots
+    return {
+        "q": (n + 1, nq), "v": (n + 1, nv), "tau": (n, nu), "contacts": (n + 1, 2),
+        "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
+        "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
+        "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
+        "sole_rotations": (n + 1, 2, 3, 3),
+    }
+
+
 @dataclass(frozen=True)
 class ReferenceSample:
     """The reference at one time ``t`` (see :meth:`WalkingReference.at`)."""
@@ -136,14 +150,7 @@ class WalkingReference:
             self.footstep_yaws = np.zeros(np.shape(self.footsteps)[:2])
         self.sole_rotations = np.asarray(self.sole_rotations, dtype=float)
         self.footstep_yaws = np.asarray(self.footstep_yaws, dtype=float)
-        expected = {
-            "q": (n + 1, None), "v": (n + 1, None), "tau": (n, None), "contacts": (n + 1, 2),
-            "wrenches": (n, 2, 6), "com": (n + 1, 3), "momentum": (n + 1, 6),
-            "centroidal_com": (n + 1, 3), "centroidal_momentum": (n + 1, 6),
-            "centroidal_wrenches": (n, 2, 6), "sole_positions": (n + 1, 2, 3),
-            "sole_rotations": (n + 1, 2, 3, 3),
-        }
-        for key, shape in expected.items():
+        for key, shape in field_shapes(n).items():
             arr = getattr(self, key)
             if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
                 raise ReferenceFileError(
