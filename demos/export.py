@@ -265,6 +265,8 @@ def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from planner.plots import save_figure
+
     names = [n for n, (low, high) in config.distribution.ranges().items()]
     n_panels = len(names) + 1
     cols = 3
@@ -298,11 +300,7 @@ def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) 
     for ax in list(axes.flat)[n_panels:]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=90)
 
 
 def episode_env(dataset_dir: str | os.PathLike, episode_metadata: dict):

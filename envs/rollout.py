@@ -93,6 +93,7 @@ def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from planner.plots import save_figure
 
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for j, axis in enumerate("xyz"):
@@ -112,12 +113,7 @@ def plot_trajectory(traj: Trajectory, path: str | Path, title: str = "") -> Path
     s = traj.summary()
     fig.suptitle(f"{title}  CoM RMS error {100 * s['com_rms_m']:.2f} cm, final base error "
                  f"{100 * s['final_base_error_m']:.2f} cm, {'fell' if s['terminated'] else 'ok'}")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)
 
 
 def write_video(frames: list, path: str | Path, fps: float) -> Path:

@@ -30,20 +30,27 @@ def _pyplot():
     return plt
 
 
-def _finish(fig, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
-    """Label a single-axes log-scale figure, save it as PNG and close it."""
+def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
+    """Lay out ``fig``, write it to ``path`` as PNG (creating its folder) and close it."""
     import matplotlib.pyplot as plt
 
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
+def _finish(fig, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
+    """Label a single-axes log-scale figure, save it as PNG and close it."""
     ax = fig.axes[0]
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def residual_figure(result: "PlanResult", path: Path) -> Path:
@@ -115,10 +122,7 @@ def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] 
     ax.autoscale_view()
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def footsteps_figure(gaits: Mapping[str, object], path: Path,
@@ -147,12 +151,7 @@ def footsteps_figure(gaits: Mapping[str, object], path: Path,
         ax.set_xlabel("x [m]")
     axes[0][0].set_ylabel("y [m]")
     axes[0][0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def residue_time_figure(result: "PlanResult", path: Path) -> Path:
@@ -174,10 +173,7 @@ def residue_time_figure(result: "PlanResult", path: Path) -> Path:
     ax_c.legend(fontsize=7, ncol=5)
     for ax in (ax_c, ax_l):
         ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def comparison_figure(results: Mapping[str, "PlanResult"], path: Path) -> Path:
@@ -226,12 +222,7 @@ def methods_figure(table: Mapping[str, Mapping[str, Mapping[str, float]]], path:
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("ADMM against the baselines, per walk")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "PlanResult"] | None = None

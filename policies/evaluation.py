@@ -150,6 +150,7 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from planner.plots import save_figure
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
     n = len(results)
     for i, r in enumerate(results):
@@ -163,12 +164,7 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
     for ax in axes:
         ax.set_xlabel("walk")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=100)
 
 
 __all__ = ["METRICS", "evaluate", "load_policy", "markdown_table", "plot_results", "run_episode"]

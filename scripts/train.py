@@ -31,6 +31,7 @@ def _plot(path: Path, curves: dict[str, tuple[list, list]], xlabel: str, ylabel:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from planner.plots import save_figure
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, (x, y) in curves.items():
         ax.plot(x, y, marker="." if len(x) < 30 else None, label=label)
@@ -40,9 +41,7 @@ def _plot(path: Path, curves: dict[str, tuple[list, list]], xlabel: str, ylabel:
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def _plot_ppo(path: Path, episodes: list) -> None:
@@ -99,7 +98,6 @@ def main(argv=None) -> dict:
     g.add_argument("--push", action="store_true")
     args = parser.parse_args(argv)
 
-    import numpy as np
     import torch
     from envs.hrp2_walk import HRP2WalkEnv
     from policies.bc import BCConfig, train_bc
