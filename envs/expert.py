@@ -513,7 +513,6 @@ class InverseDynamicsController:
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             jac_f[6 * i:6 * i + 6] = J
             drift = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-            c0 = nv + 6 * i
             rows = slice(6 + 6 * i, 12 + 6 * i)
             sw = self._r_sw[i]
             oMf = data.oMf[fid]

@@ -54,7 +54,6 @@ def steps_per_second(env, steps: int, policy, seed: int = 0) -> float:
 def record(env, steps: int, policy, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray, list]]:
     """The episodes of :func:`steps_per_second` (same seeds, so the same trajectories): for
     each, the initial (qpos, qvel) and the torques (``ctrl``) of every step."""
-    import mujoco  # noqa: F401
     env.reset(seed=seed)
     d = env.unwrapped.data
     episodes = [(d.qpos.copy(), d.qvel.copy(), [])]

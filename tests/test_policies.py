@@ -17,7 +17,7 @@ import pytest
 import torch
 
 from envs.hrp2_walk import HRP2WalkEnv
-from policies.bc import BCConfig, NormalizedFeatures, actor_mean, train_bc
+from policies.bc import BCConfig, NormalizedFeatures, train_bc
 from policies.data import Demonstrations, collect_demonstrations, from_episodes
 
 REPO = Path(__file__).resolve().parents[1]

@@ -18,15 +18,16 @@ does not collide the robot's own geoms); the planner then starts them from a wid
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from envs import robot
-from planner.admm import ConsensusPlanner
+from envs.default_reference import load_default_reference
 from planner.audit import audit
 from planner.gait import GaitParameters
-from scripts._hrp2 import hrp2_planner_arguments
 
 TURNING_WALKS = {
     # 90 degrees in 6 steps (--turn 15)
@@ -149,14 +150,14 @@ def test_soles_never_intersect(planned):
 
 
 def test_audit_sees_a_sinking_sole():
-    """The audit is not blind: moving a stance sole by 1 mm in the saved q is reported."""
-    planner = ConsensusPlanner(**hrp2_planner_arguments())
-    from envs.default_reference import load_default_reference
+    """The audit is not blind: the whole robot lowered by 1 mm from knot 100 on (so every
+    stance sole sinks 1 mm during its phase) is reported as drift and as a stored-CoM error."""
+    model = robot.load_pinocchio_model()
     reference = load_default_reference()
-    before = audit(planner.model, reference, robot.SOLE_FRAMES, KNEES)
+    before = audit(model, reference, robot.SOLE_FRAMES, KNEES)
+    assert before.stance_sole_drift < 5e-4
     q = reference.q.copy()
-    q[100:, 2] -= 1e-3  # the whole robot, so every stance sole, sinks 1 mm from knot 100 on
-    import dataclasses
-    sunk = audit(planner.model, dataclasses.replace(reference, q=q), robot.SOLE_FRAMES, KNEES)
-    assert sunk.stance_sole_drift >= before.stance_sole_drift + 0.9e-3 or sunk.stance_sole_drift > 0.9e-3
+    q[100:, 2] -= 1e-3
+    sunk = audit(model, dataclasses.replace(reference, q=q), robot.SOLE_FRAMES, KNEES)
+    assert sunk.stance_sole_drift > 0.9e-3
     assert sunk.stored_com_error == pytest.approx(1e-3, rel=1e-6)
