@@ -53,18 +53,13 @@ reductions with an identical cost function: the posture and velocity regularisat
 state residual, and tracking terms whose ρ is 0 (``reference=None``) are switched off rather
 than evaluated with weight 0 (cold solve without reference: calcDiff 26 -> 16 ms).
 
-Convergence (measured, not fixed here): the slow tail of a cold solve (38 iterations on the
-default walk, 165 on talos_legs) comes from the wrench-cone barrier; with
-``wrench_cone_weight=0`` the same solves take 15 and 24 iterations. The cone is active at the
-lift-off and touch-down knots (the optimum would pull on the ground there: up to -140 N without
-the cone), where the wrench sits at the apex of the cone with every barrier row near its kink,
-and FDDP's line search then rejects steps down to α = 0.002 while it raises its
-regularisation. Tried without a robust gain: a minimum normal force (1-50 N), other cone
-weights (1-1e3), FDDP's reg_min (1e-7..1e-3: 15-196 iterations, erratic), Crocoddyl's other
-solvers (DDP, BoxFDDP, Intro), smooth swing time laws, swing orientation tracking.
-Crocoddyl's SimpleBipedGaitProblem converges in 14 under a far stronger regularisation
-(CoM tracking 1e6, base orientation 2.5e6, velocity 1e3); ``scripts/bench_planner.py``
-measures ours next to it on talos_legs.
+Convergence (measured): a cold tracking solve of the default walk takes 7 FDDP iterations
+from the kinematic fit of the reference CoM (:meth:`WholeBodyProblem.kinematic_guess`) and 20
+from the standing state; an ADMM step 1-2. On talos_legs (Crocoddyl's two-step example,
+tracking a centroidal plan with strong weights) it takes 66, Crocoddyl's own
+SimpleBipedGaitProblem 14: most of ours restore dynamic feasibility from the kinematic guess
+with line-search steps of 1/4-1/8, and the tail is the wrench-cone barrier at lift-off and
+touch-down, where a sole's wrench sits at the cone's apex (``scripts/bench_planner.py``).
 """
 
 from __future__ import annotations
