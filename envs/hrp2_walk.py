@@ -34,9 +34,10 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
-_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40])
-"""Starts of the CoM, left sole, right sole, quaternion, joints, rates, base position and
-sole quaternions parts of the env's packed reward vector (``_Track.packed``)."""
+_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40, 44])
+"""Starts of the CoM, left sole, right sole, base quaternion, joints, rates, base position,
+left and right sole quaternion parts of the env's packed reward vector (``_Track.packed``)."""
+_N_PACKED = 48
 
 OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
     ("base_height", 1, "m", "base height above the floor"),
@@ -68,6 +69,34 @@ OBS_SLICES: dict[str, slice] = _layout_slices()
 OBS_DIM = OBS_SLICES["preview_sole_headings"].stop
 _HEADINGS = OBS_SLICES["preview_sole_headings"]
 _PREVIEW = OBS_SLICES["preview"]
+
+
+def _gather_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays of the observation step (see ``HRP2WalkEnv._observe``).
+
+    The state is read as one vector ``src`` = [qpos (19), qvel (18), CoM (3), left sole (3),
+    right sole (3), sole quaternions (8)]; returns (where the packed reward layout reads ``src``,
+    where the observation reads it (its other entries are overwritten), where the first
+    2 + 3 N_PREVIEW rows of ``Y @ R`` go in the observation, where the (N_PREVIEW, 12) preview
+    joint errors go)."""
+    qpos, qvel, com, soles, squat = 0, 19, 37, 40, 46
+    cur = np.r_[com:com + 3, soles:soles + 6, qpos + 3:qpos + 19, qvel + 6:qvel + 18,
+                qpos:qpos + 3, squat:squat + 8]
+    assert len(cur) == _N_PACKED
+    obs = np.zeros(OBS_DIM, dtype=np.intp)  # entries not read from the state: computed
+    obs[OBS_SLICES["base_height"]] = qpos + 2
+    obs[OBS_SLICES["base_angular_velocity"]] = np.arange(qvel + 3, qvel + 6)
+    obs[OBS_SLICES["joint_angles"]] = np.arange(qpos + 7, qpos + 19)
+    obs[OBS_SLICES["joint_velocities"]] = np.arange(qvel + 6, qvel + 18)
+    per_knot = np.arange(_PREVIEW.start, _PREVIEW.stop).reshape(N_PREVIEW, NJ + 9)
+    rotated = np.concatenate([np.arange(OBS_SLICES["gravity"].start, OBS_SLICES["gravity"].stop),
+                              np.arange(OBS_SLICES["base_linear_velocity"].start,
+                                        OBS_SLICES["base_linear_velocity"].stop),
+                              per_knot[:, NJ:].ravel()])
+    return cur, obs, rotated.reshape(-1, 3), np.ascontiguousarray(per_knot[:, :NJ])
+
+
+_CUR_INDEX, _OBS_INDEX, _ROTATED_INDEX, _PREVIEW_JOINT_INDEX = _gather_indices()
 
 
 @dataclass(frozen=True)
@@ -154,6 +183,11 @@ class _Track:
         axes = rotations[:, :, :, 0]
         self.preview_sole_axes = np.ascontiguousarray(
             np.vstack([axes, np.repeat(axes[-1:], N_PREVIEW, axis=0)]))
+        # the same as rows of one table per kind (knot-major): rows 3 j .. 3 j + 2 of
+        # preview_point_rows are knot j's CoM, left and right sole; rows 2 j, 2 j + 1 of
+        # preview_axis_rows its soles' x axes
+        self.preview_point_rows = self.preview_points.reshape(-1, 3)
+        self.preview_axis_rows = self.preview_sole_axes.reshape(-1, 3)
         self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
                                       self.joint_vel, self.base_pos, sole_quat.reshape(-1, 8)], axis=1)
         self.packed_diff = np.diff(self.packed, axis=0)
@@ -214,6 +248,11 @@ def _has_display() -> tuple[bool, str]:
                                                  or os.environ.get("WAYLAND_DISPLAY")):
         return False, "neither DISPLAY nor WAYLAND_DISPLAY is set"
     return True, ""
+
+
+_VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_xmat", "_sole_quat_rows",
+              "_src_parts", "_src", "_y", "_y_vel", "_y_points", "_y_axes", "_qvel_lin",
+              "_base_pos", "_joints", "_w", "_w_rows", "_e")
 
 
 class HRP2WalkEnv(gym.Env):
@@ -620,7 +659,7 @@ class HRP2WalkEnv(gym.Env):
         action = np.array(action, dtype=np.float64)  # a copy: clipped in place below
         if action.shape != (NJ,):
             raise ValueError(f"action must have shape ({NJ},), got shape {action.shape}")
-        if not math.isfinite(action.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
+        if not math.isfinite(np.add.reduce(action)):  # a NaN or an infinity makes the sum non-finite
             raise ValueError(f"action must be finite, got {action}")
         return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
 
@@ -670,7 +709,7 @@ class HRP2WalkEnv(gym.Env):
             if self.action_mode == "residual":
                 action = np.clip(self.expert_action() + self.residual_scale * action, -1.0, 1.0)
                 status = self._expert_cache[2]
-            d.ctrl[:] = action * self.tau_max
+            np.multiply(action, self.tau_max, out=self._ctrl)
             mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -713,49 +752,77 @@ class HRP2WalkEnv(gym.Env):
     # ------------------------------------------------------------------ observation
     def _views(self) -> None:
         """Numpy views of the MjData buffers read every step (each attribute access of MjData
-        builds a new array object: ~0.2 µs apiece, ~20 of them a step)."""
+        builds a new array object: ~0.2 µs apiece, ~20 of them a step), and the buffers the
+        observation step fills in place."""
         d = self.data
-        self._qpos, self._qvel = d.qpos, d.qvel
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._rot = d.xmat[self._base_id].reshape(3, 3)
         self._com_row = d.subtree_com[self._base_id]
-        left, right = self._sole_sites  # rows [left, right] of site_xpos, as a view
-        step = right - left
-        stop = right + (1 if step > 0 else -1)
-        self._soles = d.site_xpos[left:stop if stop >= 0 else None:step]
-        assert np.array_equal(self._soles, d.site_xpos[self._sole_sites])
+        left, right = self._sole_sites
+        m = self.model
+        # a sole site turned with its body (MuJoCo's "same frame" flag, as in the shipped
+        # model) has its body's orientation: its quaternion is then the body's xquat, computed
+        # by mj_kinematics; otherwise it is recovered from the site's rotation matrix
+        same = (int(mujoco.mjtSameFrame.mjSAMEFRAME_BODY), int(mujoco.mjtSameFrame.mjSAMEFRAME_BODYROT))
+        if all(int(m.site_sameframe[site]) in same for site in self._sole_sites):
+            self._sole_xmat = ()
+            quats = (d.xquat[m.site_bodyid[left]], d.xquat[m.site_bodyid[right]])
+        else:
+            self._sole_xmat = (d.site_xmat[left], d.site_xmat[right])
+            quats = (self._sole_quat[0], self._sole_quat[1])
+        self._sole_quat_rows = (self._sole_quat[0], self._sole_quat[1])
+        self._src_parts = (d.qpos, d.qvel, self._com_row, d.site_xpos[left], d.site_xpos[right],
+                           *quats)
+        self._src = np.empty(19 + 18 + 3 + 6 + 8)
+        # rows of Y (rotated into the base frame as Y @ R): −e_z (gravity), the base's linear
+        # velocity (world), then the preview knots' CoM and soles minus the base position, then
+        # their sole x axes
+        self._y = np.zeros((2 + 3 * N_PREVIEW + 2 * N_PREVIEW, 3))
+        self._y[0, 2] = -1.0
+        self._y_vel = self._y[1]
+        self._y_points = self._y[2:2 + 3 * N_PREVIEW]
+        self._y_axes = self._y[2 + 3 * N_PREVIEW:]
+        self._qvel_lin = d.qvel[:3]
+        self._base_pos = d.qpos[:3]
+        self._joints = d.qpos[7:]
+        # e², cur · ref and ref · ref of the packed reward vector (one reduceat for all sums)
+        self._w = np.empty((3, _N_PACKED))
+        self._w_rows = (self._w[0], self._w[1], self._w[2])
+        self._e = np.empty(_N_PACKED)
 
     def _observe(self) -> tuple[np.ndarray, float, dict[str, Any]]:
-        """Observation, reward and info of the current state (one reference lookup, the
-        errors of all reward terms from one vector difference)."""
-        tr, t, d = self.track, self.time, self.data
-        qpos, qvel, rot = self._qpos, self._qvel, self._rot
+        """Observation, reward and info of the current state (one reference lookup, one read
+        of the state, the errors of all reward terms from one vector difference, every
+        base-frame quantity from one product with the base rotation)."""
+        tr, t = self.track, self.time
         k = min(max(int(t * tr.inv_dt + 1e-9), 0), tr.n - 1)
         s = min(max((t - tr.t[k]) * tr.inv_dt, 0.0), 1.0)
         ref = tr.packed[k] + s * tr.packed_diff[k]
-        soles = self._soles
-        # current values in the layout of tr.packed: CoM, soles, quaternion + joints, rates, base
-        sole_quat = self._sole_quat
-        for i, site in enumerate(self._sole_sites):
-            mujoco.mju_mat2Quat(sole_quat[i], d.site_xmat[site])
-        cur = np.concatenate((self._com_row, soles.ravel(), qpos[3:], qvel[6:], qpos[:3], sole_quat.ravel()))
-        e = cur - ref
-        com2, left2, right2, _, joint2, vel2, base2, _ = np.add.reduceat(e * e, _SEGMENTS).tolist()
-        quat_ref = ref[9:13]
-        dot = abs(float(quat_ref @ qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
-        angle = 2.0 * math.acos(min(dot, 1.0))
-        sole_angles = []
-        for i in range(2):
-            qr = ref[40 + 4 * i:44 + 4 * i]
-            dot = abs(float(qr @ sole_quat[i])) / math.sqrt(float(qr @ qr))
-            sole_angles.append(2.0 * math.acos(min(dot, 1.0)))
-        sole_angle2 = sole_angles[0] ** 2 + sole_angles[1] ** 2
+        rot = self._rot
+        # the state, read once: src (see _gather_indices), then the packed reward layout
+        for quat, xmat in zip(self._sole_quat_rows, self._sole_xmat):
+            mujoco.mju_mat2Quat(quat, xmat)
+        src = np.concatenate(self._src_parts, out=self._src)
+        cur = src.take(_CUR_INDEX)
+        # reward errors: squared differences, and the quaternions' products, summed per part
+        sq_row, dot_row, norm_row = self._w_rows
+        e = np.subtract(cur, ref, out=self._e)
+        np.multiply(e, e, out=sq_row)
+        np.multiply(cur, ref, out=dot_row)
+        np.multiply(ref, ref, out=norm_row)
+        sq, dots, norms = np.add.reduceat(self._w, _SEGMENTS, axis=1).tolist()
+        com2, left2, right2, _, joint2, vel2, base2, _, _ = sq
+        angle = 2.0 * math.acos(min(abs(dots[3]) / math.sqrt(norms[3]), 1.0))
+        left_angle = 2.0 * math.acos(min(abs(dots[7]) / math.sqrt(norms[7]), 1.0))
+        right_angle = 2.0 * math.acos(min(abs(dots[8]) / math.sqrt(norms[8]), 1.0))
         (w0, k0), (w1, k1), (w2, k2), (w3, k3), (w4, k4) = self._terms
         r0 = w0 * math.exp(-k0 * joint2)
         r1 = w1 * math.exp(-k1 * vel2)
         r2 = w2 * math.exp(-k2 * com2)
-        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation * sole_angle2)
+        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation
+                           * (left_angle ** 2 + right_angle ** 2))
         r4 = w4 * math.exp(-k4 * angle * angle)
-        z = float(qpos[2])
+        z = float(src[2])
         tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
         info: dict[str, Any] = {
             "time": t, "start_time": self.start_time,
@@ -763,7 +830,7 @@ class HRP2WalkEnv(gym.Env):
             "reward_base_orientation": r4,
             "com_error_m": math.sqrt(com2),
             "sole_error_m": 0.5 * (math.sqrt(left2) + math.sqrt(right2)),
-            "sole_orientation_error_rad": 0.5 * (sole_angles[0] + sole_angles[1]),
+            "sole_orientation_error_rad": 0.5 * (left_angle + right_angle),
             "joint_error_rad": math.sqrt(joint2 / NJ), "base_orientation_error_rad": angle,
             "base_position_error_m": math.sqrt(base2),
             "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
@@ -774,20 +841,23 @@ class HRP2WalkEnv(gym.Env):
         if self._dr_info:  # (copies: infos must not share objects)
             info.update({key: (value.copy() if isinstance(value, np.ndarray) else value)
                          for key, value in self._dr_info.items()})
-        # observation (see OBS_LAYOUT)
-        phase = 2.0 * math.pi * t / tr.duration
-        kc = min(int(t * tr.inv_dt + 1e-9), tr.n)
-        obs = np.empty(OBS_DIM)
-        obs[:10] = np.concatenate((qpos[2:3], -rot[2], rot.T @ qvel[:3], qvel[3:6]))
-        obs[10:34] = np.concatenate((qpos[7:], qvel[6:]))
-        obs[34:39] = (math.sin(phase), math.cos(phase), tr.duration - t, *tr.contacts_list[kc])
-        preview = obs[_PREVIEW].reshape(N_PREVIEW, NJ + 9)  # a view: written in place
-        np.subtract(tr.preview_joints[k + 1:k + 1 + N_PREVIEW], qpos[7:], out=preview[:, :NJ])
-        points = (tr.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) - qpos[:3]) @ rot
-        preview[:, NJ:] = points.reshape(N_PREVIEW, 9)
+        # observation (see OBS_LAYOUT): the state's entries, then the base-frame vectors
+        obs = src.take(_OBS_INDEX)
+        np.copyto(self._y_vel, self._qvel_lin)
+        np.subtract(tr.preview_point_rows[3 * k + 3:3 * k + 3 + 3 * N_PREVIEW], self._base_pos,
+                    out=self._y_points)
+        np.copyto(self._y_axes, tr.preview_axis_rows[2 * k + 2:2 * k + 2 + 2 * N_PREVIEW])
+        rotated = self._y @ rot
+        obs[_ROTATED_INDEX] = rotated[:2 + 3 * N_PREVIEW]
         # reference sole headings in the base frame: the heading of each sole's x axis there
-        axes = tr.preview_sole_axes[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) @ rot
+        axes = rotated[2 + 3 * N_PREVIEW:]
         obs[_HEADINGS] = np.arctan2(axes[:, 1], axes[:, 0])
+        obs[_PREVIEW_JOINT_INDEX] = tr.preview_joints[k + 1:k + 1 + N_PREVIEW] - self._joints
+        phase = 2.0 * math.pi * t / tr.duration
+        obs[34] = math.sin(phase)
+        obs[35] = math.cos(phase)
+        obs[36] = tr.duration - t
+        obs[37], obs[38] = tr.contacts_list[min(int(t * tr.inv_dt + 1e-9), tr.n)]
         return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _bad_contact(self) -> bool:
@@ -803,7 +873,7 @@ class HRP2WalkEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = state["_viewer"] = state["_camera"] = None  # rebuilt on demand
-        for key in ("_qpos", "_qvel", "_rot", "_com_row", "_soles"):  # views of self.data
+        for key in _VIEW_KEYS:  # views of self.data and of buffers: rebuilt
             del state[key]
         return state
 
