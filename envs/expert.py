@@ -113,6 +113,8 @@ _BIG = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
+_MJ_TO_PIN = np.r_[0:3, 4:7, 3, 7:19]
+"""MuJoCo qpos -> Pinocchio q: the quaternion (w, x, y, z) -> (x, y, z, w)."""
 
 
 def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -223,6 +225,9 @@ class ExpertStatus(NamedTuple):
     """Whether the inequality-constrained QP was solved (False: the KKT shortcut)."""
 
 
+_KKT_STATUS = ExpertStatus("optimal", 0.0, 0, 0, False)
+
+
 class InverseDynamicsController:
     """Whole-body inverse-dynamics QP controller tracking a walking reference.
 
@@ -295,8 +300,6 @@ class InverseDynamicsController:
         # KKT system [H Aᵀ; A 0] [x; y] = [−g; b]
         self._K = np.zeros((n + self.n_eq, n + self.n_eq))
         self._rhs = np.zeros(n + self.n_eq)
-        self._A = self._K[n:, :n]  # views into K
-        self._b = self._rhs[n:]
         self._C = np.zeros((self.n_in, n))
         self._l = np.zeros(self.n_in)
         self._u = np.zeros(self.n_in)
@@ -305,8 +308,16 @@ class InverseDynamicsController:
         self._A_swing = np.zeros((2, 6, n))
         for i in range(2):
             self._A_swing[i, :, nv + 6 * i:nv + 6 * i + 6] = np.eye(6)
-        self._rots = [np.eye(3), np.eye(3)]
-        self._w6 = np.zeros(6)
+        self._sole_R = np.tile(np.eye(3), (2, 1, 1))  # the soles' rotations at the state
+        self._sole_p = np.zeros((2, 3))  # their positions
+        self._drift = np.zeros((2, 6))  # their classical accelerations at a = 0 (J̇ v)
+        self._mode = None  # the contact flags for which the constant rows of S, A, r, b are set
+        # the cone rows signed so that each is violated where it is > 0 (each row of the
+        # wrench cone has one finite bound, 0: ub = 0, or lb = 0 for f_z >= 0)
+        upper = (self.cone_ub == 0.0) & (self.cone_lb == -_BIG)
+        lower = (self.cone_lb == 0.0) & (self.cone_ub == _BIG)
+        assert np.all(upper | lower), "each wrench-cone row has one bound, 0"
+        self._cone_signed_t = np.ascontiguousarray((self.cone_a * np.where(upper, 1.0, -1.0)[:, None]).T)
         self._s_wr = np.sqrt(g.w_wrench)
         # the full QP's variables are [a; f; s], s (12,) the stance rows' slack
         self.n_soft = n + 12
@@ -318,8 +329,37 @@ class InverseDynamicsController:
         self._x0_soft = np.zeros(self.n_soft)
         self._z0 = np.zeros(self.n_in)
         self._qp = None
+        self._views()
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
+
+    _VIEW_KEYS = ("_A", "_b", "_H_view", "_g_view", "_K_AT", "_A_fb_a", "_A_fb_f", "_b_fb",
+                  "_A_rows", "_A_rows_f", "_b_rows", "_S_com", "_S_sw", "_r_sw_rows", "_S_tau",
+                  "_T_a", "_T_f", "_r_post_view", "_r_wr_view", "_r_com_view", "_r_tau_view",
+                  "_jac_rows", "_jac_fb_t", "_jac_j_t")
+
+    def _views(self) -> None:
+        """Views of the KKT buffers written every call (rebuilt after unpickling)."""
+        n, nv = self.n, self.nv
+        K, rhs, S, r, T = self._K, self._rhs, self._S, self._r, self._T
+        self._A = K[n:, :n]
+        self._b = rhs[n:]
+        self._H_view = K[:n, :n]
+        self._g_view = rhs[:n]
+        self._K_AT = K[:n, n:]
+        self._A_fb_a, self._A_fb_f, self._b_fb = self._A[:6, :nv], self._A[:6, nv:], self._b[:6]
+        self._A_rows = [self._A[6 + 6 * i:12 + 6 * i, :nv] for i in range(2)]
+        self._A_rows_f = [self._A[6 + 6 * i:12 + 6 * i, nv:] for i in range(2)]
+        self._b_rows = [self._b[6 + 6 * i:12 + 6 * i] for i in range(2)]
+        self._S_com = S[self._r_com, :nv]
+        self._S_sw = [S[sw, :nv] for sw in self._r_sw]
+        self._r_sw_rows = [r[sw] for sw in self._r_sw]
+        self._S_tau = S[self._r_tau]
+        self._T_a, self._T_f = T[:, :nv], T[:, nv:]
+        self._r_post_view, self._r_wr_view = r[self._r_post], r[self._r_wr]
+        self._r_com_view, self._r_tau_view = r[self._r_com], r[self._r_tau]
+        self._jac_rows = [self._jac_f[6 * i:6 * i + 6] for i in range(2)]
+        self._jac_fb_t, self._jac_j_t = self._jac_f[:, :6].T, self._jac_f[:, 6:].T
 
     def _new_qp(self):
         st = self.solver
@@ -333,8 +373,8 @@ class InverseDynamicsController:
     # ----------------------------------------------------------------- pickling
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in ("model", "data", "_qp"):  # (a pickled proxsuite QP crashes when used)
-            state.pop(key)
+        for key in ("model", "data", "_qp") + self._VIEW_KEYS:  # (a pickled proxsuite QP
+            state.pop(key)                                        # crashes when used)
         # Pinocchio's binary serialisation (what pickle uses) does not read back a model built
         # from MJCF ("input stream error"); its text form does
         fd, path = tempfile.mkstemp(suffix=".txt")
@@ -361,10 +401,7 @@ class InverseDynamicsController:
         self.model = model
         self.data = model.createData()
         self._qp = None
-        n = self.n
-        self._K[n:, :n] = self._A  # pickle copied these views into K and rhs: make them views again
-        self._A = self._K[n:, :n]
-        self._b = self._rhs[n:]
+        self._views()
 
     # ----------------------------------------------------------------- reference
     def set_reference(self, reference: WalkingReference) -> None:
@@ -381,7 +418,9 @@ class InverseDynamicsController:
                                                 "_q", "_v", "_tau", "_wrenches", "_contacts",
                                                 "_a_ref", "_com", "_vcom", "_acom", "_sole_pos",
                                                 "_sole_rot", "_sole_vel", "_sole_acc",
-                                                "_sole_omega"}
+                                                "_sole_omega", "_t_first", "_t_last",
+                                                "_contact_list", "_lerp", "_lerp_diff",
+                                                "_r_wr_table"}
         if len(self._tables) >= 16:
             self._tables.clear()
         self._tables[id(reference)] = (reference, {key: self.__dict__[key] for key in keys})
@@ -433,6 +472,15 @@ class InverseDynamicsController:
         for k in range(n1 - 1):
             for i in range(2):
                 self._sole_omega[k, i] = pin.log3(rot[k, i].T @ rot[k + 1, i])
+        # what a call reads per knot, in the forms it uses: the interpolated quantities in one
+        # table (q, v, CoM, CoM velocity, sole positions, sole velocities; see torques_pin) and
+        # its differences between knots, the weighted wrench rows, the contact flags
+        self._t_first, self._t_last = float(t[0]), float(t[-1])
+        self._contact_list = [tuple(bool(c) for c in row) for row in self._contacts]
+        self._lerp = np.concatenate([q, v, com, vcom, pos.reshape(n1, 6), vel.reshape(n1, 12)], axis=1)
+        self._lerp_diff = np.zeros_like(self._lerp)
+        self._lerp_diff[:-1] = np.diff(self._lerp, axis=0)
+        self._r_wr_table = self._s_wr * self._wrenches
 
     def reset(self) -> None:
         """Forget solver state (results depend on the state only, so episodes are reproducible)
@@ -457,129 +505,130 @@ class InverseDynamicsController:
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
         # MuJoCo -> Pinocchio (envs.robot.mj_to_pin, inlined for speed)
-        q = np.empty(19)
-        q[:3] = qpos[:3]
-        q[3:6] = qpos[4:7]
-        q[6] = qpos[3]
-        q[7:] = qpos[7:]
-        w, x, y, z = qpos[3:7] / math.sqrt(qpos[3:7] @ qpos[3:7])
+        qpos = np.asarray(qpos, dtype=float)
+        q = qpos.take(_MJ_TO_PIN)
+        w, x, y, z = qpos[3:7].tolist()
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
         # Rᵀ (world linear velocity): base-frame linear velocity
-        rt = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)],
-                       [2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)],
-                       [2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)]])
-        v = qvel.copy()
-        v[:3] = rt @ qvel[:3]
+        v = np.array(qvel, dtype=float)
+        vx, vy, vz = v[:3].tolist()
+        v[0] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
+        v[1] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
+        v[2] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
         return self.torques_pin(q, v, t)
+
+    def _set_mode(self, contacts) -> None:
+        """Write the rows of S, r, A and b that depend on the contact flags only: a stance
+        sole has no swing task and no wrench-only rows, a swinging one the rows f_i = 0."""
+        for i in range(2):
+            if contacts[i]:
+                self._A_rows_f[i][:] = 0.0
+                self._S_sw[i][:] = 0.0
+                self._r_sw_rows[i][:] = 0.0
+            else:
+                self._A[6 + 6 * i:12 + 6 * i] = self._A_swing[i]
+                self._b_rows[i][:] = 0.0
+        self._mode = contacts
 
     def torques_pin(self, q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from a Pinocchio state (q, v)."""
-        g, model, data, nv, n = self.gains, self.model, self.data, self.nv, self.n
-        tt = self._tt
-        t = min(max(float(t), tt[0]), tt[-1])
+        g, model, data, nv = self.gains, self.model, self.data, self.nv
+        t = min(max(float(t), self._t_first), self._t_last)
         k, s = self._knot(t)
-        k1 = k + 1
-        q_ref = self._q[k] + s * (self._q[k1] - self._q[k])
-        q_ref[3:7] /= math.sqrt(q_ref[3:7] @ q_ref[3:7])
-        v_ref = self._v[k] + s * (self._v[k1] - self._v[k])
-        contacts = self._contacts[k1] if s >= 1.0 else self._contacts[k]
+        # the reference at t: q, v, CoM, CoM velocity, sole positions and velocities (one lerp)
+        ref = self._lerp[k] + s * self._lerp_diff[k]
+        q_ref, v_ref = ref[:19], ref[19:37]
+        quat = q_ref[3:7]
+        quat /= math.sqrt(quat @ quat)
+        contacts = self._contact_list[k + 1] if s >= 1.0 else self._contact_list[k]
 
         pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zeros)
         pin.updateFramePlacements(model, data)
+        # (from the kinematics above: the same values as centerOfMass(q, v, 0), jacobianCenterOfMass(q))
+        com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
+        J_com = pin.jacobianCenterOfMass(model, data, False)
+        jac_f, drift, sole_R, sole_p = self._jac_f, self._drift, self._sole_R, self._sole_p
+        for i, fid in enumerate(self.sole_ids):
+            self._jac_rows[i][:] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            drift[i] = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+            oMf = data.oMf[fid]
+            sole_R[i] = oMf.rotation
+            sole_p[i] = oMf.translation
         M = pin.crba(model, data, q)
         Mf = M.reshape(-1)
         Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
         h = pin.nonLinearEffects(model, data, q, v)
-        com = pin.centerOfMass(model, data, q, v, self._zeros, False)
-        J_com = pin.jacobianCenterOfMass(model, data, q, False)
 
-        S, r, K, rhs, A, b = self._S, self._r, self._K, self._rhs, self._A, self._b
-        # posture task
-        r[:nv] = self._sw_post * (self._a_ref[k] + self._kp * pin.difference(model, q, q_ref)
-                                  + self._kd * (v_ref - v))
-        r[self._r_wr] = self._s_wr * self._wrenches[k]
+        S, r = self._S, self._r
+        if contacts != self._mode:
+            self._set_mode(contacts)
+        # posture and wrench tasks
+        self._r_post_view[:] = self._sw_post * (self._a_ref[k] + self._kp * pin.difference(model, q, q_ref)
+                                                + self._kd * (v_ref - v))
+        self._r_wr_view[:] = self._r_wr_table[k]
         # CoM task
-        com_ref = self._com[k] + s * (self._com[k1] - self._com[k])
-        vcom_ref = self._vcom[k] + s * (self._vcom[k1] - self._vcom[k])
-        c_des = self._acom[k] + g.kp_com * (com_ref - com) + self._kd_com * (vcom_ref - J_com @ v)
-        S[self._r_com, :nv] = self._s_com * J_com
-        r[self._r_com] = self._s_com * (c_des - data.acom[0])
-
-        A[:6, :nv] = M[:6]
-        b[:6] = -h[:6]
-        jac_f = self._jac_f
-        rots = self._rots
-        for i, fid in enumerate(self.sole_ids):
-            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-            jac_f[6 * i:6 * i + 6] = J
-            drift = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-            rows = slice(6 + 6 * i, 12 + 6 * i)
-            sw = self._r_sw[i]
-            oMf = data.oMf[fid]
-            R = oMf.rotation
-            rots[i] = R
+        c_des = (self._acom[k] + g.kp_com * (ref[37:40] - com)
+                 + self._kd_com * (ref[40:43] - J_com @ v))
+        np.multiply(J_com, self._s_com, out=self._S_com)
+        np.multiply(c_des - data.acom[0], self._s_com, out=self._r_com_view)
+        # floating-base rows, then per sole its stance rows or its swing task
+        self._A_fb_a[:] = M[:6]
+        np.negative(h[:6], out=self._b_fb)
+        np.negative(self._jac_fb_t, out=self._A_fb_f)
+        jv = (jac_f @ v).reshape(2, 6)
+        for i in range(2):
+            J = self._jac_rows[i]
             if contacts[i]:
-                A[rows, :nv] = J
-                A[rows, nv:] = 0.0
-                b[rows] = -drift - g.kd_contact * (J @ v)
-                S[sw, :nv] = 0.0
-                r[sw] = 0.0
+                self._A_rows[i][:] = J
+                b = np.multiply(jv[i], -g.kd_contact, out=self._b_rows[i])
+                b -= drift[i]
             else:
-                A[rows] = self._A_swing[i]
-                b[rows] = 0.0
                 # swing-sole task: planned sole motion + pose PD
-                p_ref = self._sole_pos[k, i] + s * (self._sole_pos[k1, i] - self._sole_pos[k, i])
                 R_ref = self._sole_rot[k, i] @ pin.exp3(s * self._sole_omega[k, i])
-                vel_ref = self._sole_vel[k, i] + s * (self._sole_vel[k1, i] - self._sole_vel[k, i])
-                acc = self._sole_acc[k, i] + self._kd_swing * (vel_ref - J @ v)
-                acc[:3] += g.kp_swing * (p_ref - oMf.translation)
-                acc[3:] += g.kp_swing * pin.log3(R_ref @ R.T)
-                S[sw, :nv] = self._s_sw * J
-                r[sw] = self._s_sw * (acc - drift)
-        A[:6, nv:] = -jac_f[:, :6].T
+                acc = self._sole_acc[k, i] + self._kd_swing * (ref[49 + 6 * i:55 + 6 * i] - jv[i])
+                acc[:3] += g.kp_swing * (ref[43 + 3 * i:46 + 3 * i] - sole_p[i])
+                acc[3:] += g.kp_swing * pin.log3(R_ref @ sole_R[i].T)
+                np.multiply(J, self._s_sw, out=self._S_sw[i])
+                acc -= drift[i]
+                np.multiply(acc, self._s_sw, out=self._r_sw_rows[i])
 
         # torques tau = T x + t0 with T = [M_j, -J_f,jᵀ]
         T = self._T
-        T[:, :nv] = M[6:]
-        T[:, nv:] = -jac_f[:, 6:].T
-        S[self._r_tau] = self._s_tau * T
+        self._T_a[:] = M[6:]
+        np.negative(self._jac_j_t, out=self._T_f)
+        np.multiply(T, self._s_tau, out=self._S_tau)
         t0 = h[6:]
-        r[self._r_tau] = self._s_tau * (self._tau[k] - t0)
+        np.multiply(self._tau[k] - t0, self._s_tau, out=self._r_tau_view)
 
         St = S.T
-        K[:n, :n] = St @ S
-        K[:n, n:] = A.T
-        rhs[:n] = St @ r
-        _, _, x_y, info = lapack.dgesv(K, rhs)
-        x = x_y[:n]
+        self._H_view[:] = St @ S
+        self._K_AT[:] = self._A.T
+        self._g_view[:] = St @ r
+        _, _, x_y, info = lapack.dgesv(self._K, self._rhs)
+        x = x_y[:self.n]
         tau = T @ x + t0
-        if info == 0 and math.isfinite(tau.sum()) and self._feasible(x, tau, contacts):
-            status = ExpertStatus("optimal", 0.0, 0, 0, False)
+        if info == 0 and math.isfinite(np.add.reduce(tau)) and self._feasible(x, tau, contacts):
+            status = _KKT_STATUS
         else:
             x, status = self._solve_qp(x_y, T, t0, contacts)
             tau = T @ x + t0
         self.last_status = status
         self.counts[status.status] += 1
-        if not math.isfinite(tau.sum()):
+        if not math.isfinite(np.add.reduce(tau)):
             return self._tau[k].clip(-self.tau_max, self.tau_max)
         self.last_solution = x
-        return tau.clip(-self.tau_max, self.tau_max)
+        return np.minimum(np.maximum(tau, -self.tau_max, out=tau), self.tau_max, out=tau)
 
     def _feasible(self, x: np.ndarray, tau: np.ndarray, contacts, tol: float = 1e-9) -> bool:
         """Whether the KKT solution satisfies the torque limits and the stance soles' cones."""
-        if (np.abs(tau) - self.tau_max).max() > 0.0:
+        if (np.abs(tau) > self.tau_max).any():
             return False
-        nv = self.nv
-        for i in range(2):
-            if contacts[i]:
-                R = self._rots[i]
-                w = self._w6
-                w[:3] = x[nv + 6 * i:nv + 6 * i + 3] @ R  # Rᵀ f: sole frame
-                w[3:] = x[nv + 6 * i + 3:nv + 6 * i + 6] @ R
-                cw = self.cone_a @ w
-                if (cw - self.cone_ub).max() > tol or (self.cone_lb - cw).max() > tol:
-                    return False
-        return True
+        # [f; τ] of each sole in its own frame (Rᵀ f = fᵀ R), then its signed cone rows
+        local = np.matmul(x[self.nv:].reshape(2, 2, 3), self._sole_R).reshape(2, 6)
+        worst = (local @ self._cone_signed_t).max(axis=1).tolist()
+        return not ((contacts[0] and worst[0] > tol) or (contacts[1] and worst[1] > tol))
 
     def _solve_qp(self, x_y, T, t0, contacts) -> tuple[np.ndarray, ExpertStatus]:
         """The full QP (inequalities, slack on the stance rows) with proxsuite, warm-started
@@ -590,7 +639,7 @@ class InverseDynamicsController:
             rows = slice(nc * i, nc * (i + 1))
             c0 = nv + 6 * i
             if contacts[i]:
-                R = self._rots[i]
+                R = self._sole_R[i]
                 C[rows, c0:c0 + 3] = self.cone_a[:, :3] @ R.T
                 C[rows, c0 + 3:c0 + 6] = self.cone_a[:, 3:] @ R.T
                 lo[rows] = self.cone_lb
