@@ -106,7 +106,7 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg import lapack
 
-from envs.robot import SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
+from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
 _BIG = 1e20
@@ -114,6 +114,15 @@ _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
 _MJ_TO_PIN = np.r_[0:3, 4:7, 3, 7:19]
+# the state part z of the task targets and equality right-hand sides (InverseDynamicsController
+# ._rhs_map): ⊖(q_ref, q) (18), v (18), c, J_c v, J̇_c v (3 each), J_i v (12), sole positions (6),
+# log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (18)
+_Z_DIFF, _Z_V, _Z_COM, _Z_JCOMV, _Z_ACOM, _Z_JV, _Z_P, _Z_LOG, _Z_DRIFT, _Z_H, _NZ = (
+    np.cumsum([0, NV, NV, 3, 3, 3, 12, 6, 6, 12, NV]).tolist())
+_N_R = NV + 12 + 3 + 12 + NJ
+"""Rows of the task stack S (posture, wrench, CoM, swing left, swing right, torque)."""
+_N_RB = _N_R + 18
+"""Rows of [r; b]."""
 """MuJoCo qpos -> Pinocchio q: the quaternion (w, x, y, z) -> (x, y, z, w)."""
 
 
@@ -257,6 +266,9 @@ class InverseDynamicsController:
         self.tau_max = torque_limits()
         self.sole_ids = [self.model.getFrameId(name) for name in SOLE_FRAMES]
         nv = self.model.nv
+        if nv != NV:
+            raise ValueError(f"the expert's model must have nv = {NV} (a free flyer and 12 leg "
+                             f"joints, envs.robot), got {nv}")
         self.nv, self.nj = nv, nv - 6
         self.n = n = nv + 12
         self.n_eq = 6 + 12
@@ -289,7 +301,6 @@ class InverseDynamicsController:
         self._r_tau = slice(nv + 27, nv + 27 + self.nj)
         m = nv + 27 + self.nj
         self._S = np.zeros((m, n))
-        self._r = np.zeros(m)
         self._sw_post = np.sqrt(w)
         self._S[:nv, :nv] = np.diag(self._sw_post)
         self._S[nv:nv + 12, nv:] = np.sqrt(g.w_wrench) * np.eye(12)
@@ -311,6 +322,7 @@ class InverseDynamicsController:
         self._sole_R = np.tile(np.eye(3), (2, 1, 1))  # the soles' rotations at the state
         self._sole_p = np.zeros((2, 3))  # their positions
         self._drift = np.zeros((2, 6))  # their classical accelerations at a = 0 (J̇ v)
+        self._log = np.zeros((2, 3))  # a swinging sole's orientation error log(R_ref Rᵀ)
         self._mode = None  # the contact flags for which the constant rows of S, A, r, b are set
         # the cone rows signed so that each is violated where it is > 0 (each row of the
         # wrench cone has one finite bound, 0: ub = 0, or lb = 0 for f_z >= 0)
@@ -330,18 +342,67 @@ class InverseDynamicsController:
         self._z0 = np.zeros(self.n_in)
         self._qp = None
         self._views()
+        self._rhs_maps = {mode: self._rhs_map(mode) for mode in
+                          ((True, True), (True, False), (False, True), (False, False))}
+        self._z = np.zeros(_NZ)
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
 
+    def _rhs_map(self, contacts) -> tuple[np.ndarray, np.ndarray]:
+        """(w, G) with [r; b] = w ⊙ ρ − G z for the contact flags: ρ the reference part (per
+        knot, interpolated: ``_rb_table``), z the state part (see the _Z_* slices), r the
+        weighted task targets (rows of S) and b the equality right-hand sides. Row by row:
+
+        - posture: r = √w_q (a_k + K_d v_ref − (K_d v − K_p ⊖(q_ref, q)));
+        - wrench: r = √w_f f_ref;
+        - CoM: r = √w_com (c̈_k + K_p c_ref + K_d ċ_ref − (K_p c + K_d J_c v + J̇_c v));
+        - swinging sole i: r = √w_sw (ẍ_ref + K_d ẋ_ref + K_p [p_ref; 0] − (K_d J_i v + K_p [p; −log(R_ref Rᵀ)] + J̇_i v)),
+          zero for a stance sole;
+        - torque: r = √w_τ (τ_ref − h_j);
+        - b: −h_b (floating base), −(J̇_i v + K_c J_i v) (stance sole i), 0 (swinging).
+        """
+        g, nv, nj = self.gains, self.nv, self.nj
+        w = np.zeros(_N_RB)
+        G = np.zeros((_N_RB, _NZ))
+        j = np.arange(nv)
+        w[:nv] = self._sw_post
+        G[j, _Z_DIFF + j] = -self._sw_post * self._kp
+        G[j, _Z_V + j] = self._sw_post * self._kd
+        w[nv:nv + 12] = self._s_wr
+        c = np.arange(3)
+        rows = nv + 12 + c
+        w[rows] = self._s_com
+        G[rows, _Z_COM + c] = self._s_com * g.kp_com
+        G[rows, _Z_JCOMV + c] = self._s_com * self._kd_com
+        G[rows, _Z_ACOM + c] = self._s_com
+        six = np.arange(6)
+        for i in range(2):
+            if not contacts[i]:
+                rows = nv + 15 + 6 * i + six
+                w[rows] = self._s_sw
+                G[rows, _Z_JV + 6 * i + six] = self._s_sw * self._kd_swing
+                G[rows, _Z_DRIFT + 6 * i + six] = self._s_sw
+                G[rows[:3], _Z_P + 3 * i + c] = self._s_sw * g.kp_swing
+                G[rows[3:], _Z_LOG + 3 * i + c] = -self._s_sw * g.kp_swing
+            else:
+                rows = _N_R + 6 + 6 * i + six
+                G[rows, _Z_DRIFT + 6 * i + six] = 1.0
+                G[rows, _Z_JV + 6 * i + six] = g.kd_contact
+        rows = nv + 27 + np.arange(nj)
+        w[rows] = self._s_tau
+        G[rows, _Z_H + 6 + np.arange(nj)] = self._s_tau
+        G[_N_R + six, _Z_H + six] = 1.0
+        return w, G
+
     _VIEW_KEYS = ("_A", "_b", "_H_view", "_g_view", "_K_AT", "_A_fb_a", "_A_fb_f", "_b_fb",
-                  "_A_rows", "_A_rows_f", "_b_rows", "_S_com", "_S_sw", "_r_sw_rows", "_S_tau",
-                  "_T_a", "_T_f", "_r_post_view", "_r_wr_view", "_r_com_view", "_r_tau_view",
-                  "_jac_rows", "_jac_fb_t", "_jac_j_t")
+                  "_A_rows", "_A_rows_f", "_S_com", "_S_sw", "_S_tau", "_T_a", "_T_f",
+                  "_jac_rows", "_jac_fb_t", "_jac_j_t", "_sole_p_flat", "_drift_flat",
+                  "_log_flat")
 
     def _views(self) -> None:
         """Views of the KKT buffers written every call (rebuilt after unpickling)."""
         n, nv = self.n, self.nv
-        K, rhs, S, r, T = self._K, self._rhs, self._S, self._r, self._T
+        K, rhs, S, T = self._K, self._rhs, self._S, self._T
         self._A = K[n:, :n]
         self._b = rhs[n:]
         self._H_view = K[:n, :n]
@@ -350,16 +411,15 @@ class InverseDynamicsController:
         self._A_fb_a, self._A_fb_f, self._b_fb = self._A[:6, :nv], self._A[:6, nv:], self._b[:6]
         self._A_rows = [self._A[6 + 6 * i:12 + 6 * i, :nv] for i in range(2)]
         self._A_rows_f = [self._A[6 + 6 * i:12 + 6 * i, nv:] for i in range(2)]
-        self._b_rows = [self._b[6 + 6 * i:12 + 6 * i] for i in range(2)]
         self._S_com = S[self._r_com, :nv]
         self._S_sw = [S[sw, :nv] for sw in self._r_sw]
-        self._r_sw_rows = [r[sw] for sw in self._r_sw]
         self._S_tau = S[self._r_tau]
         self._T_a, self._T_f = T[:, :nv], T[:, nv:]
-        self._r_post_view, self._r_wr_view = r[self._r_post], r[self._r_wr]
-        self._r_com_view, self._r_tau_view = r[self._r_com], r[self._r_tau]
         self._jac_rows = [self._jac_f[6 * i:6 * i + 6] for i in range(2)]
         self._jac_fb_t, self._jac_j_t = self._jac_f[:, :6].T, self._jac_f[:, 6:].T
+        self._sole_p_flat = self._sole_p.reshape(-1)
+        self._drift_flat = self._drift.reshape(-1)
+        self._log_flat = self._log.reshape(-1)
 
     def _new_qp(self):
         st = self.solver
@@ -419,8 +479,8 @@ class InverseDynamicsController:
                                                 "_a_ref", "_com", "_vcom", "_acom", "_sole_pos",
                                                 "_sole_rot", "_sole_vel", "_sole_acc",
                                                 "_sole_omega", "_t_first", "_t_last",
-                                                "_contact_list", "_lerp", "_lerp_diff",
-                                                "_r_wr_table"}
+                                                "_contact_list", "_q_diff", "_rb_table",
+                                                "_rb_diff"}
         if len(self._tables) >= 16:
             self._tables.clear()
         self._tables[id(reference)] = (reference, {key: self.__dict__[key] for key in keys})
@@ -477,10 +537,32 @@ class InverseDynamicsController:
         # its differences between knots, the weighted wrench rows, the contact flags
         self._t_first, self._t_last = float(t[0]), float(t[-1])
         self._contact_list = [tuple(bool(c) for c in row) for row in self._contacts]
-        self._lerp = np.concatenate([q, v, com, vcom, pos.reshape(n1, 6), vel.reshape(n1, 12)], axis=1)
-        self._lerp_diff = np.zeros_like(self._lerp)
-        self._lerp_diff[:-1] = np.diff(self._lerp, axis=0)
-        self._r_wr_table = self._s_wr * self._wrenches
+
+        def diff(x):  # x[k + 1] − x[k] per knot (0 at the last)
+            out = np.zeros_like(x)
+            out[:-1] = np.diff(x, axis=0)
+            return out
+
+        self._q_diff = diff(q)
+        # the reference part of [r; b] (see _rhs_map), unweighted, and its change per knot
+        g, nv = self.gains, model.nv
+        kd, kd_com, kd_sw = self._kd, self._kd_com, self._kd_swing
+        rt = np.zeros((n1, _N_RB))
+        rd = np.zeros((n1, _N_RB))
+        dv, dcom, dvcom, dpos, dvel = diff(v), diff(com), diff(vcom), diff(pos), diff(vel)
+        rt[:, :nv] = a + kd * v
+        rd[:, :nv] = kd * dv
+        rt[:len(self._wrenches), nv:nv + 12] = self._wrenches  # (per interval: k < n)
+        rt[:, nv + 12:nv + 15] = self._acom + g.kp_com * com + kd_com * vcom
+        rd[:, nv + 12:nv + 15] = g.kp_com * dcom + kd_com * dvcom
+        for i in range(2):
+            rows = slice(nv + 15 + 6 * i, nv + 21 + 6 * i)
+            rt[:, rows] = acc[:, i] + kd_sw * vel[:, i]
+            rd[:, rows] = kd_sw * dvel[:, i]
+            rt[:, rows.start:rows.start + 3] += g.kp_swing * pos[:, i]
+            rd[:, rows.start:rows.start + 3] += g.kp_swing * dpos[:, i]
+        rt[:len(self._tau), nv + 27:nv + 27 + self.nj] = self._tau
+        self._rb_table, self._rb_diff = rt, rd
 
     def reset(self) -> None:
         """Forget solver state (results depend on the state only, so episodes are reproducible)
@@ -519,26 +601,22 @@ class InverseDynamicsController:
         return self.torques_pin(q, v, t)
 
     def _set_mode(self, contacts) -> None:
-        """Write the rows of S, r, A and b that depend on the contact flags only: a stance
-        sole has no swing task and no wrench-only rows, a swinging one the rows f_i = 0."""
+        """Write the rows of S and A that depend on the contact flags only: a stance sole has
+        no swing task and no wrench-only rows, a swinging one the rows f_i = 0."""
         for i in range(2):
             if contacts[i]:
                 self._A_rows_f[i][:] = 0.0
                 self._S_sw[i][:] = 0.0
-                self._r_sw_rows[i][:] = 0.0
             else:
                 self._A[6 + 6 * i:12 + 6 * i] = self._A_swing[i]
-                self._b_rows[i][:] = 0.0
         self._mode = contacts
 
     def torques_pin(self, q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from a Pinocchio state (q, v)."""
-        g, model, data, nv = self.gains, self.model, self.data, self.nv
+        model, data = self.model, self.data
         t = min(max(float(t), self._t_first), self._t_last)
         k, s = self._knot(t)
-        # the reference at t: q, v, CoM, CoM velocity, sole positions and velocities (one lerp)
-        ref = self._lerp[k] + s * self._lerp_diff[k]
-        q_ref, v_ref = ref[:19], ref[19:37]
+        q_ref = self._q[k] + s * self._q_diff[k]
         quat = q_ref[3:7]
         quat /= math.sqrt(quat @ quat)
         contacts = self._contact_list[k + 1] if s >= 1.0 else self._contact_list[k]
@@ -561,38 +639,32 @@ class InverseDynamicsController:
         Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
         h = pin.nonLinearEffects(model, data, q, v)
 
-        S, r = self._S, self._r
+        S = self._S
         if contacts != self._mode:
             self._set_mode(contacts)
-        # posture and wrench tasks
-        self._r_post_view[:] = self._sw_post * (self._a_ref[k] + self._kp * pin.difference(model, q, q_ref)
-                                                + self._kd * (v_ref - v))
-        self._r_wr_view[:] = self._r_wr_table[k]
-        # CoM task
-        c_des = (self._acom[k] + g.kp_com * (ref[37:40] - com)
-                 + self._kd_com * (ref[40:43] - J_com @ v))
-        np.multiply(J_com, self._s_com, out=self._S_com)
-        np.multiply(c_des - data.acom[0], self._s_com, out=self._r_com_view)
-        # floating-base rows, then per sole its stance rows or its swing task
-        self._A_fb_a[:] = M[:6]
-        np.negative(h[:6], out=self._b_fb)
-        np.negative(self._jac_fb_t, out=self._A_fb_f)
-        jv = (jac_f @ v).reshape(2, 6)
+        # [r; b] = w ⊙ ρ − G z (see _rhs_map): z the state part, ρ the reference part
+        log = self._log
         for i in range(2):
-            J = self._jac_rows[i]
-            if contacts[i]:
-                self._A_rows[i][:] = J
-                b = np.multiply(jv[i], -g.kd_contact, out=self._b_rows[i])
-                b -= drift[i]
-            else:
-                # swing-sole task: planned sole motion + pose PD
+            if not contacts[i]:  # swinging sole: orientation error to the planned placement
                 R_ref = self._sole_rot[k, i] @ pin.exp3(s * self._sole_omega[k, i])
-                acc = self._sole_acc[k, i] + self._kd_swing * (ref[49 + 6 * i:55 + 6 * i] - jv[i])
-                acc[:3] += g.kp_swing * (ref[43 + 3 * i:46 + 3 * i] - sole_p[i])
-                acc[3:] += g.kp_swing * pin.log3(R_ref @ sole_R[i].T)
-                np.multiply(J, self._s_sw, out=self._S_sw[i])
-                acc -= drift[i]
-                np.multiply(acc, self._s_sw, out=self._r_sw_rows[i])
+                log[i] = pin.log3(R_ref @ sole_R[i].T)
+        z = np.concatenate((pin.difference(model, q, q_ref), v, com, J_com @ v, data.acom[0],
+                            jac_f @ v, self._sole_p_flat, self._log_flat, self._drift_flat, h),
+                           out=self._z)
+        w, G = self._rhs_maps[contacts]
+        rb = w * (self._rb_table[k] + s * self._rb_diff[k])
+        rb -= G @ z
+        r = rb[:_N_R]
+        self._b[:] = rb[_N_R:]
+        # task rows and equality rows that depend on the state
+        np.multiply(J_com, self._s_com, out=self._S_com)
+        self._A_fb_a[:] = M[:6]
+        np.negative(self._jac_fb_t, out=self._A_fb_f)
+        for i in range(2):
+            if contacts[i]:
+                self._A_rows[i][:] = self._jac_rows[i]
+            else:
+                np.multiply(self._jac_rows[i], self._s_sw, out=self._S_sw[i])
 
         # torques tau = T x + t0 with T = [M_j, -J_f,jᵀ]
         T = self._T
@@ -600,7 +672,6 @@ class InverseDynamicsController:
         np.negative(self._jac_j_t, out=self._T_f)
         np.multiply(T, self._s_tau, out=self._S_tau)
         t0 = h[6:]
-        np.multiply(self._tau[k] - t0, self._s_tau, out=self._r_tau_view)
 
         St = S.T
         self._H_view[:] = St @ S
