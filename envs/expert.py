@@ -114,6 +114,7 @@ _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
 _MJ_TO_PIN = np.r_[0:3, 4:7, 3, 7:19]
+_max = np.maximum.reduce
 # the state part z of the task targets and equality right-hand sides (InverseDynamicsController
 # ._rhs_map): ⊖(q_ref, q) (18), v (18), c, J_c v, J̇_c v (3 each), J_i v (12), sole positions (6),
 # log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (18)
@@ -319,8 +320,7 @@ class InverseDynamicsController:
         self._A_swing = np.zeros((2, 6, n))
         for i in range(2):
             self._A_swing[i, :, nv + 6 * i:nv + 6 * i + 6] = np.eye(6)
-        self._sole_R = np.tile(np.eye(3), (2, 1, 1))  # the soles' rotations at the state
-        self._sole_p = np.zeros((2, 3))  # their positions
+        self._sole_placements = np.tile(np.eye(4), (2, 1, 1))  # the soles' poses at the state
         self._drift = np.zeros((2, 6))  # their classical accelerations at a = 0 (J̇ v)
         self._log = np.zeros((2, 3))  # a swinging sole's orientation error log(R_ref Rᵀ)
         self._mode = None  # the contact flags for which the constant rows of S, A, r, b are set
@@ -396,7 +396,7 @@ class InverseDynamicsController:
 
     _VIEW_KEYS = ("_A", "_b", "_H_view", "_g_view", "_K_AT", "_A_fb_a", "_A_fb_f", "_b_fb",
                   "_A_rows", "_A_rows_f", "_S_com", "_S_sw", "_S_tau", "_T_a", "_T_f",
-                  "_jac_rows", "_jac_fb_t", "_jac_j_t", "_sole_p_flat", "_drift_flat",
+                  "_jac_rows", "_jac_fb_t", "_jac_j_t", "_sole_R", "_sole_p", "_drift_flat",
                   "_log_flat")
 
     def _views(self) -> None:
@@ -417,7 +417,8 @@ class InverseDynamicsController:
         self._T_a, self._T_f = T[:, :nv], T[:, nv:]
         self._jac_rows = [self._jac_f[6 * i:6 * i + 6] for i in range(2)]
         self._jac_fb_t, self._jac_j_t = self._jac_f[:, :6].T, self._jac_f[:, 6:].T
-        self._sole_p_flat = self._sole_p.reshape(-1)
+        self._sole_R = self._sole_placements[:, :3, :3]  # the soles' rotations
+        self._sole_p = self._sole_placements[:, :3, 3]  # and positions
         self._drift_flat = self._drift.reshape(-1)
         self._log_flat = self._log.reshape(-1)
 
@@ -582,7 +583,8 @@ class InverseDynamicsController:
     # ----------------------------------------------------------------- control
     def action(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) normalised torques τ / τ_max, clipped to [-1, 1]."""
-        return (self.torques(qpos, qvel, t) / self.tau_max).clip(-1.0, 1.0)
+        action = np.divide(self.torques(qpos, qvel, t), self.tau_max)
+        return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
 
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
@@ -627,13 +629,12 @@ class InverseDynamicsController:
         # (from the kinematics above: the same values as centerOfMass(q, v, 0), jacobianCenterOfMass(q))
         com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
         J_com = pin.jacobianCenterOfMass(model, data, False)
-        jac_f, drift, sole_R, sole_p = self._jac_f, self._drift, self._sole_R, self._sole_p
+        jac_f, drift, sole_R = self._jac_f, self._drift, self._sole_R
+        placements = self._sole_placements  # (rotations and positions are views of these)
         for i, fid in enumerate(self.sole_ids):
             self._jac_rows[i][:] = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             drift[i] = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
-            oMf = data.oMf[fid]
-            sole_R[i] = oMf.rotation
-            sole_p[i] = oMf.translation
+            placements[i] = data.oMf[fid].homogeneous
         M = pin.crba(model, data, q)
         Mf = M.reshape(-1)
         Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
@@ -649,7 +650,7 @@ class InverseDynamicsController:
                 R_ref = self._sole_rot[k, i] @ pin.exp3(s * self._sole_omega[k, i])
                 log[i] = pin.log3(R_ref @ sole_R[i].T)
         z = np.concatenate((pin.difference(model, q, q_ref), v, com, J_com @ v, data.acom[0],
-                            jac_f @ v, self._sole_p_flat, self._log_flat, self._drift_flat, h),
+                            jac_f @ v, self._sole_p.ravel(), self._log_flat, self._drift_flat, h),
                            out=self._z)
         w, G = self._rhs_maps[contacts]
         rb = w * (self._rb_table[k] + s * self._rb_diff[k])
@@ -694,11 +695,11 @@ class InverseDynamicsController:
 
     def _feasible(self, x: np.ndarray, tau: np.ndarray, contacts, tol: float = 1e-9) -> bool:
         """Whether the KKT solution satisfies the torque limits and the stance soles' cones."""
-        if (np.abs(tau) > self.tau_max).any():
+        if _max(np.abs(tau) - self.tau_max) > 0.0:
             return False
         # [f; τ] of each sole in its own frame (Rᵀ f = fᵀ R), then its signed cone rows
         local = np.matmul(x[self.nv:].reshape(2, 2, 3), self._sole_R).reshape(2, 6)
-        worst = (local @ self._cone_signed_t).max(axis=1).tolist()
+        worst = _max(local @ self._cone_signed_t, axis=1).tolist()
         return not ((contacts[0] and worst[0] > tol) or (contacts[1] and worst[1] > tol))
 
     def _solve_qp(self, x_y, T, t0, contacts) -> tuple[np.ndarray, ExpertStatus]:

@@ -183,11 +183,13 @@ class _Track:
         axes = rotations[:, :, :, 0]
         self.preview_sole_axes = np.ascontiguousarray(
             np.vstack([axes, np.repeat(axes[-1:], N_PREVIEW, axis=0)]))
-        # the same as rows of one table per kind (knot-major): rows 3 j .. 3 j + 2 of
-        # preview_point_rows are knot j's CoM, left and right sole; rows 2 j, 2 j + 1 of
-        # preview_axis_rows its soles' x axes
-        self.preview_point_rows = self.preview_points.reshape(-1, 3)
-        self.preview_axis_rows = self.preview_sole_axes.reshape(-1, 3)
+        # per knot k, the rows the observation rotates into the base frame: knots k+1..k+3's
+        # CoM, left and right sole (9 rows, minus the base position there), then their soles'
+        # x axes (6 rows)
+        self.preview_rows = np.stack(
+            [np.concatenate([self.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3),
+                             self.preview_sole_axes[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3)])
+             for k in range(self.n)])
         self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
                                       self.joint_vel, self.base_pos, sole_quat.reshape(-1, 8)], axis=1)
         self.packed_diff = np.diff(self.packed, axis=0)
@@ -251,7 +253,8 @@ def _has_display() -> tuple[bool, str]:
 
 
 _VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_xmat", "_sole_quat_rows",
-              "_src_parts", "_src", "_y", "_y_vel", "_y_points", "_y_axes", "_qvel_lin",
+              "_src_parts", "_src", "_y", "_y_vel", "_y_preview", "_offset", "_offset_points",
+              "_rotated", "_rotated_obs", "_heading_x", "_heading_y", "_headings", "_qvel_lin",
               "_base_pos", "_joints", "_w", "_w_rows", "_e")
 
 
@@ -776,12 +779,19 @@ class HRP2WalkEnv(gym.Env):
         self._src = np.empty(19 + 18 + 3 + 6 + 8)
         # rows of Y (rotated into the base frame as Y @ R): −e_z (gravity), the base's linear
         # velocity (world), then the preview knots' CoM and soles minus the base position, then
-        # their sole x axes
-        self._y = np.zeros((2 + 3 * N_PREVIEW + 2 * N_PREVIEW, 3))
+        # their sole x axes (_Track.preview_rows minus _offset)
+        n_rows = 2 + 3 * N_PREVIEW + 2 * N_PREVIEW
+        self._y = np.zeros((n_rows, 3))
         self._y[0, 2] = -1.0
         self._y_vel = self._y[1]
-        self._y_points = self._y[2:2 + 3 * N_PREVIEW]
-        self._y_axes = self._y[2 + 3 * N_PREVIEW:]
+        self._y_preview = self._y[2:]
+        self._offset = np.zeros((n_rows - 2, 3))
+        self._offset_points = self._offset[:3 * N_PREVIEW]
+        self._rotated = np.zeros((n_rows, 3))
+        self._rotated_obs = self._rotated[:2 + 3 * N_PREVIEW]
+        self._heading_x = self._rotated[2 + 3 * N_PREVIEW:, 0]
+        self._heading_y = self._rotated[2 + 3 * N_PREVIEW:, 1]
+        self._headings = np.zeros(2 * N_PREVIEW)
         self._qvel_lin = d.qvel[:3]
         self._base_pos = d.qpos[:3]
         self._joints = d.qpos[7:]
@@ -795,7 +805,10 @@ class HRP2WalkEnv(gym.Env):
         of the state, the errors of all reward terms from one vector difference, every
         base-frame quantity from one product with the base rotation)."""
         tr, t = self.track, self.time
-        k = min(max(int(t * tr.inv_dt + 1e-9), 0), tr.n - 1)
+        k = kc = int(t * tr.inv_dt + 1e-9)  # (t >= 0)
+        if k > tr.n - 1:
+            k = tr.n - 1
+            kc = min(kc, tr.n)
         s = min(max((t - tr.t[k]) * tr.inv_dt, 0.0), 1.0)
         ref = tr.packed[k] + s * tr.packed_diff[k]
         rot = self._rot
@@ -844,20 +857,18 @@ class HRP2WalkEnv(gym.Env):
         # observation (see OBS_LAYOUT): the state's entries, then the base-frame vectors
         obs = src.take(_OBS_INDEX)
         np.copyto(self._y_vel, self._qvel_lin)
-        np.subtract(tr.preview_point_rows[3 * k + 3:3 * k + 3 + 3 * N_PREVIEW], self._base_pos,
-                    out=self._y_points)
-        np.copyto(self._y_axes, tr.preview_axis_rows[2 * k + 2:2 * k + 2 + 2 * N_PREVIEW])
-        rotated = self._y @ rot
-        obs[_ROTATED_INDEX] = rotated[:2 + 3 * N_PREVIEW]
+        np.copyto(self._offset_points, self._base_pos)
+        np.subtract(tr.preview_rows[k], self._offset, out=self._y_preview)
+        np.matmul(self._y, rot, out=self._rotated)
+        obs[_ROTATED_INDEX] = self._rotated_obs
         # reference sole headings in the base frame: the heading of each sole's x axis there
-        axes = rotated[2 + 3 * N_PREVIEW:]
-        obs[_HEADINGS] = np.arctan2(axes[:, 1], axes[:, 0])
+        obs[_HEADINGS] = np.arctan2(self._heading_y, self._heading_x, out=self._headings)
         obs[_PREVIEW_JOINT_INDEX] = tr.preview_joints[k + 1:k + 1 + N_PREVIEW] - self._joints
         phase = 2.0 * math.pi * t / tr.duration
         obs[34] = math.sin(phase)
         obs[35] = math.cos(phase)
         obs[36] = tr.duration - t
-        obs[37], obs[38] = tr.contacts_list[min(int(t * tr.inv_dt + 1e-9), tr.n)]
+        obs[37], obs[38] = tr.contacts_list[kc]
         return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _bad_contact(self) -> bool:
