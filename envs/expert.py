@@ -114,6 +114,7 @@ _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
 _MJ_TO_PIN = np.r_[0:3, 4:7, 3, 7:19]
+"""MuJoCo qpos -> Pinocchio q: the quaternion (w, x, y, z) -> (x, y, z, w)."""
 _max = np.maximum.reduce
 # the state part z of the task targets and equality right-hand sides (InverseDynamicsController
 # ._rhs_map): ⊖(q_ref, q) (18), v (18), c, J_c v, J̇_c v (3 each), J_i v (12), sole positions (6),
@@ -124,7 +125,6 @@ _N_R = NV + 12 + 3 + 12 + NJ
 """Rows of the task stack S (posture, wrench, CoM, swing left, swing right, torque)."""
 _N_RB = _N_R + 18
 """Rows of [r; b]."""
-"""MuJoCo qpos -> Pinocchio q: the quaternion (w, x, y, z) -> (x, y, z, w)."""
 
 
 def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -323,7 +323,7 @@ class InverseDynamicsController:
         self._sole_placements = np.tile(np.eye(4), (2, 1, 1))  # the soles' poses at the state
         self._drift = np.zeros((2, 6))  # their classical accelerations at a = 0 (J̇ v)
         self._log = np.zeros((2, 3))  # a swinging sole's orientation error log(R_ref Rᵀ)
-        self._mode = None  # the contact flags for which the constant rows of S, A, r, b are set
+        self._mode = None  # the contact flags for which the constant rows of S and A are set
         # the cone rows signed so that each is violated where it is > 0 (each row of the
         # wrench cone has one finite bound, 0: ub = 0, or lb = 0 for f_z >= 0)
         upper = (self.cone_ub == 0.0) & (self.cone_lb == -_BIG)

@@ -10,9 +10,10 @@ and contacts), whose rate is what an env with no Python at all would reach. Prin
 step's time goes: the expert call, the physics (``frame_skip`` × ``mj_step``) and the rest of
 ``env.step`` (observation, reward, info). Each of ``--repeats`` rounds measures the env, its
 floor and Humanoid-v5 back to back; rates are the best round's, ratios to the floor the median
-of the rounds' (the machine may be shared).
-Goals (issue 9): ≥ 80 % of the floor with random actions, ≥ 50 % with the expert, ≥ 1×
-Humanoid-v5.
+of the rounds'. Every measurement reads two clocks: wall time (``perf_counter``, the rates and
+``ratio_*``) and this process's CPU time (``process_time``, ``ratio_*_cpu``), which time shared
+with other processes on a loaded machine does not count.
+Goals: ≥ 80 % of the floor with random actions, ≥ 50 % with the expert, ≥ 1× Humanoid-v5.
 
     python scripts/bench_env.py --steps 5000 --out bench.json
 """
@@ -41,13 +42,19 @@ def random_actions(env, steps: int, seed: int = 0):
     return iter(actions).__next__
 
 
+_CPU_RATES: list[float] = []
+"""The CPU-time rate of each :func:`steps_per_second` and :func:`physics_steps_per_second` call,
+in call order."""
+
+
 def steps_per_second(env, steps: int, policy, seed: int = 0) -> float:
     env.reset(seed=seed)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for _ in range(steps):
         _, _, terminated, truncated, _ = env.step(policy())
         if terminated or truncated:
             env.reset()
+    _CPU_RATES.append(steps / (time.process_time() - cpu))
     return steps / (time.perf_counter() - start)
 
 
@@ -74,7 +81,7 @@ def physics_steps_per_second(env, episodes) -> float:
     m, d = env.unwrapped.model, env.unwrapped.data
     frame_skip = env.unwrapped.frame_skip
     n = sum(len(ctrls) for _, _, ctrls in episodes)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for qpos, qvel, ctrls in episodes:
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos
@@ -83,6 +90,7 @@ def physics_steps_per_second(env, episodes) -> float:
         for ctrl in ctrls:
             d.ctrl[:] = ctrl
             mujoco.mj_step(m, d, nstep=frame_skip)
+    _CPU_RATES.append(n / (time.process_time() - cpu))
     return n / (time.perf_counter() - start)
 
 
@@ -140,14 +148,18 @@ def main(argv=None) -> dict:
     # each repeat measures the env, its physics floor and Humanoid-v5 back to back, so that a
     # change in the machine's load affects all three alike; best of the repeats for each rate,
     # and the median of the per-repeat ratios to the floor
-    runs = {key: [] for key in ("hrp2_random", "hrp2_expert", "floor_random", "floor_expert",
-                                "humanoid")}
+    keys = ("hrp2_random", "floor_random", "hrp2_expert", "floor_expert", "humanoid")
+    runs = {key: [] for key in keys}
+    cpu_runs = {key: [] for key in keys}
     for _ in range(args.repeats):
+        _CPU_RATES.clear()
         runs["hrp2_random"].append(steps_per_second(hrp2, args.steps, random_actions(hrp2, args.steps)))
         runs["floor_random"].append(physics_steps_per_second(hrp2, random_episodes))
         runs["hrp2_expert"].append(steps_per_second(hrp2, args.expert_steps, hrp2.expert_action))
         runs["floor_expert"].append(physics_steps_per_second(hrp2, expert_episodes))
         runs["humanoid"].append(steps_per_second(humanoid, args.steps, random_actions(humanoid, args.steps)))
+        for key, rate in zip(keys, _CPU_RATES):
+            cpu_runs[key].append(rate)
     results = {
         "hrp2_random_steps_per_s": max(runs["hrp2_random"]),
         "hrp2_expert_steps_per_s": max(runs["hrp2_expert"]),
@@ -156,6 +168,10 @@ def main(argv=None) -> dict:
         "physics_floor_expert_steps_per_s": max(runs["floor_expert"]),
         "ratio_random_vs_physics": float(np.median(np.divide(runs["hrp2_random"], runs["floor_random"]))),
         "ratio_expert_vs_physics": float(np.median(np.divide(runs["hrp2_expert"], runs["floor_expert"]))),
+        "ratio_random_vs_physics_cpu": float(np.median(np.divide(cpu_runs["hrp2_random"],
+                                                                 cpu_runs["floor_random"]))),
+        "ratio_expert_vs_physics_cpu": float(np.median(np.divide(cpu_runs["hrp2_expert"],
+                                                                 cpu_runs["floor_expert"]))),
     }
     results["python_us_per_random_step"] = 1e6 * (1 / results["hrp2_random_steps_per_s"]
                                                   - 1 / results["physics_floor_random_steps_per_s"])

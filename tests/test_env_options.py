@@ -399,3 +399,26 @@ def test_default_ppo_in_residual_mode_runs_without_stalling():
     assert model.num_timesteps >= 1024
     lengths = env.get_episode_lengths()
     assert len(lengths) >= 4 and np.mean(lengths) > 150, lengths
+
+
+def test_sole_orientations_read_from_site_matrices_agree_with_body_quaternions():
+    """The observation step takes the soles' quaternions from their bodies' xquat when the sole
+    sites turn with their bodies (the shipped model), else from the sites' rotation matrices:
+    both readings give the same observation, reward and info at the same state."""
+    import mujoco
+    e = HRP2WalkEnv()
+    e.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        e.step(np.clip(e.expert_action() + 0.3 * rng.standard_normal(12), -1, 1))
+    assert not e._sole_xmat  # the shipped model: body quaternions
+    obs, reward, info = e._observe()
+    for site in e._sole_sites:
+        e.model.site_sameframe[site] = int(mujoco.mjtSameFrame.mjSAMEFRAME_NONE)
+    e._views()
+    assert e._sole_xmat  # now: the sites' rotation matrices
+    obs2, reward2, info2 = e._observe()
+    np.testing.assert_allclose(obs2, obs, rtol=0, atol=1e-12)
+    assert reward2 == pytest.approx(reward, rel=1e-12)
+    assert info2["sole_orientation_error_rad"] == pytest.approx(info["sole_orientation_error_rad"],
+                                                                rel=1e-9, abs=1e-12)

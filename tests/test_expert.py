@@ -172,6 +172,81 @@ def test_expert_status_is_none_when_not_called(env=None):
     assert info["expert_status"] in EXPERT_STATUSES
 
 
+def _walk_states(n=40, seed=0, noise=0.05):
+    """(qpos, qvel, t) along an expert-driven episode of the default walk, with action noise so
+    that the states leave the plan (both solver paths, stance and swing)."""
+    env = HRP2WalkEnv()
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    states = []
+    for _ in range(n):
+        states.append((env.data.qpos.copy(), env.data.qvel.copy(), env.time))
+        _, _, terminated, truncated, _ = env.step(
+            np.clip(env.expert_action() + noise * rng.standard_normal(12), -1, 1))
+        if terminated or truncated:
+            break
+    return env.reference, states
+
+
+def test_expert_tables_follow_reference_switches():
+    """A controller switched to another reference and back answers exactly like controllers
+    built for each (the per-reference tables are cached and restored as a whole), on the KKT
+    shortcut (proxsuite's iterates are not bit-reproducible)."""
+    walk, states = _walk_states()
+    standing = standing_reference(duration=walk.duration)
+    switched = InverseDynamicsController(walk)
+    compared = 0
+    for reference in (standing, walk, standing):
+        switched.set_reference(reference)
+        fresh = InverseDynamicsController(reference)
+        for qpos, qvel, t in states[::2]:
+            expected = fresh.torques(qpos, qvel, t)
+            tau = switched.torques(qpos, qvel, t)
+            assert switched.last_status.qp == fresh.last_status.qp
+            if not fresh.last_status.qp:
+                assert np.array_equal(tau, expected)
+                compared += 1
+    assert compared >= 15
+
+
+def test_expert_kkt_solution_satisfies_the_dynamics_and_contacts():
+    """On the shortcut, the solution satisfies the floating-base dynamics and keeps the stance
+    soles still (J a + J̇ v = −K_c J v), checked with Pinocchio's own RNEA and frame
+    accelerations at the state (not the controller's matrices)."""
+    import pinocchio as pin
+    from envs.robot import mj_to_pin
+    walk, states = _walk_states()
+    expert = InverseDynamicsController(walk)
+    model, data = expert.model, expert.model.createData()
+    checked = 0
+    for qpos, qvel, t in states:
+        tau = expert.torques(qpos, qvel, t)
+        if expert.last_status.qp:
+            continue
+        q, v = mj_to_pin(qpos, qvel)
+        x = expert.last_solution
+        a, f = x[:expert.nv], x[expert.nv:].reshape(2, 6)
+        k = min(int(t / (walk.t[1] - walk.t[0]) + 1e-9), len(walk.t) - 2)
+        contacts = walk.contacts[k]
+        # inverse dynamics with the contact wrenches (world-aligned, at the sole origins)
+        pin.forwardKinematics(model, data, q, v, a)
+        pin.updateFramePlacements(model, data)
+        generalised = pin.rnea(model, data, q, v, a).copy()
+        for i, name in enumerate(("LLEG_SOLE", "RLEG_SOLE")):
+            fid = model.getFrameId(name)
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+            generalised -= J.T @ f[i]
+            if contacts[i]:
+                acc = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
+                np.testing.assert_allclose(acc, -expert.gains.kd_contact * (J @ v), atol=1e-6)
+            else:
+                np.testing.assert_allclose(f[i], 0.0, atol=1e-9)
+        np.testing.assert_allclose(generalised[:6], 0.0, atol=1e-6 * (1 + np.abs(generalised).max()))
+        np.testing.assert_allclose(generalised[6:], tau, atol=1e-6 * (1 + np.abs(tau).max()))
+        checked += 1
+    assert checked >= 10
+
+
 def test_solver_settings_out_of_range_raise():
     for name, value in [("max_iter", 0), ("chunk_iter", 1.5), ("time_limit", 0.0),
                         ("w_slack", -1.0), ("eps_abs", float("nan"))]:
