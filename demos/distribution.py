@@ -53,8 +53,9 @@ class WalkDistribution:
     """Number of steps."""
     step_length: tuple[float, float] = (0.20, 0.50)
     """Forward displacement of a swing foot in the middle steps [m]."""
-    step_width: tuple[float, float] = (0.10, 0.14)
-    """Lateral distance between the soles [m]."""
+    step_width: tuple[float, float] = (0.18, 0.22)
+    """Lateral distance between the soles [m]: the default 0.20 m (``GaitParameters``) ± 2 cm;
+    the HRP-2 model stands its soles 0.19 m apart in half-sitting."""
     step_height: tuple[float, float] = (0.03, 0.07)
     """Swing apex height [m]."""
     single_support: tuple[float, float] = (0.60, 0.80)
@@ -67,9 +68,9 @@ class WalkDistribution:
     """Double support after the last step [s]."""
     turn: tuple[float, float] = (0.0, 0.0)
     """Heading change per step [deg], positive to the left (issue 8). Straight by default: the
-    gait refuses turns the step width does not leave room for (``planner.gait``), so widen it
-    with ``step_width`` (e.g. turn (-15, 15) with width (0.16, 0.22)); refused gaits are counted
-    as ``invalid_gait`` walks."""
+    gait refuses turns the step width does not leave room for (``planner.gait``): with turn
+    (-15, 15) keep the width at or above the default 0.20 m (e.g. (0.20, 0.22)); refused gaits
+    are counted as ``invalid_gait`` walks."""
     lateral: tuple[float, float] = (0.0, 0.0)
     """Sideways displacement per step [m], positive to the left (issue 8). None by default, as
     ``turn``."""

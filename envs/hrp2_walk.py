@@ -309,7 +309,8 @@ class HRP2WalkEnv(gym.Env):
 
     Terminated when the base height drops below ``min_base_height`` (0.45 m; half-sitting is
     0.65 m), the base tilts more than ``max_tilt`` (0.6 rad) from upright, or a geom other
-    than a sole touches the floor. Truncated when less than one control step of the reference
+    than a sole touches the floor (the legs touching each other is reported as
+    ``info["leg_collision"]``, not as a fall). Truncated when less than one control step of the reference
     is left (at its end for a start on the control grid) or after ``max_episode_steps`` steps.
     ``gym.make`` registers ``max_episode_steps`` = the default walk's length at the default
     control step (its ``TimeLimit``); with another reference or ``frame_skip`` pass
@@ -339,7 +340,8 @@ class HRP2WalkEnv(gym.Env):
     over both soles), ``sole_orientation_error_rad`` (mean over both soles), ``joint_error_rad`` (RMS), ``base_orientation_error_rad``,
     ``base_position_error_m``, ``com`` and ``com_ref`` (3,) [m, world], ``soles`` and
     ``soles_ref`` (2, 3), ``base_position`` and ``base_position_ref`` (3,), ``tilt_rad``,
-    ``fell`` (bool), ``start_time`` [s]; from :meth:`step` also ``expert_status``
+    ``fell`` (bool), ``leg_collision`` (bool: one leg's geoms touch the other's; not a fall),
+    ``start_time`` [s]; from :meth:`step` also ``expert_status``
     (``"optimal"``, ``"relaxed"``, ``"failed"`` or ``"none"``), ``expert_slack`` (‖s‖_∞ of the
     stance rows' slack [m/s², rad/s²], 0 if none), ``expert_iterations`` (proxsuite's inner
     iterations), ``expert_relaxed`` and ``expert_failed`` (this episode's counts),
@@ -474,7 +476,7 @@ class HRP2WalkEnv(gym.Env):
         bad_geom = np.ones(self.model.ngeom, dtype=bool)
         bad_geom[allowed] = False
         bad_geom[self._floor] = False
-        self._bad_geom_list = bad_geom.tolist()  # a contact of one of these (with the floor) is a fall
+        self._bad_geom_list = bad_geom.tolist()  # one of these touching the floor is a fall
         self._joint_qpos = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
             self.model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES])
         assert np.array_equal(self._joint_qpos, np.arange(7, 7 + NJ)), "joint order"
@@ -769,8 +771,10 @@ class HRP2WalkEnv(gym.Env):
             "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
             "soles_ref": ref[3:9].reshape(2, 3), "base_position": cur[37:40],
             "base_position_ref": ref[37:40], "tilt_rad": tilt,
-            "fell": bool(z < self.min_base_height or tilt > self.max_tilt or self._bad_contact()),
         }
+        bad_floor_contact, legs_touch = self._contacts()
+        info["fell"] = bool(z < self.min_base_height or tilt > self.max_tilt or bad_floor_contact)
+        info["leg_collision"] = legs_touch
         if self._dr_info:  # (copies: infos must not share objects)
             info.update({key: (value.copy() if isinstance(value, np.ndarray) else value)
                          for key, value in self._dr_info.items()})
@@ -790,14 +794,23 @@ class HRP2WalkEnv(gym.Env):
         obs[_HEADINGS] = np.arctan2(axes[:, 1], axes[:, 0])
         return obs, r0 + r1 + r2 + r3 + r4, info
 
-    def _bad_contact(self) -> bool:
-        """Whether a geom other than a sole touches the floor (the robot's geoms collide with
-        the floor only, so any contact of such a geom is with the floor)."""
+    def _contacts(self) -> tuple[bool, bool]:
+        """(whether a geom other than a sole touches the floor, whether the legs touch each
+        other). The robot's geoms collide with the floor and one leg's with the other's
+        (``envs.robot.LEG_GEOMS``): a contact without the floor is between the legs."""
         n = self.data.ncon
         if n == 0:
-            return False
-        bad = self._bad_geom_list
-        return any(bad[g] for g in self.data.contact.geom[:n].ravel().tolist())
+            return False, False
+        bad, floor = self._bad_geom_list, self._floor
+        fall = legs = False
+        for g1, g2 in self.data.contact.geom[:n].tolist():
+            if g1 == floor:
+                fall = fall or bad[g2]
+            elif g2 == floor:
+                fall = fall or bad[g1]
+            else:
+                legs = True
+        return fall, legs
 
     # ------------------------------------------------------------------ pickling
     def __getstate__(self) -> dict:

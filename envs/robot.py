@@ -39,6 +39,11 @@ RIGHT_SOLE = "RLEG_SOLE"
 SOLE_FRAMES = (LEFT_SOLE, RIGHT_SOLE)
 """Sole frames (MuJoCo sites, Pinocchio frames), in the planner's order [left, right]."""
 SOLE_GEOMS = ("LLEG_sole", "RLEG_sole")
+LEG_GEOMS = (("LLEG_thigh", "LLEG_shank", "LLEG_ankle", "LLEG_sole"),
+             ("RLEG_thigh", "RLEG_shank", "RLEG_ankle", "RLEG_sole"))
+"""Each leg's collision geoms, [left, right]. MuJoCo collides every robot geom with the floor
+and one leg's geoms with the other leg's (contype/conaffinity, see ``assets/hrp2_legs.xml``);
+no other pair of the robot's geoms collides."""
 SOLE_HALF_SIZE = (0.115, 0.07)
 """Half length and half width of the rectangular sole [m]."""
 FLOOR_GEOM = "floor"

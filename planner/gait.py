@@ -49,10 +49,15 @@ left; :func:`footstep_plan`). The walk ends with both feet side by side, facing
   yaw(s) = φ_start + σ(s) (φ_end − φ_start): the sole leaves and lands flat, at rest, and
   with zero yaw rate.
 
-:func:`build_gait` (given ``sole_half_size``) rejects walks whose soles' rectangles would
-intersect at a footstep or at any knot of a swing, when the walk turns or steps sideways (the straight
-walk keeps its historical step width, at which the HRP-2 model's 0.14 m wide soles overlap
-their 0.12 m spacing in plan view; MuJoCo does not collide the robot's own geoms).
+:func:`build_gait` (given ``sole_half_size``) rejects every walk, straight ones included,
+whose soles' rectangles would intersect in plan view at any knot (:func:`sole_clearance`: at a
+footstep or at any knot of a swing, a lifted sole counted as on the ground). At the default
+``step_width`` (0.20 m) the HRP-2 model's 0.23 × 0.14 m soles stay 6 cm apart on straight and
+sideways walks (up to ±5 cm a step), 1.9 cm at the closest knot of a 90° turn in 6 steps of
+0.40 m, at least 1.4 cm on any turn of up to ±15° a step with steps of up to 0.40 m in 4 or
+more steps, and 0.7 cm in 3 (the feet are then 22.5° apart at double support). Longer turning
+steps cut closer (a swing sole moves straight between turned footsteps: 3 steps of 0.50 m at
+15° are refused), as does a 15° turn on the spot in 2 steps (the feet 30° apart).
 """
 
 from __future__ import annotations
@@ -75,7 +80,7 @@ def yaw_rotation(yaw: float) -> np.ndarray:
 
 def leading_side(params: "GaitParameters") -> int:
     """The side that swings first: the side of the turn, else of the sideways motion, else
-    the right foot (the straight walk's historical order)."""
+    the right foot (as in Crocoddyl's biped examples)."""
     if params.turn != 0:
         return LEFT if params.turn > 0 else RIGHT
     if params.lateral != 0:
@@ -97,8 +102,12 @@ class GaitParameters:
     """Number of swing phases (steps)."""
     step_length: float = 0.40
     """Forward displacement of a swing foot in the middle steps [m]; first and last are halves."""
-    step_width: float = 0.12
-    """Lateral distance between the two sole centres [m] (HRP-2: hips 0.06 m off the waist centre)."""
+    step_width: float = 0.20
+    """Lateral distance between the two sole centres [m]. The HRP-2 model stands its soles
+    0.19 m apart in half-sitting (hips 0.06 m and knees 0.095 m off the waist centre,
+    ``envs/assets/hrp2_legs.xml``); at 0.20 m its 0.23 × 0.14 m soles stay 1.9 cm apart at the
+    closest knot of a 90° turn in 6 steps (9 mm at 0.19 m) and 6 cm apart on sideways steps
+    of ±5 cm (see the module docstring for other turns)."""
     step_height: float = 0.05
     """Apex height of the swing sole above the ground [m]."""
     single_support: float = 0.80
@@ -418,8 +427,9 @@ def build_gait(params: GaitParameters = GaitParameters(), leg_length: float | No
     lateral distance there (default ``params.step_width``; see :func:`footstep_poses`).
 
     Raises ``ValueError`` naming the parameter when ``params`` is invalid; with
-    ``sole_half_size`` [m] (half length, half width), also when a turning or sideways walk
-    would make the soles' rectangles intersect at any knot (:func:`sole_clearance`).
+    ``sole_half_size`` [m] (half length, half width), also when the soles' rectangles would
+    intersect in plan view at any knot (:func:`sole_clearance`), naming ``turn`` or
+    ``lateral`` when the walk turns or steps sideways, else ``step_width``.
     """
     validate(params, leg_length)
     dt = params.dt
@@ -442,11 +452,11 @@ def build_gait(params: GaitParameters = GaitParameters(), leg_length: float | No
         phases.append(Phase(k, k + n, (True, True)))
         k += n
     gait = gait_from_phases(params, phases, steps, yaws)
-    if sole_half_size is not None and (params.turn != 0 or params.lateral != 0):
+    if sole_half_size is not None:
         gap = sole_clearance(gait, sole_half_size)
         k = int(np.argmin(gap))
         if gap[k] <= 0:
-            name = "turn" if params.turn != 0 else "lateral"
+            name = "turn" if params.turn != 0 else "lateral" if params.lateral != 0 else "step_width"
             raise ValueError(
                 f"gait parameter {name!r} = {getattr(params, name)} makes the soles intersect at "
                 f"t = {gait.t[k]:.2f} s (overlap {-gap[k] * 1000:.1f} mm with step_width "

@@ -17,7 +17,7 @@ import numpy as np
 from planner.gait import GaitParameters
 
 TRAINING_RANGES: dict[str, tuple[float, float]] = {
-    "n_steps": (2, 4), "step_length": (0.20, 0.50), "step_width": (0.10, 0.14),
+    "n_steps": (2, 4), "step_length": (0.20, 0.50), "step_width": (0.18, 0.22),
     "step_height": (0.03, 0.07), "single_support": (0.60, 0.80),
     "double_support": (0.10, 0.30)}
 """(low, high) per ``GaitParameters`` field; integers uniform, durations on the 20 ms grid,

@@ -2,7 +2,8 @@
 """Plan a walk of the HRP-2 legs with the ADMM consensus planner (or a baseline).
 
     python scripts/plan.py --steps 3 --step-length 0.4 --out out/walk.npz --plots out/figures
-    python scripts/plan.py --steps 6 --turn 15 --step-width 0.2 --out out/turn90.npz   # 90 deg left
+    python scripts/plan.py --steps 6 --turn 15 --out out/turn90.npz          # 90 deg to the left
+    python scripts/plan.py --steps 4 --lateral 0.05 --out out/sideways.npz   # 0.2 m to the left
 
 Prints one line per iteration (residuals and times), writes the WalkingReference (only once the
 plan has succeeded) and, with --plots, the paper's Figs. 2-4.
@@ -38,7 +39,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--dt", type=float, default=DEFAULT.dt, help="time step [s]")
     p.add_argument("--turn", type=float, default=DEFAULT.turn, metavar="DEG",
                    help="heading change per step [deg], positive to the left: the walk ends facing "
-                        "steps x DEG (turning walks need a wider --step-width, e.g. 0.20)")
+                        "steps x DEG")
     p.add_argument("--lateral", type=float, default=DEFAULT.lateral, metavar="M",
                    help="sideways displacement per step [m], positive to the left: the walk ends "
                         "steps x M to the side")

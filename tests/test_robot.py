@@ -132,3 +132,113 @@ def test_half_sitting_stands_on_the_floor(models):
     assert joints["RLEG_JOINT2"] == pytest.approx(-0.4538)
     assert joints["LLEG_JOINT3"] == pytest.approx(0.8727)
     assert joints["LLEG_JOINT4"] == pytest.approx(-0.4189)
+
+
+# ---------------------------------------------------------------- leg geometry and collisions
+def _geom_ids(mj_model, names):
+    return [mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in names]
+
+
+def _leg_contacts(mj_model, mj_data):
+    """(left-leg geom, right-leg geom) name pairs of the current contacts between the legs."""
+    left, right = (set(_geom_ids(mj_model, leg)) for leg in robot.LEG_GEOMS)
+    pairs = []
+    for g1, g2 in mj_data.contact.geom[:mj_data.ncon]:
+        if (g1 in left and g2 in right) or (g2 in left and g1 in right):
+            a, b = (g1, g2) if g1 in left else (g2, g1)
+            pairs.append((mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, a),
+                          mujoco.mj_id2name(mj_model, mujoco.mjtObj.mjOBJ_GEOM, b)))
+    return pairs
+
+
+def test_half_sitting_stands_the_soles_apart(models):
+    """HRP-2's geometry (jrl-walkgen's HRP2Specificities.xml): hips 0.06 m and knees a further
+    0.035 m off the waist centre, so in half-sitting the soles' centres are 0.19 m apart and
+    their 0.14 m wide boxes 5 cm apart, in MuJoCo as in Pinocchio."""
+    mj_model, mj_data, pin_model, pin_data = models
+    q = robot.half_sitting_configuration()
+    pin.framesForwardKinematics(pin_model, pin_data, q)
+    left, right = (pin_data.oMf[pin_model.getFrameId(f)].translation for f in robot.SOLE_FRAMES)
+    assert left[1] - right[1] == pytest.approx(2 * (0.06 + 0.035), abs=1e-9)
+    assert left[0] == pytest.approx(right[0], abs=1e-12)
+    mj_data.qpos[:], _ = robot.pin_to_mj(q, np.zeros(robot.NV))
+    mujoco.mj_forward(mj_model, mj_data)
+    soles = _geom_ids(mj_model, robot.SOLE_GEOMS)
+    half_width = mj_model.geom_size[soles, 1]
+    np.testing.assert_allclose(half_width, robot.SOLE_HALF_SIZE[1])
+    np.testing.assert_allclose(mj_model.geom_size[soles, 0], robot.SOLE_HALF_SIZE[0])
+    inner_gap = (mj_data.geom_xpos[soles[0], 1] - half_width[0]) - (mj_data.geom_xpos[soles[1], 1] + half_width[1])
+    assert inner_gap == pytest.approx(0.19 - 0.14, abs=1e-9)
+    # the distance MuJoCo's collision code sees between the two soles, and nothing touches
+    assert mujoco.mj_geomDistance(mj_model, mj_data, soles[0], soles[1], 1.0, None) == pytest.approx(0.05, abs=1e-6)
+    assert mj_data.ncon == 0
+
+
+def _in_the_air(mj_model, joints: dict[str, float]) -> np.ndarray:
+    """qpos of the robot 1 m above the floor, upright, with the given joint angles (others 0)."""
+    qpos = np.zeros(mj_model.nq)
+    qpos[2], qpos[3] = 1.0 + 0.72, 1.0
+    for name, value in joints.items():
+        qpos[7 + robot.JOINT_NAMES.index(name)] = value
+    return qpos
+
+
+def test_a_foot_driven_into_the_other_touches_it(models):
+    """The right hip rolled inward by 0.2 rad swings the right foot ~14 cm to the left, into
+    the left foot (5 cm away in plan view at 0): MuJoCo reports contacts between the two legs'
+    geoms, their normal forces push the feet apart, and simulating from there (no gravity, no
+    torque) the contacts push the feet out of each other."""
+    mj_model, mj_data, _, _ = models
+    mj_data.qpos[:] = _in_the_air(mj_model, {"RLEG_JOINT1": 0.0})
+    mj_data.qvel[:] = 0
+    mujoco.mj_forward(mj_model, mj_data)
+    assert mj_data.ncon == 0
+    mj_data.qpos[:] = _in_the_air(mj_model, {"RLEG_JOINT1": 0.2})
+    mujoco.mj_forward(mj_model, mj_data)
+    pairs = _leg_contacts(mj_model, mj_data)
+    assert ("LLEG_sole", "RLEG_sole") in pairs and ("LLEG_ankle", "RLEG_ankle") in pairs, pairs
+    assert len(pairs) == mj_data.ncon  # in the air: the legs' contacts are all there are
+    depth = -mj_data.contact.dist[:mj_data.ncon].min()
+    assert depth > 0.01
+    force = np.zeros(6)
+    normal = []
+    for i in range(mj_data.ncon):
+        mujoco.mj_contactForce(mj_model, mj_data, i, force)
+        normal.append(force[0])  # contact frame: x is the normal
+    assert min(normal) >= 0.0 and max(normal) > 0.0
+    gravity = mj_model.opt.gravity.copy()
+    mj_model.opt.gravity[:] = 0.0
+    try:
+        mj_data.ctrl[:] = 0.0
+        for _ in range(200):
+            mujoco.mj_step(mj_model, mj_data)
+    finally:
+        mj_model.opt.gravity[:] = gravity
+    assert -mj_data.contact.dist[:mj_data.ncon].min(initial=0.0) < depth / 3
+    rolls = {j: mj_data.qpos[7 + robot.JOINT_NAMES.index(j)] for j in ("RLEG_JOINT1", "LLEG_JOINT1")}
+    assert rolls["RLEG_JOINT1"] < 0.2 and rolls["LLEG_JOINT1"] > 0.0  # pushed apart
+
+
+def test_the_legs_own_geoms_and_the_waist_never_collide(models):
+    """Knees fully bent (thigh and shank capsules overlap), hips flexed up into the waist box and
+    the feet apart: no contact at all; the legs' geoms collide with each other and with the floor
+    only through the contype/conaffinity bits the file gives them."""
+    mj_model, mj_data, _, _ = models
+    joints = {"RLEG_JOINT3": 2.6, "LLEG_JOINT3": 2.6, "RLEG_JOINT2": -2.1, "LLEG_JOINT2": -2.1}
+    mj_data.qpos[:] = _in_the_air(mj_model, joints)
+    mujoco.mj_forward(mj_model, mj_data)
+    assert mj_data.ncon == 0
+    thigh, shank = _geom_ids(mj_model, ("RLEG_thigh", "RLEG_shank"))
+    assert mujoco.mj_geomDistance(mj_model, mj_data, thigh, shank, 1.0, None) < 0  # they do overlap
+    floor = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, robot.FLOOR_GEOM)
+    left, right = (_geom_ids(mj_model, leg) for leg in robot.LEG_GEOMS)
+
+    def collide(a, b):  # MuJoCo's filter: contype of one against conaffinity of the other
+        return bool(mj_model.geom_contype[a] & mj_model.geom_conaffinity[b]
+                    or mj_model.geom_contype[b] & mj_model.geom_conaffinity[a])
+    every = [g for g in range(mj_model.ngeom) if g != floor]
+    assert all(collide(g, floor) for g in every)
+    for a in every:
+        for b in every:
+            across = (a in left and b in right) or (a in right and b in left)
+            assert collide(a, b) == across, (a, b)
