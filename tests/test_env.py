@@ -213,6 +213,42 @@ def test_falling_terminates_and_end_truncates():
     assert [e.step(e.expert_action())[3] for _ in range(3)] == [False, False, True]
 
 
+def test_legs_touching_is_reported_and_is_not_a_fall():
+    """Legs crossed in the air (the right hip rolled 0.2 rad inward, the robot 1 m up):
+    ``info["leg_collision"]`` is set and the episode goes on (a fall is a floor contact of a
+    geom other than a sole, a low or tilted base); standing in half-sitting it is not set."""
+    import mujoco
+
+    from envs import robot
+    e = HRP2WalkEnv(reference=standing_reference(1.0))
+    _, info = e.reset(seed=0)
+    assert info["leg_collision"] is False and info["fell"] is False
+    qpos = e.data.qpos.copy()
+    qpos[2] += 1.0
+    qpos[7 + robot.JOINT_NAMES.index("RLEG_JOINT1")] = 0.2
+    e.data.qpos[:] = qpos
+    e.data.qvel[:] = 0.0
+    mujoco.mj_forward(e.model, e.data)
+    _, _, terminated, _, info = e.step(np.zeros(12))
+    assert info["leg_collision"] is True
+    assert not terminated and info["fell"] is False
+    e.close()
+
+
+def test_expert_walks_the_default_walk_without_touching_its_legs():
+    """Reset noise on (seed 0): at no control step of the default walk do the legs touch."""
+    e = HRP2WalkEnv()
+    e.reset(seed=0)
+    touched = 0
+    while True:
+        _, _, terminated, truncated, info = e.step(e.expert_action())
+        touched += info["leg_collision"]
+        if terminated or truncated:
+            break
+    assert truncated and not terminated and touched == 0
+    e.close()
+
+
 def test_rgb_array_render():
     """Offscreen rendering works here (MUJOCO_GL=osmesa, set by conftest): a frame of the asked
     size that shows the robot, and a different frame when the robot's pose changes."""

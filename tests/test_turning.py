@@ -24,7 +24,7 @@ from planner.gait import (LEFT, RIGHT, GaitParameters, build_gait, leading_side,
 from planner.reference import FORMAT_VERSION, WalkingReference
 from tests.test_walk_physics import TURNING_WALKS
 
-LEG = 0.705  # HRP-2 legs' hip-to-sole distance [m] (robot.leg_length)
+LEG = 0.706  # HRP-2 legs' hip-to-sole distance [m] (robot.leg_length)
 
 
 def _gait(params: GaitParameters):
@@ -64,8 +64,8 @@ def test_leading_foot_is_on_the_side_of_the_turn():
 
 
 def test_right_turn_mirrors_the_left_turn():
-    left = _gait(GaitParameters(n_steps=6, turn=15, step_width=0.20))
-    right = _gait(GaitParameters(n_steps=6, turn=-15, step_width=0.20))
+    left = _gait(GaitParameters(n_steps=6, turn=15))
+    right = _gait(GaitParameters(n_steps=6, turn=-15))
     mirror = np.array([1.0, -1.0, 1.0])
     np.testing.assert_allclose(right.footsteps[:, ::-1] * mirror, left.footsteps, atol=1e-12)
     np.testing.assert_allclose(-right.footstep_yaws[:, ::-1], left.footstep_yaws, atol=1e-12)
@@ -73,9 +73,9 @@ def test_right_turn_mirrors_the_left_turn():
 
 def test_sideways_steps_never_bring_the_soles_closer_than_the_step_width():
     for lateral in (0.05, -0.05):
-        gait = _gait(GaitParameters(lateral=lateral, step_width=0.16))
+        gait = _gait(GaitParameters(n_steps=4, lateral=lateral))
         spacing = gait.footsteps[:, LEFT, 1] - gait.footsteps[:, RIGHT, 1]
-        assert spacing.min() >= 0.16 - 1e-12
+        assert spacing.min() >= GaitParameters().step_width - 1e-12
 
 
 @pytest.mark.parametrize("walk", list(TURNING_WALKS))
@@ -117,9 +117,38 @@ def test_turning_needs_two_steps_and_clearance():
         build_gait(GaitParameters(n_steps=1, turn=10))
     with pytest.raises(ValueError, match="'lateral'.*n_steps"):
         build_gait(GaitParameters(n_steps=1, lateral=0.05))  # one step cannot open and close
-    # at the default step width the soles (0.14 m wide, 0.12 m apart) overlap as they turn
+    # 0.16 m apart, the 0.14 m wide soles overlap as they turn
     with pytest.raises(ValueError, match="'turn'.*intersect.*step_width"):
-        build_gait(GaitParameters(n_steps=6, turn=15), leg_length=LEG, sole_half_size=robot.SOLE_HALF_SIZE)
+        build_gait(GaitParameters(n_steps=6, turn=15, step_width=0.16), leg_length=LEG,
+                   sole_half_size=robot.SOLE_HALF_SIZE)
+    # 0.12 m apart they overlap standing side by side: straight walks are checked too
+    with pytest.raises(ValueError, match="'step_width' = 0.12.*intersect"):
+        build_gait(GaitParameters(step_width=0.12), leg_length=LEG, sole_half_size=robot.SOLE_HALF_SIZE)
+
+
+EXTREMES = {
+    "turn90": dict(n_steps=6, turn=15.0), "turn-90": dict(n_steps=6, turn=-15.0),
+    "turn30-in-2": dict(n_steps=2, turn=15.0), "turn-60-in-4": dict(n_steps=4, turn=-15.0),
+    "lateral0.2": dict(n_steps=4, lateral=0.05), "lateral-0.2": dict(n_steps=4, lateral=-0.05),
+    "lateral0.15-in-3": dict(lateral=0.05), "turn90-lateral0.3": dict(n_steps=6, turn=15.0, lateral=0.05),
+    "turn-90-lateral-0.3": dict(n_steps=6, turn=-15.0, lateral=-0.05),
+}
+"""Turns of ±15° and sideways steps of ±5 cm a step (steps of 0.40 m), at the default width."""
+
+
+@pytest.mark.parametrize("walk", list(EXTREMES))
+def test_default_width_keeps_a_centimetre_on_the_extremes(walk):
+    """At the default step width, ±15° and ±5 cm a step build, and the nominal soles'
+    rectangles (recomputed here from the gait's sole positions and headings) stay 1 cm apart
+    at every knot, swing knots included."""
+    from tests.test_walk_physics import MIN_SOLE_CLEARANCE, sole_polygon_gap
+    gait = _gait(GaitParameters(**EXTREMES[walk]))
+    hx, hy = robot.SOLE_HALF_SIZE
+    corners = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    for k in range(gait.n_knots + 1):
+        left, right = (gait.sole_positions[k, side, :2] + corners @ yaw_rotation(gait.sole_yaws[k, side])[:2, :2].T
+                       for side in (LEFT, RIGHT))
+        assert sole_polygon_gap(left, right) >= MIN_SOLE_CLEARANCE, (walk, k)
 
 
 def test_straight_gait_is_unchanged_by_the_new_parameters():
@@ -294,7 +323,7 @@ def turning_plan():
     """A short turn on the spot (2 steps of 15 deg, dt 20 ms), planned once for the env tests."""
     from planner.admm import plan_walk
     from scripts._hrp2 import hrp2_planner_arguments
-    gait = GaitParameters(n_steps=2, step_length=0.0, turn=10.0, step_width=0.20, single_support=0.6)
+    gait = GaitParameters(n_steps=2, step_length=0.0, turn=10.0, single_support=0.6)
     return plan_walk(**hrp2_planner_arguments(), gait=gait)
 
 
@@ -396,7 +425,8 @@ def _plan_script():
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--steps", "6", "--turn", "15"], "'turn'.*intersect"),   # the default 0.12 m stance
+    (["--steps", "6", "--turn", "15", "--step-width", "0.16"], "'turn'.*intersect"),
+    (["--step-width", "0.12"], "'step_width'.*intersect"),  # straight, soles overlapping
     (["--turn", "nan", "--step-width", "0.2"], "'turn'.*finite"),
     (["--lateral", "0.2", "--step-width", "0.16"], "'lateral'.*reach"),
 ])
@@ -414,6 +444,18 @@ def test_plan_script_passes_turn_and_lateral():
     assert (args.turn, args.lateral) == (15.0, -0.03)
 
 
+def test_plan_script_turns_and_steps_sideways_at_the_default_width():
+    """``--steps 6 --turn 15`` and ``--steps 4 --lateral 0.05`` plan at the default width: they
+    are the walks planned and audited as "turn90" and "lateral0.2" in tests/test_walk_physics.py."""
+    plan = _plan_script()
+    for argv, walk in ((["--steps", "6", "--turn", "15"], "turn90"),
+                       (["--steps", "4", "--lateral", "0.05"], "lateral0.2")):
+        args = plan.parse_args(argv)
+        assert args.step_width == GaitParameters().step_width
+        assert TURNING_WALKS[walk] == GaitParameters(n_steps=args.steps, turn=args.turn, lateral=args.lateral)
+        _gait(TURNING_WALKS[walk])  # accepted with the clearance check
+
+
 def test_stance_configuration_widens_the_stance_in_place():
     """The IK that starts turning walks from their step width: soles flat, ±width/2 about their
     midpoint, CoM and base where half-sitting has them; an unreachable width raises."""
@@ -422,12 +464,12 @@ def test_stance_configuration_widens_the_stance_in_place():
     q0 = robot.half_sitting_configuration()
     data0, data = model.createData(), model.createData()
     pin.framesForwardKinematics(model, data0, q0)
-    q = stance_configuration(model, q0, robot.LEFT_SOLE, robot.RIGHT_SOLE, 0.20)
+    q = stance_configuration(model, q0, robot.LEFT_SOLE, robot.RIGHT_SOLE, 0.24)
     pin.framesForwardKinematics(model, data, q)
     mid = 0.5 * sum(data0.oMf[model.getFrameId(f)].translation for f in robot.SOLE_FRAMES)
     for frame, sign in zip(robot.SOLE_FRAMES, (1.0, -1.0)):
         placement = data.oMf[model.getFrameId(frame)]
-        np.testing.assert_allclose(placement.translation, mid + [0, sign * 0.10, 0], atol=1e-9)
+        np.testing.assert_allclose(placement.translation, mid + [0, sign * 0.12, 0], atol=1e-9)
         np.testing.assert_allclose(placement.rotation, data0.oMf[model.getFrameId(frame)].rotation, atol=1e-9)
     np.testing.assert_allclose(pin.centerOfMass(model, data, q), pin.centerOfMass(model, data0, q0), atol=1e-6)
     np.testing.assert_allclose(data.oMi[1].rotation, data0.oMi[1].rotation, atol=1e-7)

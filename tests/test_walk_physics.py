@@ -7,13 +7,11 @@ other walks and the four turning and sideways walks of issue 8: knees bent ≥ 0
 height within 3 cm, stance soles still (< 0.5 mm), soft touch-downs (< 0.15 m/s one knot
 before), rest at the end (< 1e-2), and the consensus: CoM gap < 5 mm, momentum gaps < 5 % of
 their peaks, every wrench in its cone (in each sole's own, rotated frame); the final base
-heading within 2° of n_steps × turn; on the turning walks the soles' rectangles, recomputed from
-the planned q, never intersect.
+heading within 2° of n_steps × turn; on every walk the soles' rectangles, recomputed from the
+planned q with Pinocchio's forward kinematics, at least 1 cm apart in plan view at every knot.
 
-The turning walks need wider stances than the straight walks' 0.12 m: the model's soles are
-0.14 m wide, so at 0.12 m they overlap in plan view already standing side by side (MuJoCo
-does not collide the robot's own geoms); the planner then starts them from a wider stance
-(``planner.admm.stance_configuration``).
+The walks are planned at the default step width (0.20 m; the model stands its soles 0.19 m
+apart in half-sitting), but for the turn on the spot of 20° a step, which needs 0.22 m.
 """
 
 from __future__ import annotations
@@ -30,17 +28,24 @@ from planner.audit import audit
 from planner.gait import GaitParameters
 
 TURNING_WALKS = {
-    # 90 degrees in 6 steps (--turn 15)
-    "turn90": GaitParameters(n_steps=6, turn=15.0, step_width=0.20),
-    # sideways: 5 cm a step to the left (--lateral 0.05), 15 cm in all
-    "lateral0.05": GaitParameters(lateral=0.05, step_width=0.16),
+    # 90 degrees in 6 steps (plan.py --steps 6 --turn 15)
+    "turn90": GaitParameters(n_steps=6, turn=15.0),
+    # sideways: 5 cm a step to the left, 0.2 m in all (plan.py --steps 4 --lateral 0.05)
+    "lateral0.2": GaitParameters(n_steps=4, lateral=0.05),
     # both: 90 degrees and 18 cm to the left in 6 steps
-    "turn90-lateral0.03": GaitParameters(n_steps=6, turn=15.0, lateral=0.03, step_width=0.20),
-    # a turn on the spot (--step-length 0 --turn 20): 60 degrees in 3 steps
+    "turn90-lateral0.03": GaitParameters(n_steps=6, turn=15.0, lateral=0.03),
+    # a turn on the spot (--step-length 0 --turn 20 --step-width 0.22): 60 degrees in 3 steps
     "spot-turn20": GaitParameters(step_length=0.0, turn=20.0, step_width=0.22),
 }
-"""Issue 8's walks. Step widths: the narrowest of 0.16, 0.18, 0.20, 0.22 m at which the soles
-never intersect (the turning feet's corners need the room)."""
+"""Issue 8's walks, at the default step width but for the turn on the spot: at 20° a step the
+feet are 30° apart at double support and their corners need 0.22 m."""
+MIRRORED_WALKS = {
+    "turn-90": GaitParameters(n_steps=6, turn=-15.0),
+    "lateral-0.2": GaitParameters(n_steps=4, lateral=-0.05),
+}
+"""The right-hand extremes of the default width (−15° and −5 cm a step), checked by a slow test."""
+MIN_SOLE_CLEARANCE = 0.01
+"""[m] the soles' rectangles at least this far apart in plan view at every knot."""
 WALKS = {
     "default": GaitParameters(),
     "step0.8": GaitParameters(step_length=0.8),
@@ -130,23 +135,76 @@ def test_walk_ends_facing_n_steps_times_turn(planned):
         assert abs(_yaw(data.oMf[model.getFrameId(frame)].rotation) - target) < 2.0
 
 
-def test_soles_never_intersect(planned):
-    """At every knot, the two soles' rectangles (0.23 x 0.14 m, placed and turned as the
-    planned q puts them, in plan view: a lifted sole counts as on the ground) are apart."""
-    result, _, name = planned
-    if name not in TURNING_WALKS:
-        pytest.skip("straight walks: 0.14 m soles 0.12 m apart overlap in plan view by design")
-    from planner.gait import _rectangle_gap
+def sole_polygon_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Separating-axis gap [m] of two convex polygons given by their corners in order (k, 2):
+    over every edge normal of both, the largest distance between the two projections (the
+    polygons' distance when apart along an edge normal; negative when they overlap)."""
+    gap = -np.inf
+    for poly in (a, b):
+        for edge in np.roll(poly, -1, axis=0) - poly:
+            n = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)
+            pa, pb = a @ n, b @ n
+            gap = max(gap, pb.min() - pa.max(), pa.min() - pb.max())
+    return float(gap)
+
+
+def sole_corners(placement: pin.SE3, half_size=robot.SOLE_HALF_SIZE) -> np.ndarray:
+    """(4, 2) plan-view corners of the sole rectangle of a sole frame placement [m, world]."""
+    hx, hy = half_size
+    R, p = placement.rotation, placement.translation
+    return np.array([(p + sx * hx * R[:, 0] + sy * hy * R[:, 1])[:2]
+                     for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
+
+
+def kinematic_sole_clearance(q: np.ndarray) -> np.ndarray:
+    """(T,) gap [m] between the two soles' rectangles in plan view at each saved configuration,
+    placed by Pinocchio's forward kinematics of ``q`` (a lifted sole counts as on the ground)."""
     model = robot.load_pinocchio_model()
     data = model.createData()
     ids = [model.getFrameId(frame) for frame in robot.SOLE_FRAMES]
     gaps = []
-    for q in result.reference.q:
-        pin.framesForwardKinematics(model, data, q)
-        poses = [(data.oMf[f].translation, np.arctan2(data.oMf[f].rotation[1, 0], data.oMf[f].rotation[0, 0]))
-                 for f in ids]
-        gaps.append(_rectangle_gap(poses[0][0], poses[0][1], poses[1][0], poses[1][1], robot.SOLE_HALF_SIZE))
-    assert min(gaps) > 0.0, f"soles overlap by {-min(gaps) * 1000:.1f} mm"
+    for qk in q:
+        pin.forwardKinematics(model, data, qk)
+        pin.updateFramePlacements(model, data)
+        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f]) for f in ids)))
+    return np.array(gaps)
+
+
+def test_sole_polygon_gap_measures_distance_and_overlap():
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    assert sole_polygon_gap(square, square + [3.0, 0.0]) == pytest.approx(1.0)
+    assert sole_polygon_gap(square, square + [1.5, 0.5]) == pytest.approx(-0.5)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)
+    diamond = square @ np.array([[c, s], [-s, c]])  # corners at distance sqrt(2) on the axes
+    assert sole_polygon_gap(square, diamond + [1.0 + np.sqrt(2) + 0.1, 0.0]) == pytest.approx(0.1)
+
+
+def test_soles_stay_a_centimetre_apart(planned):
+    """At every knot, the two soles' rectangles (0.23 x 0.14 m, placed and turned as the planned
+    q puts them, in plan view: a lifted sole counts as on the ground) are at least 1 cm apart."""
+    result, _, name = planned
+    gaps = kinematic_sole_clearance(result.reference.q)
+    assert gaps.min() >= MIN_SOLE_CLEARANCE, f"{name}: soles {1000 * gaps.min():.1f} mm apart"
+
+
+def test_shipped_default_walk_keeps_the_soles_apart():
+    """The env's shipped default walk (envs/assets/default_walk.npz), from its saved q."""
+    assert kinematic_sole_clearance(load_default_reference().q).min() >= MIN_SOLE_CLEARANCE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(MIRRORED_WALKS))
+def test_right_hand_extremes_keep_the_soles_apart_and_the_bounds(name):
+    """The default width's right-hand extremes (a 90° right turn, 0.2 m to the right) plan,
+    keep the soles 1 cm apart at every knot and meet the physics bounds."""
+    from tests.plans import admm_plan
+    result = admm_plan(MIRRORED_WALKS[name])
+    assert kinematic_sole_clearance(result.reference.q).min() >= MIN_SOLE_CLEARANCE
+    report = audit(robot.load_pinocchio_model(), result.reference, robot.SOLE_FRAMES, KNEES,
+                   sole_half_size=robot.SOLE_HALF_SIZE)
+    assert report.min_knee_flexion >= 0.3 and report.com_height_peak_to_peak < 0.03
+    assert report.stance_sole_drift < 5e-4 and report.touchdown_speed < 0.15
+    assert report.final_rest < 1e-2
 
 
 def test_audit_sees_a_sinking_sole():
