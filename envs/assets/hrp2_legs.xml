@@ -13,8 +13,8 @@
     waist + 2 legs = 58 kg. Leg segment masses are estimates scaled from HRP-2's
     published total and the leg-segment ratios of a 58 kg human-sized biped.
   - Kinematics: the HRP-2 leg geometry of the JRL walking pattern generator,
-    github.com/jrl-umi3218/jrl-walkgen, file src/data/HRP2Specificities.xml (its <Waist> and
-    <Legs> entries): hip joints 0.06 m left/right of the waist centre (WaistToHip), the knee
+    github.com/jrl-umi3218/jrl-walkgen, file src/data/HRP2Specificities.xml (commit c5ac395;
+    its <Waist> and <Legs> entries): hip joints 0.06 m left/right of the waist centre (WaistToHip), the knee
     0.035 m further out than the hip (HipLength 0 -/+0.035 0: a lateral offset of the thigh),
     thigh 0.30 m (FemurLength), shank 0.30 m (TibiaLength), ankle 0.105 m above the sole
     (<Feet> SizeZ; also the force sensor's -0.105 m offset under the ankle in
@@ -23,7 +23,8 @@
     0.19 m apart: the 0.14 m wide soles stand 5 cm apart.
   - Sole 0.23 m x 0.14 m, its centre directly below the ankle. The same
     HRP2Specificities.xml gives 0.2172 m x 0.138 m with the ankle above the sole centre
-    (AnklePosition 0.1086 0.069 = half the size, measured from a sole corner); the box here is
+    (AnklePosition 0.1086 0.069 = half the size, measured from a sole corner; another version
+    of the file, commit 1939252, has 0.059 0.0933, its legs as here); the box here is
     kept 13 mm longer and 2 mm wider (its size is the planner's support rectangle,
     envs.robot.SOLE_HALF_SIZE), so clearances computed with it are lower bounds.
   - Joint order and names as on HRP-2: xLEG_JOINT0..5 = hip yaw, hip roll, hip pitch,
