@@ -60,7 +60,7 @@ def test_leading_foot_is_on_the_side_of_the_turn():
     assert leading_side(GaitParameters(turn=-10)) == RIGHT
     assert leading_side(GaitParameters(lateral=0.05)) == LEFT
     assert leading_side(GaitParameters(lateral=-0.05)) == RIGHT
-    assert leading_side(GaitParameters()) == RIGHT  # straight walks: as before
+    assert leading_side(GaitParameters()) == RIGHT  # straight walks: right foot first
 
 
 def test_right_turn_mirrors_the_left_turn():
