@@ -4,21 +4,31 @@ Glossary (section IV-C; every trajectory spans the whole horizon, see :mod:`plan
 
 - Φ_c: consensus variables of the centroidal solution d_c: (c, m ċ, L, λ).
 - Φ_l: the same quantities mapped from the whole-body solution d_l: (CoM(q), A_g(q) v, g_λ(q, v, τ)).
-- Φ_d: the scaled dual, z = y / ρ (section IV-B), one trajectory per coupling constraint.
-- r = Φ_c − Φ_l: the primal residual (7a)-(7c); s = ρ (Φ_l^k − Φ_l^{k-1}): the dual residual
-  (Boyd et al. 2011, section 3.3). Both are reported in the ρ-weighted norm
-  ‖x‖_ρ = sqrt(Σ_k dt (ρ_c‖x_c‖² + ρ_m‖x_m‖² + ρ_λ‖x_λ‖²)), the norm of the penalty (8).
+- ρ = (ρ_c, ρ_m, ρ_λ): the penalties of eq. (8). ρ⁰ = ``ADMMSettings.weights`` (the paper's)
+  also defines the norm every residual is reported in,
+  ‖x‖_ρ⁰ = sqrt(Σ_k dt (ρ⁰_c‖x_c,k‖² + ρ⁰_m‖x_m,k‖² + ρ⁰_λ‖x_λ,k‖²)), the norm of the penalty (8);
+  ρᵏ, the penalties of iteration k, equal ρ⁰ unless ``ADMMSettings.residual_balancing`` adapts
+  them, and σ = ρᵏ / ρ⁰ (per part).
+- Φ_d: the scaled dual, z = y / ρᵏ (section IV-B), one trajectory per coupling constraint.
+- Residuals (one definition, :func:`residuals`): Boyd et al.'s (2011, section 3.3) for the
+  problem written in the variables x̃ = sqrt(dt ρ⁰) x, where ρ⁰ is a unit penalty: the primal
+  residual r = ‖Φ_c − Φ_l‖_ρ⁰ (eq. (7a)-(7c)) and the dual residual s = ‖σ (Φ_l^k − Φ_l^{k−1})‖_ρ⁰,
+  each also split into its CoM, momentum and wrench parts.
 
 Methods (same interface, for comparison):
 
 - ``admm``: Algorithm 1 with the options of sections IV-D, IV-E and IV-F.
-- ``hierarchical``: the pipeline people use: the centroidal problem once, then the whole-body
-  problem once tracking its CoM, momentum and wrenches with strong weights
+- ``hierarchical``: the pipeline people use, tuned as they tune it: a standalone centroidal
+  plan that holds the CoM height (``ADMMSettings.hierarchical_centroidal``), then the
+  whole-body problem once, tracking its CoM, momentum and wrenches with strong weights
   (``ADMMSettings.hierarchical_weights``, as Crocoddyl's biped example tracks its CoM).
 - ``first_iteration``: ADMM's iteration 1 alone (the whole-body problem tracks the centroidal
   plan with the ADMM penalties ρ as weights): where ADMM starts from.
-- ``feedback``: alternate with no dual, each solver tracking the other's last output
-  (the heuristic of the paper's reference [9]).
+- ``feedback``: alternate with no dual, each solver tracking the other's last output (the
+  heuristic of the paper's reference [9]); its whole-body steps track with the strong
+  hierarchical weights, as its references are the centroidal plans themselves.
+
+:func:`paper_objective` evaluates the unscaled objective (3a), l_c + l_l, on any method's output.
 """
 
 from __future__ import annotations
@@ -54,10 +64,11 @@ class ADMMSettings:
     below is met."""
     absolute_tolerance: float = 1e-4
     """ε_abs of Boyd et al.'s stopping test (2011, section 3.3.1), per consensus entry, in
-    the entry's own unit (m, kg m/s, N): the loop stops when
-    ‖r‖_ρ ≤ √p_ρ ε_abs + ε_rel max(‖Φ_c‖_ρ, ‖Φ_l‖_ρ) and ‖s‖_ρ ≤ √p_ρ ε_abs + ε_rel ‖Φ_d‖_ρ,
-    r = Φ_c − Φ_l, s = Φ_l^k − Φ_l^{k−1}, with √p_ρ = ‖1‖_ρ, the ρ-weighted norm of a
-    residual of 1 in every entry (so ε_abs is a per-entry tolerance)."""
+    the entry's own unit (m, kg m/s, N): the loop stops when r ≤ ε_pri and s ≤ ε_dual
+    (:func:`residuals`, :func:`tolerances`), with ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖_ρ⁰,
+    ‖Φ_l‖_ρ⁰) and ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖_ρ⁰, where √p = ‖1‖_ρ⁰, the norm of a
+    residual of 1 in every entry (so ε_abs is a per-entry tolerance) and σ Φ_d is the unscaled
+    dual y in the same variables."""
     relative_tolerance: float = 1e-3
     """ε_rel of the same test (Boyd et al. suggest 1e-3 or 1e-4)."""
     weights: ConsensusWeights = ConsensusWeights()
@@ -70,10 +81,34 @@ class ADMMSettings:
     which leaves nothing on the centroidal side to hold the CoM height. 0.01 is chosen here
     (not in the paper): with the paper's ρ and a factor of 1 the objectives of the two sides
     pull apart (CoM gap 12 mm after 10 iterations, 0.9 mm with 0.01)."""
-    hierarchical_weights: ConsensusWeights = ConsensusWeights(com=1e4, momentum=1.0, wrench=1e-2)
-    """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
-    1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
-    millimetres, as a hierarchical pipeline does)."""
+    hierarchical_weights: ConsensusWeights = ConsensusWeights(com=1e4, momentum=0.1, wrench=1e-2)
+    """Tracking weights of the ``hierarchical`` baseline's whole-body solve and of the
+    ``feedback`` baseline's whole-body steps (chosen here: CoM 1e4 [1/m²], momentum 0.1,
+    wrenches 1e-2, strong enough that the CoM is tracked to about a millimetre, as a
+    hierarchical pipeline does). The momentum weight stays at 0.1 because the centroidal
+    plan's angular momentum is not one the legs make (section II-C): tracked with 1, it moves
+    the stance soles (0.52 mm of drift on the default walk instead of 0.36 mm)."""
+    hierarchical_centroidal: CentroidalSettings = CentroidalSettings(com_height_weight=3e4)
+    """Settings of the ``hierarchical`` baseline's standalone centroidal plan (a problem of its
+    own, built on its first use): the ADMM's first centroidal solve with the CoM height held,
+    as a practitioner tunes a centroidal plan that is tracked as is (chosen here: w_z = 3e4
+    [1/m²]; with the ADMM's w_z = 1 the plan's CoM dips 5 cm at the double supports and the
+    tracked walk bobs as much, with 3e3 2.5 cm, with 3e4 0.8 cm)."""
+    residual_balancing: bool = False
+    """Boyd et al.'s residual balancing (2011, section 3.4.1), per part (CoM, momentum,
+    wrenches): after iteration k, a part's penalty ρ_i is multiplied by ``balancing_factor``
+    when its primal residual exceeds ``balancing_ratio`` times its dual residual, and divided by
+    it in the opposite case; its scaled dual is rescaled so that the unscaled dual y = ρ Φ_d
+    is kept. The norms of the residuals and of Boyd's test stay in ρ⁰ (see the module
+    docstring). False (default): ρ = ρ⁰ throughout, the paper's fixed penalties. Measured on
+    the default walk (30 iterations): the dual residual is the wrench part at the knots before
+    each lift-off, and balancing only lowers ρ_λ; with μ = 10, τ = 2 Boyd's test is still not
+    met (final primal 4.4e-4 instead of 2.4e-4); with τ = 10 it is met at iteration 28, with a
+    final primal residual of 2.4e-3."""
+    balancing_ratio: float = 10.0
+    """μ of the residual balancing (Boyd et al. suggest 10)."""
+    balancing_factor: float = 2.0
+    """τ of the residual balancing (Boyd et al. suggest 2)."""
     relax_wholebody_cones: int | None = 3
     """Section IV-F: once the whole-body step tracks the centroidal wrenches, which lie in K
     (hard constraints of the centroidal problem), its own cone (3f) "can be relaxed": in the
@@ -99,7 +134,7 @@ class ADMMSettings:
     warm-starts from the previous whole-body solution and returns its iterate after at most
     this many iterations, converged or not; it must still be dynamically feasible (FDDP keeps a
     feasible warm start feasible), else the step fails. None: solve every step to convergence.
-    The first whole-body solve (line 2, the hierarchical plan) is always solved to convergence.
+    The first whole-body solve (line 2) is always solved to convergence.
     Measured on the default walk: with a cap of 2 the steps take 1-2 FDDP iterations and the
     residual is that of exact steps (7.1e-4 at iteration 20 either way); a cap of 1 gives
     1.4e-2 instead of 7.6e-3 at iteration 10."""
@@ -142,6 +177,12 @@ class IterationRecord:
     """Boyd's ε_pri at this iteration (NaN where the test does not apply)."""
     dual_tolerance: float = float("nan")
     """Boyd's ε_dual at this iteration (NaN where the test does not apply)."""
+    rho_com: float = float("nan")
+    """ρ_c of this iteration's steps [1/m²] (ρ⁰_c unless residual balancing changed it)."""
+    rho_momentum: float = float("nan")
+    """ρ_m of this iteration's steps."""
+    rho_wrench: float = float("nan")
+    """ρ_λ of this iteration's steps [1/N²]."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -160,15 +201,56 @@ class PlanResult:
     wall_time: float = 0.0
 
 
+PARTS = ("com", "momentum", "wrench")
+"""The three coupling constraints (3b)-(3d), in the order of ``ConsensusWeights``' fields."""
+
+
+def _scaled(phi: Consensus, sigma: tuple[float, float, float]) -> Consensus:
+    """``phi`` with its CoM, momentum and wrench parts multiplied by ``sigma``."""
+    return Consensus(sigma[0] * phi.com, sigma[1] * phi.momentum, sigma[2] * phi.wrenches)
+
+
+def residuals(phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
+              weights: ConsensusWeights, dt: float,
+              sigma: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> dict[str, np.ndarray]:
+    """Boyd's primal and dual residuals of an ADMM iterate (see the module docstring).
+
+    Returns ``primal`` and ``dual``, each (3,): the ‖·‖_ρ⁰ norms (``weights`` = ρ⁰) of the CoM,
+    momentum and wrench parts of r = Φ_c − Φ_l and of s = σ (Φ_l − Φ_l_previous); the totals
+    are the Euclidean norms of these vectors. ``dual`` is NaN without ``phi_l_previous``.
+    """
+    primal = (phi_c - phi_l).part_norms(weights, dt)
+    if phi_l_previous is None:
+        return {"primal": primal, "dual": np.full(3, np.nan)}
+    return {"primal": primal, "dual": _scaled(phi_l - phi_l_previous, sigma).part_norms(weights, dt)}
+
+
+def tolerances(phi_c: Consensus, phi_l: Consensus, phi_d: Consensus, weights: ConsensusWeights,
+               dt: float, absolute: float, relative: float,
+               sigma: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> tuple[float, float]:
+    """(ε_pri, ε_dual) of Boyd et al. (2011), section 3.3.1, in ‖·‖_ρ⁰ (``weights`` = ρ⁰; see
+    ``ADMMSettings.absolute_tolerance``): √p ε_abs + ε_rel max(‖Φ_c‖, ‖Φ_l‖) and
+    √p ε_abs + ε_rel ‖σ Φ_d‖, with √p = ‖1‖_ρ⁰."""
+    n = phi_c.n_knots
+    root_p = Consensus(np.ones((n + 1, 3)), np.ones((n + 1, 6)), np.ones((n, 2, 6))).scaled_norm(weights, dt)
+    eps_primal = root_p * absolute + relative * max(phi_c.scaled_norm(weights, dt), phi_l.scaled_norm(weights, dt))
+    eps_dual = root_p * absolute + relative * _scaled(phi_d, sigma).scaled_norm(weights, dt)
+    return float(eps_primal), float(eps_dual)
+
+
 def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
             weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
             wholebody: WholeBodySolution,
-            tolerances: tuple[float, float] = (float("nan"), float("nan"))) -> IterationRecord:
-    residual = phi_c - phi_l
-    stats = residual.stats()
-    dual = (phi_l - phi_l_previous).scaled_norm(weights, dt) if phi_l_previous is not None else float("nan")
+            tolerances: tuple[float, float] = (float("nan"), float("nan")),
+            penalty: ConsensusWeights | None = None) -> IterationRecord:
+    """The record of one iteration; ``weights`` = ρ⁰ (the norms), ``penalty`` = ρᵏ (the steps)."""
+    penalty = weights if penalty is None else penalty
+    sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
+    parts = residuals(phi_c, phi_l, phi_l_previous, weights, dt, sigma)
+    stats = (phi_c - phi_l).stats()
     return IterationRecord(
-        iteration=iteration, primal=residual.scaled_norm(weights, dt), dual=dual,
+        iteration=iteration, primal=float(np.linalg.norm(parts["primal"])),
+        dual=float(np.linalg.norm(parts["dual"])),
         com=stats["com_max"], linear_momentum=stats["linear_momentum_max"],
         angular_momentum=stats["angular_momentum_max"], force=stats["force_max"],
         com_rms=stats["com_rms"], linear_momentum_rms=stats["linear_momentum_rms"],
@@ -177,7 +259,25 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
         primal_tolerance=float(tolerances[0]), dual_tolerance=float(tolerances[1]),
+        rho_com=float(penalty.com), rho_momentum=float(penalty.momentum), rho_wrench=float(penalty.wrench),
     )
+
+
+def balance_penalties(penalty: ConsensusWeights, phi_d: Consensus, primal: np.ndarray, dual: np.ndarray,
+                      ratio: float, factor: float) -> tuple[ConsensusWeights, Consensus]:
+    """Residual balancing (Boyd et al. 2011, section 3.4.1), per part: ρ_i ← factor ρ_i when
+    primal_i > ratio dual_i, ρ_i ← ρ_i / factor when dual_i > ratio primal_i; the scaled dual
+    Φ_d = y / ρ is rescaled so that y is kept. Returns the new (ρ, Φ_d)."""
+    scale = np.ones(3)
+    for i in range(3):
+        if primal[i] > ratio * dual[i]:
+            scale[i] = factor
+        elif dual[i] > ratio * primal[i]:
+            scale[i] = 1.0 / factor
+    if np.all(scale == 1.0):
+        return penalty, phi_d
+    new = ConsensusWeights(*(float(getattr(penalty, part) * scale[i]) for i, part in enumerate(PARTS)))
+    return new, _scaled(phi_d, tuple(1.0 / scale))
 
 
 class ConsensusPlanner:
@@ -191,15 +291,25 @@ class ConsensusPlanner:
 
     def __init__(self, model: pin.Model, left_sole: str, right_sole: str, q0: np.ndarray,
                  gait: Gait | GaitParameters = GaitParameters(),
-                 settings: PlannerSettings = PlannerSettings(),
-                 sole_half_size: tuple[float, float] = (0.115, 0.07),
+                 settings: PlannerSettings = PlannerSettings(), *,
+                 sole_half_size: tuple[float, float],
                  robot_meta: dict | None = None):
+        """``sole_half_size`` (half length, half width) [m] of the rectangular soles is the one
+        size of the plan: the centroidal and whole-body wrench cones (it replaces
+        ``settings.wholebody.sole_half_size``), the gait's clearance check and the reference's
+        ``meta["sole_half_size"]``."""
         for name in (left_sole, right_sole):
             if not model.existFrame(name):
                 raise ValueError(f"the model has no sole frame named {name!r}")
         q0 = np.asarray(q0, dtype=float)
         if q0.shape != (model.nq,) or not np.all(np.isfinite(q0)):
             raise ValueError(f"q0 must be a finite configuration of shape ({model.nq},), got {q0.shape}")
+        sole_half_size = tuple(float(v) for v in sole_half_size)
+        if len(sole_half_size) != 2 or not all(np.isfinite(v) and v > 0 for v in sole_half_size):
+            raise ValueError(f"sole_half_size must be two positive lengths [m], got {sole_half_size!r}")
+        self.sole_half_size = sole_half_size
+        settings = dataclasses.replace(
+            settings, wholebody=dataclasses.replace(settings.wholebody, sole_half_size=sole_half_size))
         self.model = model
         self.left_sole, self.right_sole = left_sole, right_sole
         self.q0 = q0.copy()
@@ -208,6 +318,7 @@ class ConsensusPlanner:
         data = model.createData()
         self.mass = float(pin.computeTotalMass(model))
         leg = _leg_length(model, data, right_sole)
+        self.leg_length = leg
         if isinstance(gait, GaitParameters):
             width = self._sole_width(data)
             if abs(width - gait.step_width) > 1e-9 and (gait.turn != 0 or gait.lateral != 0):
@@ -226,6 +337,17 @@ class ConsensusPlanner:
                                             settings.centroidal, settings.admm.weights)
         self.wholebody = WholeBodyProblem(model, gait, left_sole, right_sole, self.q0,
                                           settings.wholebody, settings.admm.weights)
+        self._hierarchical_centroidal: CentroidalProblem | None = None
+
+    @property
+    def hierarchical_centroidal(self) -> CentroidalProblem:
+        """The ``hierarchical`` baseline's standalone centroidal problem
+        (``ADMMSettings.hierarchical_centroidal``), built on first use."""
+        if self._hierarchical_centroidal is None:
+            self._hierarchical_centroidal = CentroidalProblem(
+                self.gait, self.mass, self.com0, self.sole_half_size, self.leg_length,
+                self.settings.admm.hierarchical_centroidal, self.settings.admm.weights)
+        return self._hierarchical_centroidal
 
     def _sole_width(self, data: pin.Data) -> float:
         """Lateral distance [m] between the soles at q0 (world y)."""
@@ -245,26 +367,37 @@ class ConsensusPlanner:
     # ------------------------------------------------------------------ helpers
     def _centroidal(self, iteration: int, history: list, reference: Consensus | None,
                     fixed_angular_momentum: np.ndarray | None = None,
-                    remainder: np.ndarray | None = None) -> CentroidalSolution:
+                    remainder: np.ndarray | None = None,
+                    penalty: ConsensusWeights | None = None,
+                    problem: CentroidalProblem | None = None) -> CentroidalSolution:
+        """``reference`` None: the first, standalone solve (Algorithm 1's d_c^0) of ``problem``
+        (default: the ADMM's centroidal problem); else the ADMM step with penalties ``penalty``."""
+        problem = self.centroidal if problem is None else problem
         try:
             if reference is None:
-                return self.centroidal.solve_initial()
-            return self.centroidal.solve(reference, fixed_angular_momentum=fixed_angular_momentum,
-                                         own_objective=self.settings.admm.centroidal_objective_scale,
-                                         remainder=remainder)
+                return problem.solve_initial()
+            # the penalties enter the problem as parameters (no rebuild)
+            problem.weights = self.settings.admm.weights if penalty is None else penalty
+            return problem.solve(reference, fixed_angular_momentum=fixed_angular_momentum,
+                                 own_objective=self.settings.admm.centroidal_objective_scale,
+                                 remainder=remainder)
         except PlanningError as exc:
             raise PlanningError(f"centroidal subproblem failed at ADMM iteration {iteration}: {exc}",
                                 subproblem="centroidal", iteration=iteration,
                                 history=[h.to_dict() for h in history]) from exc
 
     def _wholebody(self, iteration: int, history: list, reference: Consensus,
-                   weights: ConsensusWeights | None = None) -> WholeBodySolution:
+                   weights: ConsensusWeights | None = None, first_solve: bool = False) -> WholeBodySolution:
+        """The whole-body step toward ``reference`` with tracking weights ``weights`` (default
+        ρ⁰). ``first_solve``: Algorithm 1's d_l^0 (or a baseline's one pass), solved to
+        convergence with every wrench-cone barrier on; otherwise an inexact ADMM step
+        (``ADMMSettings.wholebody_step_iterations``, ``relax_wholebody_cones``)."""
         cap = self.settings.admm.wholebody_step_iterations
         weights = self.settings.admm.weights if weights is None else weights
         keep = self.settings.admm.relax_wholebody_cones
-        self.wholebody.set_cones(iteration < 2 or keep is None, keep or 0)
+        self.wholebody.set_cones(first_solve or keep is None, keep or 0)
         try:
-            if iteration < 2 or cap is None:
+            if first_solve or cap is None:
                 return self.wholebody.solve(reference, weights)
             # inexact step: at most ``cap`` FDDP iterations from the last solution; the iterate
             # must still be dynamically feasible (FDDP keeps a feasible warm start feasible)
@@ -296,13 +429,18 @@ class ConsensusPlanner:
         if iterations < 1:
             raise ValueError(f"max_iterations must be at least 1, got {iterations}")
         weights, dt = admm.weights, self.gait.dt
+        if method == "hierarchical":
+            self.hierarchical_centroidal  # built outside the timing, as the ADMM's problems are
+        # the whole-body tracking weights of the one-pass and feedback baselines
+        tracking = admm.hierarchical_weights if method in ("hierarchical", "feedback") else weights
+        penalty = weights  # ρᵏ (residual balancing changes it; ρ⁰ = weights defines the norms)
         start = time.perf_counter()
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
         def log(iteration, d_c, d_l, phi_l_previous, tolerances=(float("nan"), float("nan"))):
             record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
-                             tolerances)
+                             tolerances, penalty)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
@@ -310,15 +448,16 @@ class ConsensusPlanner:
             return record
 
         # Algorithm 1, lines 1-2: d_c^0 from the feasibility-proxy problem (section V-A),
-        # d_l^0 from the whole-body problem tracking it (the hierarchical plan).
+        # d_l^0 from the whole-body problem tracking it.
         self.centroidal.reset()
         self.wholebody.reset()
-        d_c = self._centroidal(1, history, None)
         if method == "hierarchical":
-            d_l = self._wholebody(1, history, d_c.consensus, admm.hierarchical_weights)
+            d_c = self._centroidal(1, history, None, problem=self.hierarchical_centroidal)
+            d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True)
             log(1, d_c, d_l, None)
             return self._result(d_c, d_l, history, consensus_history, method, start, "one pass")
-        d_l = self._wholebody(1, history, d_c.consensus)
+        d_c = self._centroidal(1, history, None)
+        d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True)
         log(1, d_c, d_l, None)
         if method == "first_iteration" or iterations == 1:
             return self._result(d_c, d_l, history, consensus_history, method, start,
@@ -336,36 +475,34 @@ class ConsensusPlanner:
             fixed_l = target_c.momentum[:, 3:] if admm.fix_angular_momentum else None
             remainder = (self.centroidal.discretisation_remainder(phi_l)
                          if admm.discretisation_correction else None)
-            d_c = self._centroidal(iteration, history, target_c, fixed_l, remainder)
+            d_c = self._centroidal(iteration, history, target_c, fixed_l, remainder, penalty)
             phi_c = d_c.consensus
             # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
             # contact-force reference)
-            d_l = self._wholebody(iteration, history, phi_c + phi_d)
+            d_l = self._wholebody(iteration, history, phi_c + phi_d,
+                                  penalty if method == "admm" else tracking)
             phi_l_previous, phi_l = phi_l, d_l.consensus
             # line 7: dual update (no dual for the direct-feedback baseline)
             if method == "admm":
                 phi_d = phi_d + phi_c - phi_l
-            tolerances = self._tolerances(phi_c, phi_l, phi_d) if method == "admm" else (float("nan"),) * 2
-            record = log(iteration, d_c, d_l, phi_l_previous, tolerances)
+                sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
+                tolerance = tolerances(phi_c, phi_l, phi_d, weights, dt, admm.absolute_tolerance,
+                                       admm.relative_tolerance, sigma)
+            else:
+                tolerance = (float("nan"),) * 2
+            record = log(iteration, d_c, d_l, phi_l_previous, tolerance)
             if record.primal <= record.primal_tolerance and record.dual <= record.dual_tolerance:
                 stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
                                f"{record.primal:.3e} <= {record.primal_tolerance:.3e}, dual {record.dual:.3e} "
                                f"<= {record.dual_tolerance:.3e})")
                 break
+            if method == "admm" and admm.residual_balancing:
+                parts = residuals(phi_c, phi_l, phi_l_previous, weights, dt, sigma)
+                penalty, phi_d = balance_penalties(penalty, phi_d, parts["primal"], parts["dual"],
+                                                   admm.balancing_ratio, admm.balancing_factor)
         else:
             stop_reason = f"iteration limit ({iterations}) reached before Boyd's test was met"
         return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
-
-    def _tolerances(self, phi_c: Consensus, phi_l: Consensus, phi_d: Consensus) -> tuple[float, float]:
-        """(ε_pri, ε_dual) of Boyd et al. (2011), section 3.3.1, in the ρ-weighted norm (see
-        ADMMSettings.absolute_tolerance)."""
-        admm, dt = self.settings.admm, self.gait.dt
-        w, n = admm.weights, self.gait.n_knots
-        root_p = float(np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n)))
-        eps_primal = root_p * admm.absolute_tolerance + admm.relative_tolerance * max(
-            phi_c.scaled_norm(w, dt), phi_l.scaled_norm(w, dt))
-        eps_dual = root_p * admm.absolute_tolerance + admm.relative_tolerance * phi_d.scaled_norm(w, dt)
-        return eps_primal, eps_dual
 
     # ------------------------------------------------------------------ output
     def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,
@@ -381,6 +518,7 @@ class ConsensusPlanner:
             "wall_time": wall,
             "mass": self.mass,
             "sole_frames": [self.left_sole, self.right_sole],
+            "sole_half_size": list(self.sole_half_size),
             "version": __version__,
             "format_version": FORMAT_VERSION,
         }
@@ -452,9 +590,52 @@ def _leg_length(model: pin.Model, data: pin.Data, sole: str) -> float:
 
 def plan_walk(model: pin.Model, left_sole: str, right_sole: str, q0: np.ndarray,
               gait: GaitParameters = GaitParameters(), method: Method = "admm",
-              settings: PlannerSettings = PlannerSettings(), robot_meta: dict | None = None,
-              sole_half_size: tuple[float, float] = (0.115, 0.07),
+              settings: PlannerSettings = PlannerSettings(), *, sole_half_size: tuple[float, float],
+              robot_meta: dict | None = None,
               callback: Callable[[IterationRecord], None] | None = None) -> PlanResult:
-    """Plan one walk (builds the problems, runs ``method``)."""
-    planner = ConsensusPlanner(model, left_sole, right_sole, q0, gait, settings, sole_half_size, robot_meta)
+    """Plan one walk (builds the problems, runs ``method``); ``sole_half_size`` as in
+    :class:`ConsensusPlanner`."""
+    planner = ConsensusPlanner(model, left_sole, right_sole, q0, gait, settings,
+                               sole_half_size=sole_half_size, robot_meta=robot_meta)
     return planner.plan(method, callback=callback)
+
+
+def paper_objective(planner: ConsensusPlanner, result: PlanResult) -> dict[str, float]:
+    """The paper's objective (3a), unscaled, evaluated on ``result`` (any method's output).
+
+    - ``centroidal``: l_c, the objective of the ADMM's centroidal problem's first solve (the
+      feasibility barrier, CoM height, CoM velocity, angular-momentum and wrench terms of
+      ``planner.settings.centroidal``, without any penalty) at the plan's centroidal
+      trajectory ``result.centroidal``;
+    - ``wholebody``: l_l, the whole-body problem's own cost (posture, velocity, base, CoM
+      height, control, swing, landing, footstep, rest and wrench-cone barrier terms of
+      ``planner.settings.wholebody``, every cone barrier on, no tracking term) at the plan's
+      whole-body trajectory;
+    - ``total``: l_c + l_l, the objective (3a); ``admm_fixed_point``: s l_c + l_l with
+      s = ``ADMMSettings.centroidal_objective_scale``, the objective whose consensus ADMM's
+      steps approach (they minimise s l_c and l_l plus the penalty).
+
+    Every method is scored with the same two functions (the ``hierarchical`` baseline's own
+    centroidal problem weighs the CoM height more, but its plan is scored with l_c too).
+    The whole-body problem's references are left off afterwards (the next ``plan`` sets them).
+    """
+    if result.centroidal.com.shape[0] != planner.gait.n_knots + 1:
+        raise ValueError("result was not planned on this planner's gait")
+    problem = planner.centroidal
+    objective = getattr(planner, "_objective_function", None)
+    if objective is None:
+        import casadi as ca
+
+        nlp = problem._nlp  # the NLP's cost is s_init l_c + (penalty); p(None, 1) gives l_c
+        objective = ca.Function("l_c", [nlp["x"], nlp["p"]], [nlp["f"]])
+        planner._objective_function = objective
+    solution = result.centroidal
+    x = problem._pack_x(solution.com, solution.momentum, solution.wrenches)
+    p, _ = problem._pack_reference(None, 1.0)
+    l_c = float(objective(x, p))
+    wholebody = planner.wholebody
+    wholebody.set_reference(None)
+    wholebody.set_cones(True)
+    l_l = float(wholebody.problem.calc(list(result.wholebody.xs), list(result.wholebody.us)))
+    scale = planner.settings.admm.centroidal_objective_scale
+    return {"centroidal": l_c, "wholebody": l_l, "total": l_c + l_l, "admm_fixed_point": scale * l_c + l_l}

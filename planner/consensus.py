@@ -62,16 +62,17 @@ class Consensus:
         return Consensus(self.com - other.com, self.momentum - other.momentum,
                          self.wrenches - other.wrenches)
 
-    def scaled_norm(self, weights: ConsensusWeights, dt: float) -> float:
-        """sqrt(Σ_k dt ρ ‖r_k‖²): the norm of the ADMM penalty term (8) on this residual."""
-        return float(np.sqrt(dt * (weights.com * np.sum(self.com ** 2)
-                                   + weights.momentum * np.sum(self.momentum ** 2)
-                                   + weights.wrench * np.sum(self.wrenches ** 2))))
+    def part_norms(self, weights: ConsensusWeights, dt: float) -> np.ndarray:
+        """(3,): sqrt(Σ_k dt ρ_i ‖x_i,k‖²) of the CoM, momentum and wrench parts (ρ = ``weights``,
+        time step ``dt`` [s]): each part's share of the norm of the ADMM penalty term (8)."""
+        return np.sqrt(dt * np.array([weights.com * np.sum(self.com ** 2),
+                                      weights.momentum * np.sum(self.momentum ** 2),
+                                      weights.wrench * np.sum(self.wrenches ** 2)]))
 
-    def norm(self) -> float:
-        """Euclidean norm of the stacked trajectory (unweighted)."""
-        return float(np.sqrt(np.sum(self.com ** 2) + np.sum(self.momentum ** 2)
-                             + np.sum(self.wrenches ** 2)))
+    def scaled_norm(self, weights: ConsensusWeights, dt: float) -> float:
+        """sqrt(Σ_k dt ρ ‖r_k‖²) over the three parts: the norm of the ADMM penalty term (8) on
+        this residual (the Euclidean norm of :meth:`part_norms`)."""
+        return float(np.linalg.norm(self.part_norms(weights, dt)))
 
     def stats(self) -> dict[str, float]:
         """Max and RMS over time of each part's pointwise norm, in physical units."""

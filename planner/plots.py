@@ -5,7 +5,8 @@
   footsteps drawn as oriented sole rectangles (turning walks included);
 - the footsteps of a gait alone (:func:`footsteps_figure`, the README's picture);
 - Fig. 4: the CoM and angular-momentum residues against time, one curve per iteration;
-- a comparison of ADMM with the hierarchical and direct-feedback baselines.
+- a comparison of ADMM with the baselines: residual per iteration (:func:`comparison_figure`) and
+  every measure of ``scripts/bench_planner.py`` per walk (:func:`methods_figure`).
 
 matplotlib is imported lazily with the Agg backend, so the planner runs without a display.
 """
@@ -99,11 +100,16 @@ def _draw_footsteps(ax, footsteps: np.ndarray, yaws: np.ndarray, half_size, labe
 
 
 def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] = (1, 2, 3),
-                  sole_half_size: tuple[float, float] = (0.115, 0.07)) -> Path:
+                  sole_half_size: tuple[float, float] | None = None) -> Path:
     """Fig. 3: CoM in the XY plane, centroidal (solid) and whole-body (dashed), per iteration,
-    over the footsteps as oriented sole rectangles (``sole_half_size`` [m])."""
+    over the footsteps as oriented sole rectangles (``sole_half_size`` [m]; None: the plan's
+    own, ``reference.meta["sole_half_size"]``)."""
     plt = _pyplot()
     reference = result.reference
+    if sole_half_size is None:
+        if "sole_half_size" not in reference.meta:
+            raise ValueError("the reference's meta has no 'sole_half_size': pass sole_half_size")
+        sole_half_size = tuple(reference.meta["sole_half_size"])
     extent = np.ptp(reference.footsteps[..., :2].reshape(-1, 2), axis=0)
     fig, ax = plt.subplots(figsize=(6, 3.5) if extent[1] < 0.5 * extent[0] else (6, 5.5))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -126,9 +132,9 @@ def com_xy_figure(result: "PlanResult", path: Path, iterations: tuple[int, ...] 
 
 
 def footsteps_figure(gaits: Mapping[str, object], path: Path,
-                     sole_half_size: tuple[float, float] = (0.115, 0.07)) -> Path:
+                     sole_half_size: tuple[float, float]) -> Path:
     """The footsteps of each :class:`planner.gait.Gait` in ``gaits`` (title: its key) as
-    oriented sole rectangles, numbered by step, with the swing soles' paths (dotted) and a
+    oriented sole rectangles of half size ``sole_half_size`` [m], numbered by step, with the swing soles' paths (dotted) and a
     heading tick every 5 knots of each swing."""
     plt = _pyplot()
     n = len(gaits)
@@ -191,38 +197,51 @@ def comparison_figure(results: Mapping[str, "PlanResult"], path: Path) -> Path:
     return _finish(fig, path, "iteration", "primal residual ‖Φ_c − Φ_l‖_ρ", "ADMM against the baselines")
 
 
-def methods_figure(table: Mapping[str, Mapping[str, Mapping[str, float]]], path: Path) -> Path:
-    """Final primal residual and CoM gap of each method on each walk (grouped bars, log scale).
+METHOD_PANELS = (
+    # (title, value of one method's row, log scale, bound drawn as a line or None)
+    ("objective (3a), l_c + l_l", lambda row: row["objective"]["total"], False, None),
+    ("CoM gap [mm]", lambda row: 1e3 * row["com_gap_m"], True, None),
+    ("CoM height peak to peak [cm]", lambda row: 1e2 * row["com_height_peak_to_peak_m"], False, 3.0),
+    ("stance-sole drift [mm]", lambda row: 1e3 * row["stance_sole_drift_m"], True, 0.5),
+    ("largest torque change between knots [N m]", lambda row: row["max_torque_jump_Nm"], False, None),
+    ("wall time [s]", lambda row: row["wall_s"], True, None),
+)
+"""The panels of :func:`methods_figure`; the bounds are tests/test_walk_physics.py's."""
 
-    ``table[walk][method]`` holds ``primal_final`` and ``com_max_m_final`` (as written by
-    ``scripts/bench_planner.py``), or ``failed``: a method that failed on a walk has no bar
-    there and an "x" on the axis.
+
+def methods_figure(table: Mapping[str, Mapping[str, Mapping]], path: Path) -> Path:
+    """Every method on every walk, one panel per measure of :data:`METHOD_PANELS` (grouped bars).
+
+    ``table[walk][method]`` is a row of ``scripts/bench_planner.py``'s comparison (its
+    ``score``), or holds ``failed``: a method that failed on a walk has no bar there and an "x"
+    on the axis. Dashed lines: the physics bounds a walk must meet.
     """
     plt = _pyplot()
     walks = list(table)
     methods = list(next(iter(table.values())))
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5))
     width = 0.8 / len(methods)
-    for j, method in enumerate(methods):
-        x = np.arange(len(walks)) + (j - (len(methods) - 1) / 2) * width
-        ok = [w for w in walks if "failed" not in table[w].get(method, {"failed": 1})]
-        xs = [x[walks.index(w)] for w in ok]
-        bars = axes[0].bar(xs, [table[w][method]["primal_final"] for w in ok], width, label=method)
-        axes[1].bar(xs, [1e3 * table[w][method]["com_max_m_final"] for w in ok], width,
-                    color=bars.patches[0].get_facecolor() if bars.patches else None)
-        for ax in axes:
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for ax, (title, value, log, bound) in zip(axes.ravel(), METHOD_PANELS):
+        for j, method in enumerate(methods):
+            x = np.arange(len(walks)) + (j - (len(methods) - 1) / 2) * width
+            ok = [w for w in walks if "failed" not in table[w].get(method, {"failed": 1})]
+            ax.bar([x[walks.index(w)] for w in ok], [value(table[w][method]) for w in ok], width,
+                   label=method, color=colors[j % len(colors)])
             for w in walks:
                 if w not in ok:
                     ax.plot(x[walks.index(w)], 0, "x", color="k", transform=ax.get_xaxis_transform(),
                             clip_on=False)
-    for ax, label in zip(axes, ("final primal residual ‖Φ_c − Φ_l‖_ρ", "final CoM gap [mm]")):
-        ax.set_yscale("log")
-        ax.set_xticks(np.arange(len(walks)), walks)
-        ax.set_ylabel(label)
+        if bound is not None:
+            ax.axhline(bound, ls="--", color="k", lw=0.8, label="bound")
+        if log:
+            ax.set_yscale("log")
+        ax.set_xticks(np.arange(len(walks)), walks, fontsize=8)
+        ax.set_title(title, fontsize=10)
         ax.grid(True, axis="y", which="both", alpha=0.3)
-    axes[0].legend(fontsize=8)
-    fig.suptitle("ADMM against the baselines, per walk")
-    return save_figure(fig, path, dpi=120)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("ADMM against the baselines, per walk (recomputed from each plan's saved q, v)")
+    return save_figure(fig, path, dpi=110)
 
 
 def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "PlanResult"] | None = None

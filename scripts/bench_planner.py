@@ -1,18 +1,23 @@
 #!/usr/bin/env python3
-"""Benchmark the planner on the default walk; prints and writes JSON.
+"""Benchmark the planner and compare every planning method; prints and writes JSON and a figure.
 
-    python scripts/bench_planner.py --out out/bench_planner.json [--repeats 5] [--quick]
+    python scripts/bench_planner.py --out out/bench/bench_planner.json [--repeats 3] [--quick]
 
 Measured in one run, on this process's core:
 - one centroidal solve (CasADi + IPOPT), cold and warm-started, with its knot count;
 - one whole-body solve (Crocoddyl FDDP), cold and warm-started;
-- the same whole-body problem built on example-robot-data's talos_legs for the two steps of
-  Crocoddyl's own bipedal example, next to Crocoddyl's SimpleBipedGaitProblem (the peer);
-- the full ADMM plan: total wall time, per-iteration split, residual after 3 and 10 iterations,
-  the section IV-D dual initialisation, and (unless --quick) ADMM against the two baselines on
-  the default walk and two others.
-Times are wall-clock medians over --repeats runs; the machines here are shared, so compare
-figures of the same run only.
+- (unless --quick) the same whole-body problem built on example-robot-data's talos_legs for the
+  two steps of Crocoddyl's own bipedal example, next to Crocoddyl's SimpleBipedGaitProblem;
+- speed, default walk: ADMM's 10 iterations against the hierarchical pipeline, interleaved
+  ``--repeats`` times (medians), and the iteration at which Boyd's test is met (run on to
+  ``--boyd-limit`` iterations);
+- the comparison: every method (admm, hierarchical, feedback, first_iteration) on each walk
+  (default, step 0.8, 4 x 0.30 m, 3 x 0.50 m fast, a 90° turn; --quick: default and the
+  turn), scored on the paper's unscaled objective (3a) (:func:`planner.admm.paper_objective`),
+  the consensus gaps, the walk's physics recomputed from its saved q, v (planner/audit.py,
+  plus the peak torque and the largest torque change between knots) against the bounds of
+  tests/test_walk_physics.py, and the wall time. ``methods_by_walk.png`` next to ``--out``.
+Times are wall-clock; the machines here are shared, so compare figures of the same run only.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -111,71 +118,140 @@ def _plan_summary(result) -> dict:
     }
 
 
-def bench_admm(quick: bool) -> dict:
-    t0 = time.perf_counter()
+WALKS = {
+    "default": GaitParameters(),
+    "step0.8": GaitParameters(step_length=0.8),
+    "4x0.30m": GaitParameters(n_steps=4, step_length=0.30),
+    "3x0.50m-fast": GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
+    # a 90 degree turn in 6 steps at the width at which its soles clear each other
+    "turn90": GaitParameters(n_steps=6, turn=15.0, step_width=0.20),
+}
+QUICK_WALKS = ("default", "turn90")
+KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
+PHYSICS_BOUNDS = {
+    # the acceptance bounds of tests/test_walk_physics.py: (audit key, bound, "min" or "max")
+    "knees_bent": ("min_knee_flexion", 0.3, "min"),
+    "com_height_steady": ("com_height_peak_to_peak", 0.03, "max"),
+    "stance_soles_still": ("stance_sole_drift", 5e-4, "max"),
+    "soft_touchdowns": ("touchdown_speed", 0.15, "max"),
+    "ends_at_rest": ("final_rest", 1e-2, "max"),
+}
+
+
+def score(planner, result) -> dict:
+    """One method's output on one walk: objective (3a), consensus gaps, physics, time."""
+    from envs import robot
+    from planner.admm import paper_objective
+    from planner.audit import audit
+
+    reference = result.reference
+    report = audit(planner.model, reference, robot.SOLE_FRAMES, KNEES,
+                   sole_half_size=planner.sole_half_size).to_dict()
+    tau = reference.tau
+    last = result.history[-1]
+    physics = {name: (report[key] >= bound if kind == "min" else report[key] < bound)
+               for name, (key, bound, kind) in PHYSICS_BOUNDS.items()}
+    return {
+        "objective": paper_objective(planner, result),
+        "primal_final": last.primal,
+        "com_gap_m": report["com_gap"],
+        "linear_momentum_gap": report["linear_momentum_gap"],
+        "angular_momentum_gap": report["angular_momentum_gap"],
+        "wrench_gap_N": last.force,
+        "com_height_peak_to_peak_m": report["com_height_peak_to_peak"],
+        "stance_sole_drift_m": report["stance_sole_drift"],
+        "touchdown_speed_m_s": report["touchdown_speed"],
+        "min_knee_flexion_rad": report["min_knee_flexion"],
+        "final_rest": report["final_rest"],
+        "cone_violation_N": report["cone_violation"],
+        "peak_torque_Nm": float(np.abs(tau).max()),
+        "max_torque_jump_Nm": float(np.abs(np.diff(tau, axis=0)).max()),
+        "physics_bounds": physics,
+        "physics_bounds_met": bool(all(physics.values())),
+        "iterations": len(result.history),
+        "wall_s": result.wall_time,
+        "stop_reason": reference.meta["stop_reason"],
+    }
+
+
+def bench_speed(repeats: int, boyd_limit: int) -> dict:
+    """ADMM's 10 iterations and the hierarchical pipeline on the default walk, interleaved."""
     planner = _planner()
-    out: dict = {"build_s": time.perf_counter() - t0}
-    ten = planner.plan("admm", max_iterations=10)
-    out["admm_10_iterations"] = _plan_summary(ten)
-    hierarchical = planner.plan("hierarchical")
-    out["hierarchical"] = _plan_summary(hierarchical)
-    out["ratio_admm10_over_hierarchical"] = ten.wall_time / hierarchical.wall_time
-    result = planner.plan("admm")
-    out["admm"] = _plan_summary(result)
-    out["admm"]["stop_reason"] = result.reference.meta["stop_reason"]
-    out["ratio_admm_over_hierarchical"] = result.wall_time / hierarchical.wall_time
-    momentum = result.reference.momentum
-    out["admm"]["linear_momentum_scale"] = float(abs(momentum[:, :3]).max())
-    out["admm"]["angular_momentum_scale"] = float(abs(momentum[:, 3:]).max())
-    zero = _planner(settings=PlannerSettings(admm=ADMMSettings(dual_initialization="zero"))).plan("admm")
-    out["admm_dual_init_zero"] = _plan_summary(zero)
-    walks = {"default": GaitParameters()}
-    if not quick:
-        walks["step0.8"] = GaitParameters(step_length=0.8)
-        walks["4x0.30m"] = GaitParameters(n_steps=4, step_length=0.30)
-        walks["3x0.50m-fast"] = GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1)
+    planner.plan("hierarchical")  # builds the baseline's centroidal problem (not timed)
+    ten, hierarchical = [], []
+    for _ in range(repeats):
+        ten.append(planner.plan("admm", max_iterations=10))
+        hierarchical.append(planner.plan("hierarchical"))
+    admm10 = statistics.median(r.wall_time for r in ten)
+    hier = statistics.median(r.wall_time for r in hierarchical)
+    out = {"admm_10_iterations": _plan_summary(ten[-1]), "hierarchical": _plan_summary(hierarchical[-1]),
+           "admm_10_wall_s_median": admm10, "hierarchical_wall_s_median": hier,
+           "admm_10_wall_s_all": [r.wall_time for r in ten],
+           "hierarchical_wall_s_all": [r.wall_time for r in hierarchical],
+           "ratio_admm10_over_hierarchical": admm10 / hier, "repeats": repeats}
+    long = planner.plan("admm", max_iterations=boyd_limit)
+    met = long.reference.meta["stop_reason"].startswith("converged")
+    out["boyd"] = {"limit": boyd_limit, "met": met, "iteration": long.history[-1].iteration if met else None,
+                   "stop_reason": long.reference.meta["stop_reason"],
+                   "primal": [h.primal for h in long.history], "dual": [h.dual for h in long.history],
+                   "primal_tolerance": [h.primal_tolerance for h in long.history],
+                   "dual_tolerance": [h.dual_tolerance for h in long.history]}
+    zero = _planner(settings=PlannerSettings(admm=ADMMSettings(dual_initialization="zero"))).plan(
+        "admm", max_iterations=10)
+    out["admm_10_dual_init_zero"] = _plan_summary(zero)
+    return out
+
+
+def bench_methods(walks: dict) -> dict:
+    """Every method on every walk, each scored by :func:`score` (a failure is a result too)."""
     comparison = {}
     for name, gait in walks.items():
-        p = planner if name == "default" else _planner(gait)
+        planner = _planner(gait)
         comparison[name] = {}
         for method in METHODS:
-            r = {"admm": result, "hierarchical": hierarchical}.get(method) if name == "default" else None
             try:
-                r = r if r is not None else p.plan(method)
-            except PlanningError as exc:  # a baseline that fails is a result too
+                result = planner.plan(method)
+            except PlanningError as exc:
                 comparison[name][method] = {"failed": str(exc)}
                 continue
-            comparison[name][method] = {"primal_final": r.history[-1].primal,
-                                        "com_max_m_final": r.history[-1].com,
-                                        "iterations": len(r.history), "wall_s": r.wall_time}
-    out["methods"] = comparison
-    return out
+            comparison[name][method] = score(planner, result)
+            row = comparison[name][method]
+            print(f"{name:13s} {method:15s} (3a) {row['objective']['total']:8.2f} (l_c {row['objective']['centroidal']:7.2f}, "
+                  f"l_l {row['objective']['wholebody']:6.3f})  CoM gap {1e3 * row['com_gap_m']:6.2f} mm  "
+                  f"bob {100 * row['com_height_peak_to_peak_m']:4.2f} cm  drift {1e3 * row['stance_sole_drift_m']:4.2f} mm  "
+                  f"touch {row['touchdown_speed_m_s']:.3f} m/s  tau {row['peak_torque_Nm']:5.1f} N m  "
+                  f"jump {row['max_torque_jump_Nm']:5.1f} N m  {row['wall_s']:5.2f} s  "
+                  f"bounds {'met' if row['physics_bounds_met'] else 'MISSED'}", flush=True)
+    return comparison
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("out/bench_planner.json"))
+    parser.add_argument("--out", type=Path, default=Path("out/bench/bench_planner.json"))
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--quick", action="store_true", help="default walk only, no talos peer")
+    parser.add_argument("--boyd-limit", type=int, default=100,
+                        help="iterations the default walk's ADMM runs on to find where Boyd's test is met")
+    parser.add_argument("--quick", action="store_true", help="two walks (default, turn90), no talos peer")
     args = parser.parse_args(argv)
     report = {"subproblems": bench_subproblems(args.repeats)}
     print(json.dumps(report["subproblems"], indent=2), flush=True)
     if not args.quick:
         report["talos_legs"] = bench_talos()
         print(json.dumps(report["talos_legs"], indent=2), flush=True)
-    report["plan"] = bench_admm(args.quick)
-    plan = report["plan"]
-    admm = plan["admm_10_iterations"]
-    print(f"ADMM, 10 iterations: {admm['wall_s']:.2f} s wall (centroidal {admm['centroidal_s']:.2f} s, "
-          f"whole-body {admm['wholebody_s']:.2f} s, other {admm['other_s']:.2f} s); "
-          f"primal {admm['primal'][0]:.3e} -> {admm['primal_after_3']:.3e} (it. 3) -> "
-          f"{admm['primal_final']:.3e} (it. 10); {admm['wall_s'] / plan['hierarchical']['wall_s']:.2f}x "
-          f"the hierarchical pipeline ({plan['hierarchical']['wall_s']:.2f} s)")
-    print(f"ADMM to Boyd's test or {plan['admm']['iterations']} iterations: {plan['admm']['wall_s']:.2f} s, "
-          f"{plan['admm']['stop_reason']}")
-    print(json.dumps(plan["methods"], indent=2))
+    speed = report["speed"] = bench_speed(args.repeats, args.boyd_limit)
+    admm = speed["admm_10_iterations"]
+    print(f"ADMM, 10 iterations: {speed['admm_10_wall_s_median']:.2f} s wall, median of {args.repeats} "
+          f"(last: centroidal {admm['centroidal_s']:.2f} s, whole-body {admm['wholebody_s']:.2f} s, other "
+          f"{admm['other_s']:.2f} s); primal {admm['primal'][0]:.3e} -> {admm['primal_after_3']:.3e} (it. 3) -> "
+          f"{admm['primal_final']:.3e} (it. 10); {speed['ratio_admm10_over_hierarchical']:.2f}x the hierarchical "
+          f"pipeline ({speed['hierarchical_wall_s_median']:.2f} s) in the same run", flush=True)
+    boyd = speed["boyd"]
+    print(f"Boyd's test: {'met at iteration ' + str(boyd['iteration']) if boyd['met'] else 'not met'} "
+          f"(limit {boyd['limit']}): {boyd['stop_reason']}", flush=True)
+    walks = {name: WALKS[name] for name in (QUICK_WALKS if args.quick else WALKS)}
+    report["methods"] = bench_methods(walks)
     from planner.plots import methods_figure
-    figure = methods_figure(plan["methods"], args.out.with_name("methods_by_walk.png"))
+    figure = methods_figure(report["methods"], args.out.with_name("methods_by_walk.png"))
     print(f"wrote {figure}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))

@@ -43,8 +43,11 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="sideways displacement per step [m], positive to the left: the walk ends "
                         "steps x M to the side")
     p.add_argument("--max-iters", type=int, default=ADMMSettings().max_iterations,
-                   help="ADMM (or feedback) iterations")
-    p.add_argument("--method", choices=METHODS, default="admm")
+                   help="most ADMM (or feedback) iterations; ADMM stops earlier at Boyd's test")
+    p.add_argument("--method", choices=METHODS, default="admm",
+                   help="admm: Algorithm 1; hierarchical: a standalone centroidal plan holding the CoM "
+                        "height, tracked once with strong weights; feedback: alternate without a dual, "
+                        "strong tracking; first_iteration: ADMM's iteration 1 alone")
     p.add_argument("--dual-init", choices=("residual", "zero"), default="residual",
                    help="initial dual: Algorithm 1 line 3, or zero (the section IV-D variant)")
     p.add_argument("--out", type=Path, default=Path("out/walk.npz"), help="reference file (.npz)")
