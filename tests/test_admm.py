@@ -10,8 +10,11 @@ import pinocchio as pin
 import pytest
 
 from envs import robot
-from planner.admm import ADMMSettings, ConsensusPlanner, PlannerSettings
+from planner.admm import (ADMMSettings, ConsensusPlanner, PlannerSettings, balance_penalties, paper_objective,
+                          residuals, tolerances)
+from planner.audit import audit
 from planner.centroidal import CentroidalSettings
+from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
 from planner.gait import GaitParameters
 from planner.reference import WalkingReference
@@ -176,7 +179,25 @@ def test_unknown_method_and_bad_iterations(planner):
 def test_bad_sole_frame_is_refused():
     with pytest.raises(ValueError, match="no sole frame"):
         ConsensusPlanner(robot.load_pinocchio_model(), "LEFT_FOOT", robot.RIGHT_SOLE,
-                         robot.half_sitting_configuration())
+                         robot.half_sitting_configuration(), sole_half_size=robot.SOLE_HALF_SIZE)
+
+
+def test_sole_size_is_the_planners_argument_only():
+    """The soles' size has one source: the planner's argument (no default), which both
+    problems' cones and the reference's meta use."""
+    arguments = hrp2_planner_arguments()
+    del arguments["sole_half_size"]
+    with pytest.raises(TypeError, match="sole_half_size"):
+        ConsensusPlanner(**arguments)
+    with pytest.raises(ValueError, match="sole_half_size"):
+        ConsensusPlanner(**arguments, sole_half_size=(0.1, -0.05))
+    planner = ConsensusPlanner(**arguments, sole_half_size=(0.1, 0.05))
+    assert planner.wholebody.settings.sole_half_size == (0.1, 0.05)
+    assert planner.centroidal.sole_half_size == (0.1, 0.05)
+    # the centroidal cone's CoP rows are those of a 0.2 x 0.1 m sole: |τ_x| ≤ 0.05 f_z
+    w = np.array([0.0, 0.0, 100.0, 5.0, 0.0, 0.0])  # CoP 5 cm sideways: on the edge
+    A, ub = planner.centroidal.cone_A, planner.centroidal.cone_ub
+    assert np.max(A @ w - ub) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_subproblem_failure_names_subproblem_and_iteration():
@@ -236,3 +257,187 @@ def test_boyd_stopping_test_stops_the_loop_and_says_why():
     for record in result.history[1:-1]:
         assert record.primal > record.primal_tolerance or record.dual > record.dual_tolerance
     assert result.reference.meta["stop_reason"].startswith(f"converged: Boyd's test met at iteration {last.iteration}")
+
+
+# ---------------------------------------------------------------------- residuals and Boyd's test
+DT = 0.5
+RHO = ConsensusWeights(com=1.0, momentum=1e-2, wrench=1e-4)
+
+
+def _one_interval(com=0.0, momentum=0.0, wrench=0.0) -> Consensus:
+    """A consensus trajectory of one interval (two knots) filled with the given values."""
+    return Consensus(np.full((2, 3), float(com)), np.full((2, 6), float(momentum)),
+                     np.full((1, 2, 6), float(wrench)))
+
+
+def test_consensus_norms_weigh_each_part_by_its_own_penalty():
+    """Hand computation: a CoM entry of 3 m, a momentum entry of 4 kg m/s and a wrench entry
+    of 100 N, alone in their parts, over dt = 0.5 s: sqrt(0.5 ρ x²) each."""
+    x = Consensus.zeros(1)
+    x.com[1, 2] = 3.0
+    x.momentum[0, 4] = 4.0
+    x.wrenches[0, 1, 2] = 100.0
+    expected = [np.sqrt(0.5 * 1.0 * 9.0), np.sqrt(0.5 * 1e-2 * 16.0), np.sqrt(0.5 * 1e-4 * 1e4)]
+    np.testing.assert_allclose(x.part_norms(RHO, DT), expected, rtol=1e-12)
+    assert x.scaled_norm(RHO, DT) == pytest.approx(np.sqrt(0.5 * (9.0 + 0.16 + 1.0)), rel=1e-12)
+    # the momentum weighted with ρ_c instead of ρ_m, or the wrench with ρ_m, gives another norm
+    assert x.part_norms(RHO, DT)[1] != pytest.approx(np.sqrt(0.5 * 1.0 * 16.0))
+    assert x.part_norms(RHO, DT)[2] != pytest.approx(np.sqrt(0.5 * 1e-2 * 1e4))
+
+
+def test_residuals_are_boyds_in_the_scaled_variables():
+    """r = ‖Φ_c − Φ_l‖, s = ‖σ (Φ_l − Φ_l_previous)‖, per part, by hand."""
+    phi_c, phi_l, previous = _one_interval(2.0, 1.0, 10.0), _one_interval(1.0, 1.0, 7.0), _one_interval(1.0, 3.0, 7.0)
+    out = residuals(phi_c, phi_l, previous, RHO, DT, sigma=(1.0, 0.5, 4.0))
+    # primal parts: CoM 1 m in 6 entries, momentum 0, wrench 3 N in 12 entries
+    np.testing.assert_allclose(out["primal"], [np.sqrt(0.5 * 6), 0.0, np.sqrt(0.5 * 1e-4 * 12 * 9)], rtol=1e-12)
+    # dual parts: CoM 0, momentum 0.5 * (-2) in 12 entries, wrench 0
+    np.testing.assert_allclose(out["dual"], [0.0, np.sqrt(0.5 * 1e-2 * 12 * 1.0), 0.0], rtol=1e-12)
+    assert np.all(np.isnan(residuals(phi_c, phi_l, None, RHO, DT)["dual"]))
+
+
+def test_boyd_tolerances_by_hand():
+    """ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖, ‖Φ_l‖), ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖, √p = ‖1‖_ρ."""
+    phi_c, phi_l, phi_d = _one_interval(2.0, 0.0, 0.0), _one_interval(1.0, 10.0, 0.0), _one_interval(0.0, 0.0, 50.0)
+    root_p = np.sqrt(0.5 * (1.0 * 6 + 1e-2 * 12 + 1e-4 * 12))
+    norm_c = np.sqrt(0.5 * 6 * 4.0)                    # 2 m in 6 CoM entries
+    norm_l = np.sqrt(0.5 * (6 * 1.0 + 1e-2 * 12 * 100.0))  # 1 m, 10 kg m/s
+    norm_d = np.sqrt(0.5 * 1e-4 * 12 * (3 * 50.0) ** 2)    # σ_λ = 3 on 50 N
+    eps_pri, eps_dual = tolerances(phi_c, phi_l, phi_d, RHO, DT, 1e-4, 1e-3, sigma=(1.0, 1.0, 3.0))
+    assert eps_pri == pytest.approx(root_p * 1e-4 + 1e-3 * max(norm_c, norm_l), rel=1e-12)
+    assert eps_dual == pytest.approx(root_p * 1e-4 + 1e-3 * norm_d, rel=1e-12)
+
+
+def test_recorded_residuals_and_tolerances_match_a_numpy_recomputation(planner, admm):
+    """The loop's records, recomputed from the consensus history alone (Φ_d rebuilt from
+    lines 3 and 7 of Algorithm 1), with the norms written out in numpy."""
+    dt, w = planner.gait.dt, ADMMSettings().weights
+
+    def norm(com, momentum, wrenches):
+        return np.sqrt(dt * (w.com * np.sum(com ** 2) + w.momentum * np.sum(momentum ** 2)
+                             + w.wrench * np.sum(wrenches ** 2)))
+
+    n = planner.gait.n_knots
+    root_p = np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n))
+    history = admm.consensus_history
+    dual_c = history[0][0].com - history[0][1].com
+    dual_m = history[0][0].momentum - history[0][1].momentum
+    dual_w = history[0][0].wrenches - history[0][1].wrenches
+    for k in range(1, len(history)):
+        (phi_c, phi_l), (_, previous) = history[k], history[k - 1]
+        record = admm.history[k]
+        dual_c = dual_c + phi_c.com - phi_l.com
+        dual_m = dual_m + phi_c.momentum - phi_l.momentum
+        dual_w = dual_w + phi_c.wrenches - phi_l.wrenches
+        primal = norm(phi_c.com - phi_l.com, phi_c.momentum - phi_l.momentum, phi_c.wrenches - phi_l.wrenches)
+        dual = norm(phi_l.com - previous.com, phi_l.momentum - previous.momentum, phi_l.wrenches - previous.wrenches)
+        assert record.primal == pytest.approx(primal, rel=1e-9)
+        assert record.dual == pytest.approx(dual, rel=1e-9)
+        eps_pri = root_p * 1e-4 + 1e-3 * max(norm(phi_c.com, phi_c.momentum, phi_c.wrenches),
+                                             norm(phi_l.com, phi_l.momentum, phi_l.wrenches))
+        assert record.primal_tolerance == pytest.approx(eps_pri, rel=1e-9)
+        assert record.dual_tolerance == pytest.approx(root_p * 1e-4 + 1e-3 * norm(dual_c, dual_m, dual_w), rel=1e-9)
+        assert (record.rho_com, record.rho_momentum, record.rho_wrench) == (w.com, w.momentum, w.wrench)
+
+
+def test_residual_balancing_keeps_the_unscaled_dual():
+    """Boyd's rule, per part: the CoM primal 20 times its dual doubles ρ_c, the wrench dual 20
+    times its primal halves ρ_λ, the momentum (ratio 1) is left; y = ρ Φ_d is unchanged."""
+    phi_d = _one_interval(0.3, -2.0, 40.0)
+    penalty, scaled = balance_penalties(RHO, phi_d, np.array([2.0, 1.0, 0.05]), np.array([0.1, 1.0, 1.0]),
+                                        ratio=10.0, factor=2.0)
+    assert (penalty.com, penalty.momentum, penalty.wrench) == (2.0, 1e-2, 5e-5)
+    np.testing.assert_allclose(penalty.com * scaled.com, RHO.com * phi_d.com)
+    np.testing.assert_allclose(penalty.momentum * scaled.momentum, RHO.momentum * phi_d.momentum)
+    np.testing.assert_allclose(penalty.wrench * scaled.wrenches, RHO.wrench * phi_d.wrenches)
+    same, unchanged = balance_penalties(RHO, phi_d, np.ones(3), np.ones(3), ratio=10.0, factor=2.0)
+    assert same == RHO and unchanged is phi_d
+
+
+# ---------------------------------------------------------------------- baselines and objective (3a)
+KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
+
+
+def _physics_bounds_met(report) -> dict[str, bool]:
+    """The bounds of tests/test_walk_physics.py."""
+    return {"knees": report.min_knee_flexion >= 0.3, "com_height": report.com_height_peak_to_peak < 0.03,
+            "drift": report.stance_sole_drift < 5e-4, "touchdown": report.touchdown_speed < 0.15,
+            "rest": report.final_rest < 1e-2}
+
+
+@pytest.fixture(scope="module")
+def hierarchical(planner):
+    return planner.plan("hierarchical")
+
+
+def test_hierarchical_plan_holds_the_com_height_and_passes_the_physics_bounds(planner, hierarchical):
+    """The baseline's standalone centroidal plan holds the CoM height, its tracked walk meets the
+    bounds ADMM's walk meets (recomputed from the saved q, v); the ADMM's own first centroidal
+    plan (CoM-height weight 1) would not."""
+    report = audit(planner.model, hierarchical.reference, robot.SOLE_FRAMES, KNEES,
+                   sole_half_size=robot.SOLE_HALF_SIZE)
+    assert all(_physics_bounds_met(report).values()), report
+    assert np.ptp(hierarchical.reference.centroidal_com[:, 2]) < 0.03
+    assert np.ptp(planner.centroidal.solve_initial().com[:, 2]) > 0.03
+    assert hierarchical.reference.meta["method"] == "hierarchical" and len(hierarchical.history) == 1
+    # strong tracking: the whole-body CoM is within a few millimetres of the plan's
+    assert report.com_gap < 5e-3
+
+
+def test_feedback_tracks_with_the_strong_weights(monkeypatch):
+    """Every whole-body solve of ``feedback`` uses ADMMSettings.hierarchical_weights; ADMM's use ρ."""
+    planner = make_planner()
+    seen = {}
+    solve = planner.wholebody.solve
+
+    def spy(reference, weights=None, **kwargs):
+        seen.setdefault(method, []).append(weights)
+        return solve(reference, weights, **kwargs)
+
+    monkeypatch.setattr(planner.wholebody, "solve", spy)
+    results = {}
+    for method in ("feedback", "admm"):
+        results[method] = planner.plan(method, max_iterations=3)
+    assert seen["feedback"] == [ADMMSettings().hierarchical_weights] * 3
+    assert seen["admm"] == [ADMMSettings().weights] * 3
+    # tracked strongly, the whole-body CoM stays within a few millimetres of the centroidal one
+    assert results["feedback"].history[-1].com < 5e-3
+
+
+def test_paper_objective_is_the_subproblems_own_costs(planner):
+    """(3a) on ADMM's iteration 1: l_c is the first centroidal solve's own (IPOPT) cost, and
+    the whole-body solve's cost minus l_l is its tracking terms, written out by hand:
+    Σ_k dt ρ/2 ‖Φ_c − Φ_l‖² over the knots (CoM, momentum) and intervals (wrenches)."""
+    first = planner.plan("first_iteration")
+    objective = paper_objective(planner, first)
+    assert objective["centroidal"] == pytest.approx(first.centroidal.cost, rel=1e-9)
+    r = first.centroidal.consensus - first.wholebody.consensus
+    w, dt = ADMMSettings().weights, planner.gait.dt
+    tracking = dt / 2 * (w.com * np.sum(r.com ** 2) + w.momentum * np.sum(r.momentum ** 2)
+                         + w.wrench * np.sum(r.wrenches ** 2))
+    assert first.wholebody.cost - objective["wholebody"] == pytest.approx(tracking, rel=1e-6)
+    assert objective["total"] == pytest.approx(objective["centroidal"] + objective["wholebody"])
+    assert objective["admm_fixed_point"] == pytest.approx(0.01 * objective["centroidal"] + objective["wholebody"])
+
+
+def test_admm_trades_objective_3a_for_its_own_fixed_point(planner, admm, hierarchical):
+    """ADMM's steps minimise 0.01 l_c + l_l: on that objective it beats the hierarchical plan,
+    on the unscaled (3a) it does not (the trade the README reports)."""
+    ours, theirs = paper_objective(planner, admm), paper_objective(planner, hierarchical)
+    assert ours["admm_fixed_point"] < theirs["admm_fixed_point"]
+    assert ours["wholebody"] < theirs["wholebody"]
+    assert ours["total"] > theirs["total"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gait", [
+    GaitParameters(step_length=0.8),
+    GaitParameters(n_steps=4, step_length=0.30),
+    GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
+    GaitParameters(n_steps=6, turn=15.0, step_width=0.20),
+], ids=["step0.8", "4x0.30m", "3x0.50m-fast", "turn90"])
+def test_hierarchical_passes_the_physics_bounds_on_other_walks(gait):
+    planner = make_planner(gait)
+    report = audit(planner.model, planner.plan("hierarchical").reference, robot.SOLE_FRAMES, KNEES,
+                   sole_half_size=robot.SOLE_HALF_SIZE)
+    assert all(_physics_bounds_met(report).values()), report
