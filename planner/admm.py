@@ -241,9 +241,10 @@ def tolerances(phi_c: Consensus, phi_l: Consensus, phi_d: Consensus, weights: Co
 def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
             weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
             wholebody: WholeBodySolution,
-            tolerances: tuple[float, float] = (float("nan"), float("nan")),
+            thresholds: tuple[float, float] = (float("nan"), float("nan")),
             penalty: ConsensusWeights | None = None) -> IterationRecord:
-    """The record of one iteration; ``weights`` = ρ⁰ (the norms), ``penalty`` = ρᵏ (the steps)."""
+    """The record of one iteration; ``weights`` = ρ⁰ (the norms), ``penalty`` = ρᵏ (the steps),
+    ``thresholds`` = Boyd's (ε_pri, ε_dual)."""
     penalty = weights if penalty is None else penalty
     sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
     parts = residuals(phi_c, phi_l, phi_l_previous, weights, dt, sigma)
@@ -258,7 +259,7 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         cost_centroidal=float(centroidal.cost), cost_wholebody=float(wholebody.cost),
         iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
-        primal_tolerance=float(tolerances[0]), dual_tolerance=float(tolerances[1]),
+        primal_tolerance=float(thresholds[0]), dual_tolerance=float(thresholds[1]),
         rho_com=float(penalty.com), rho_momentum=float(penalty.momentum), rho_wrench=float(penalty.wrench),
     )
 
@@ -438,9 +439,9 @@ class ConsensusPlanner:
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
-        def log(iteration, d_c, d_l, phi_l_previous, tolerances=(float("nan"), float("nan"))):
+        def log(iteration, d_c, d_l, phi_l_previous, thresholds=(float("nan"), float("nan"))):
             record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
-                             tolerances, penalty)
+                             thresholds, penalty)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
