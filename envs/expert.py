@@ -125,6 +125,8 @@ _N_R = NV + 12 + 3 + 12 + NJ
 """Rows of the task stack S (posture, wrench, CoM, swing left, swing right, torque)."""
 _N_RB = _N_R + 18
 """Rows of [r; b]."""
+_N_DIAG = NV + 12
+"""The first rows of S (posture, wrench): a constant diagonal, one per variable."""
 
 
 def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -305,6 +307,9 @@ class InverseDynamicsController:
         self._sw_post = np.sqrt(w)
         self._S[:nv, :nv] = np.diag(self._sw_post)
         self._S[nv:nv + 12, nv:] = np.sqrt(g.w_wrench) * np.eye(12)
+        # those rows are S[:_N_DIAG] = diag(d): SᵀS = diag(d²) + UᵀU, U the other rows
+        self._d = np.concatenate([self._sw_post, np.full(12, np.sqrt(g.w_wrench))])
+        self._d2 = self._d * self._d
         self._s_com = np.sqrt(g.w_com)
         self._s_sw = np.sqrt(g.w_swing)
         self._s_tau = np.sqrt(g.w_torque)
@@ -397,7 +402,7 @@ class InverseDynamicsController:
     _VIEW_KEYS = ("_A", "_b", "_H_view", "_g_view", "_K_AT", "_A_fb_a", "_A_fb_f", "_b_fb",
                   "_A_rows", "_A_rows_f", "_S_com", "_S_sw", "_S_tau", "_T_a", "_T_f",
                   "_jac_rows", "_jac_fb_t", "_jac_j_t", "_sole_R", "_sole_p", "_drift_flat",
-                  "_log_flat")
+                  "_log_flat", "_S_dense", "_H_diag")
 
     def _views(self) -> None:
         """Views of the KKT buffers written every call (rebuilt after unpickling)."""
@@ -415,6 +420,8 @@ class InverseDynamicsController:
         self._S_sw = [S[sw, :nv] for sw in self._r_sw]
         self._S_tau = S[self._r_tau]
         self._T_a, self._T_f = T[:, :nv], T[:, nv:]
+        self._S_dense = S[_N_DIAG:]
+        self._H_diag = K.reshape(-1)[:n * (n + self.n_eq) + n:n + self.n_eq + 1][:n]
         self._jac_rows = [self._jac_f[6 * i:6 * i + 6] for i in range(2)]
         self._jac_fb_t, self._jac_j_t = self._jac_f[:, :6].T, self._jac_f[:, 6:].T
         self._sole_R = self._sole_placements[:, :3, :3]  # the soles' rotations
@@ -583,8 +590,8 @@ class InverseDynamicsController:
     # ----------------------------------------------------------------- control
     def action(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) normalised torques τ / τ_max, clipped to [-1, 1]."""
-        action = np.divide(self.torques(qpos, qvel, t), self.tau_max)
-        return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
+        # (the torques are within ±τ_max, so each ratio is within [-1, 1]: x / x = 1 exactly)
+        return np.divide(self.torques(qpos, qvel, t), self.tau_max)
 
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
@@ -640,7 +647,6 @@ class InverseDynamicsController:
         Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
         h = pin.nonLinearEffects(model, data, q, v)
 
-        S = self._S
         if contacts != self._mode:
             self._set_mode(contacts)
         # [r; b] = w ⊙ ρ − G z (see _rhs_map): z the state part, ρ the reference part
@@ -674,10 +680,13 @@ class InverseDynamicsController:
         np.multiply(T, self._s_tau, out=self._S_tau)
         t0 = h[6:]
 
-        St = S.T
-        self._H_view[:] = St @ S
+        # H = SᵀS, g = Sᵀr: the posture and wrench rows of S are a constant diagonal D
+        U = self._S_dense
+        np.matmul(U.T, U, out=self._H_view)
+        self._H_diag += self._d2
         self._K_AT[:] = self._A.T
-        self._g_view[:] = St @ r
+        g = np.matmul(U.T, r[_N_DIAG:], out=self._g_view)
+        g += self._d * r[:_N_DIAG]
         _, _, x_y, info = lapack.dgesv(self._K, self._rhs)
         x = x_y[:self.n]
         tau = T @ x + t0
