@@ -361,8 +361,8 @@ class InverseDynamicsController:
         - posture: r = √w_q (a_k + K_d v_ref − (K_d v − K_p ⊖(q_ref, q)));
         - wrench: r = √w_f f_ref;
         - CoM: r = √w_com (c̈_k + K_p c_ref + K_d ċ_ref − (K_p c + K_d J_c v + J̇_c v));
-        - swinging sole i: r = √w_sw (ẍ_ref + K_d ẋ_ref + K_p [p_ref; 0] − (K_d J_i v + K_p [p; −log(R_ref Rᵀ)] + J̇_i v)),
-          zero for a stance sole;
+        - swinging sole i: r = √w_sw (ẍ_ref + K_d ẋ_ref + K_p [p_ref; 0]
+          − (K_d J_i v + K_p [p; −log(R_ref Rᵀ)] + J̇_i v)), zero for a stance sole;
         - torque: r = √w_τ (τ_ref − h_j);
         - b: −h_b (floating base), −(J̇_i v + K_c J_i v) (stance sole i), 0 (swinging).
         """

@@ -252,10 +252,12 @@ def _has_display() -> tuple[bool, str]:
     return True, ""
 
 
-_VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_xmat", "_sole_quat_rows",
-              "_src_parts", "_src", "_y", "_y_vel", "_y_preview", "_offset", "_offset_points",
-              "_rotated", "_rotated_obs", "_heading_x", "_heading_y", "_headings", "_qvel_lin",
-              "_base_pos", "_joints", "_w", "_w_rows", "_e")
+_VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_pos", "_sole_xmat",
+              "_sole_quat_rows", "_src_parts", "_src", "_y", "_y_vel", "_y_preview", "_offset",
+              "_offset_points", "_rotated", "_rotated_obs", "_heading_x", "_heading_y",
+              "_headings", "_qvel_lin", "_base_pos", "_joints", "_w", "_w_rows", "_e")
+"""HRP2WalkEnv attributes that are views of its MjData or scratch buffers (not pickled: rebuilt
+by ``_views``)."""
 
 
 class HRP2WalkEnv(gym.Env):
@@ -637,14 +639,15 @@ class HRP2WalkEnv(gym.Env):
             mujoco.mj_setConst(m, d)
         qpos, qvel = self.track.start_state(start)
         noise = self.reset_noise_scale
-        qpos[7:] += rng.uniform(-noise, noise, NJ)
-        qvel += rng.uniform(-noise, noise, qvel.shape)
+        draw = rng.uniform(-noise, noise, NJ + len(qvel))  # joint angles, then velocities
+        qpos[7:] += draw[:NJ]
+        qvel += draw[NJ:]
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = qpos
-        d.qvel[:] = qvel
+        self._qpos[:] = qpos
+        self._qvel[:] = qvel
         mujoco.mj_kinematics(m, d)
-        lowest = min(d.site_xpos[s][2] for s in self._sole_sites)
-        d.qpos[2] -= lowest  # put the lowest sole on the floor
+        left, right = self._sole_pos
+        self._qpos[2] -= min(left[2], right[2])  # put the lowest sole on the floor
         mujoco.mj_forward(m, d)
         self.start_time = self.time = start
         self._steps = 0
@@ -776,8 +779,8 @@ class HRP2WalkEnv(gym.Env):
             self._sole_xmat = (d.site_xmat[left], d.site_xmat[right])
             quats = (self._sole_quat[0], self._sole_quat[1])
         self._sole_quat_rows = (self._sole_quat[0], self._sole_quat[1])
-        self._src_parts = (d.qpos, d.qvel, self._com_row, d.site_xpos[left], d.site_xpos[right],
-                           *quats)
+        self._sole_pos = (d.site_xpos[left], d.site_xpos[right])
+        self._src_parts = (d.qpos, d.qvel, self._com_row, *self._sole_pos, *quats)
         self._src = np.empty(19 + 18 + 3 + 6 + 8)
         # rows of Y (rotated into the base frame as Y @ R): −e_z (gravity), the base's linear
         # velocity (world), then the preview knots' CoM and soles minus the base position, then
