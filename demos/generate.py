@@ -29,10 +29,15 @@ other machines need no shared file system.
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
 import json
 import logging
 import os
+import signal
+import socket
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -40,11 +45,74 @@ from pathlib import Path
 from typing import Callable, Iterator
 
 from demos.walk import (WALK_OK, GenerationConfig, WalkRecord, finished_walks,
-                        remove_partial_walks, run_walk, write_walk)
+                        remove_damaged_walks, remove_partial_walks, run_walk, write_walk)
 
 BACKENDS = ("process", "ray")
 DEFAULT_DATASET_ID = "hrp2walk/admm-expert-v0"
 logger = logging.getLogger("demos.generate")
+
+
+def check_dataset_id(out: str | os.PathLike, dataset_id: str) -> tuple[str | None, str, int]:
+    """Parse ``dataset_id`` with Minari's parser (``(namespace/)name-v<version>``, the version
+    required) and check that the dataset and the run's working folder stay inside ``out``;
+    returns (namespace, name, version). Raises ``ValueError`` naming the id."""
+    from minari.dataset.minari_dataset import parse_dataset_id
+    if not isinstance(dataset_id, str):
+        raise ValueError(f"--dataset-id must be a string, got {dataset_id!r}")
+    try:
+        parsed = parse_dataset_id(dataset_id)
+    except TypeError as exc:  # (Minari's parser matched no version: int(None))
+        raise ValueError(f"--dataset-id {dataset_id!r} has no version: Minari ids end in "
+                         f"-v<version>, e.g. {dataset_id + '-v0'!r}") from exc
+    except ValueError as exc:
+        raise ValueError(f"--dataset-id {dataset_id!r} is not a Minari dataset id "
+                         f"'(namespace/)name-v<version>' (e.g. {DEFAULT_DATASET_ID!r}): "
+                         f"{exc}") from exc
+    root = Path(out).resolve()
+    for path in (Path(out) / dataset_id, work_dir(out, dataset_id)):
+        resolved = path.resolve()
+        if resolved == root or root not in resolved.parents:
+            raise ValueError(f"--dataset-id {dataset_id!r} leads outside --out {str(out)!r} "
+                             f"({resolved})")
+    if any(part in ("", ".", "..") or part.startswith(".") for part in dataset_id.split("/")):
+        raise ValueError(f"--dataset-id {dataset_id!r} has an empty, '.' or hidden path part")
+    return parsed
+
+
+def check_run_settings(out: str | os.PathLike, dataset_id: str, backend: str, workers: int,
+                       ray_address: str | None) -> None:
+    """Every setting of :func:`generate` but the config (checked by ``GenerationConfig``
+    itself), before any walk runs; raises ``ValueError`` naming the setting."""
+    _check_backend(backend, workers, ray_address)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a folder")
+    check_dataset_id(out, dataset_id)
+
+
+def _check_backend(backend: str, workers: int, ray_address: str | None) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    if ray_address is not None:
+        if backend != "ray":
+            raise ValueError(f"--ray-address {ray_address!r} needs --backend ray")
+        if not isinstance(ray_address, str) or not ray_address.strip():
+            raise ValueError(f"--ray-address must be 'auto', 'HOST:PORT' or 'ray://HOST:PORT', "
+                             f"got {ray_address!r}")
+        if ray_address not in ("auto", "local"):
+            _split_address(ray_address)
+
+
+def _split_address(address: str) -> tuple[str, int]:
+    """(host, port) of ``HOST:PORT`` or ``ray://HOST:PORT``; ``ValueError`` naming it else."""
+    rest = address[len("ray://"):] if address.startswith("ray://") else address
+    host, sep, port = rest.rpartition(":")
+    if not (sep and host and port.isdigit() and 0 < int(port) < 65536):
+        raise ValueError(f"--ray-address {address!r} must be 'auto', 'HOST:PORT' or "
+                         f"'ray://HOST:PORT'")
+    return host.strip("[]"), int(port)
 
 
 def work_dir(out: Path, dataset_id: str) -> Path:
@@ -64,6 +132,8 @@ class RunStats:
     """Walks of this run whose planning failed (PlanningError or invalid gait)."""
     partial_removed: int = 0
     """Temporary folders of walks in flight when an earlier run was killed, removed."""
+    damaged_rerun: list[int] = field(default_factory=list)
+    """Finished walks whose files no longer matched their checksums: removed and run again."""
     wall_seconds: float = 0.0
     plan_seconds: float = 0.0
     rollout_seconds: float = 0.0
@@ -102,6 +172,33 @@ def _check_config(directory: Path, config: GenerationConfig) -> None:
 
 
 # ---------------------------------------------------------------------- backends
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _worker_init(parent: int, pid_file: str | None) -> None:
+    """Process-pool worker start-up: die with the driver. ``PR_SET_PDEATHSIG`` (Linux) has the
+    kernel send SIGKILL to this worker when its parent dies, whatever killed it (SIGKILL
+    included); the parent check after it closes the race of a parent that died before. SIGINT
+    is ignored (Ctrl-C reaches the whole process group: the driver alone decides, and stops
+    the workers). ``pid_file``: this worker's pid is appended to it (for tests and tools)."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_SET_PDEATHSIG) failed")
+    else:  # elsewhere: a thread that exits when the driver is gone
+        def watch() -> None:
+            while os.getppid() == parent:
+                time.sleep(1.0)
+            os._exit(1)
+        threading.Thread(target=watch, daemon=True).start()
+    if os.getppid() != parent:
+        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if pid_file:
+        with open(pid_file, "a") as f:
+            f.write(f"{os.getpid()}\n")
+
+
 def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRecord]:
     for i in indices:
         yield run_walk(config, i)
@@ -109,15 +206,31 @@ def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRe
 
 def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Iterator[WalkRecord]:
     import multiprocessing
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init,
+                               initargs=(os.getpid(), os.environ.get("DEMOS_WORKER_PID_FILE")))
+    finished = False
     try:
         pending = {pool.submit(run_walk, config, i) for i in indices}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
                 yield future.result()
-    finally:  # (on an error or Ctrl-C: drop the walks not started, finish those running)
+        finished = True
+    finally:
+        if not finished:  # an error, Ctrl-C or SIGTERM: the walks in flight are lost anyway
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received: raised in the driver's main thread so that the run stops as on Ctrl-C
+    (workers stopped, a walk being written removed, nothing half-written left)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated(f"signal {signum} received")
 
 
 def package_root() -> str:
@@ -126,19 +239,98 @@ def package_root() -> str:
     return str(Path(__file__).resolve().parent.parent)
 
 
+PACKAGES = ("demos", "envs", "planner")
+
+
+def package_dirs() -> list[str]:
+    """The folders of the packages a walk runs (those this process imports)."""
+    import importlib
+    return [str(Path(importlib.import_module(name).__file__).resolve().parent) for name in PACKAGES]
+
+
+def code_digest() -> str:
+    """SHA-256 of the ``.py`` files of :data:`PACKAGES` as this process imports them (relative
+    path and bytes): equal on the driver and a worker iff they run the same code."""
+    digest = hashlib.sha256()
+    for folder in package_dirs():
+        root = Path(folder)
+        for path in sorted(root.rglob("*.py")):
+            digest.update(f"{root.name}/{path.relative_to(root)};".encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _worker_code() -> dict:
+    return {"code_sha256": code_digest(), "package_dirs": package_dirs()}
+
+
 def ray_runtime_env(address: str | None) -> dict:
-    """Ray's ``runtime_env`` for this code: locally, the package root on ``PYTHONPATH``; on a
-    remote cluster, the three packages shipped as ``py_modules`` (the cluster's nodes need the
-    base dependencies installed, not this project)."""
+    """Ray's ``runtime_env`` for this code: on a local instance this process starts, the
+    package root on ``PYTHONPATH``; on a cluster, the three packages' folders as
+    ``py_modules`` (paths: Ray uploads them, the nodes need only the base dependencies, not
+    this project)."""
     env_vars = {"OMP_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
     if address is None:
         path = os.pathsep.join([package_root()] + [p for p in os.environ.get("PYTHONPATH", "").split(
             os.pathsep) if p])
         return {"env_vars": {**env_vars, "PYTHONPATH": path}}
-    import demos
-    import envs
-    import planner
-    return {"env_vars": env_vars, "py_modules": [demos, envs, planner]}
+    return {"env_vars": env_vars, "py_modules": package_dirs()}
+
+
+RAY_CONNECT_TIMEOUT_S = 15.0
+"""[s] how long to wait for a Ray cluster's address to answer (TCP) before giving up."""
+
+
+def _probe(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Raise ``ConnectionError`` naming ``address`` when nothing accepts a TCP connection there
+    within ``timeout`` (Ray's own connect retries for minutes)."""
+    host, port = _split_address(address)
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        raise ConnectionError(f"cannot reach the Ray cluster at --ray-address {address!r} "
+                              f"({host}:{port}: {exc or 'timed out'}); start it with "
+                              f"'ray start --head' or check the address") from exc
+
+
+def _session_processes(session_dir: str) -> list[int]:
+    """Pids of live processes whose command line names ``session_dir`` (a local Ray instance's
+    GCS, raylet, agents and workers)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if session_dir in cmdline:
+            pids.append(int(entry.name))
+    return pids
+
+
+def _stop_local_ray(ray, session_dir: str | None) -> None:
+    """``ray.shutdown()``, then SIGTERM (SIGKILL after 5 s) to what is left of the local
+    instance this process started (agents outliving the raylet)."""
+    ray.shutdown()
+    if not session_dir or not Path("/proc").is_dir():
+        return
+    deadline = time.monotonic() + 5.0
+    left = _session_processes(session_dir)
+    while left and time.monotonic() < deadline:
+        time.sleep(0.2)
+        left = _session_processes(session_dir)
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        for pid in left:
+            try:
+                os.kill(pid, sig)
+            except OSError:
+                pass
+        time.sleep(1.0)
+        left = _session_processes(session_dir)
+        if not left:
+            return
+    logger.warning("Ray processes %s of %s still alive after shutdown", left, session_dir)
 
 
 def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
@@ -148,14 +340,30 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
     except ImportError as exc:
         raise ImportError("--backend ray needs the 'ray' package: pip install -e \".[cluster]\"") from exc
     started = not ray.is_initialized()
+    session_dir = None
     if started:
-        kwargs = dict(address=address, runtime_env=ray_runtime_env(address),
-                      include_dashboard=False, logging_level=logging.WARNING,
+        kwargs = dict(runtime_env=ray_runtime_env(address), logging_level=logging.WARNING,
                       log_to_driver=False)
-        if address is None:
-            kwargs["num_cpus"] = workers
+        if address is None:  # our own instance, never one /tmp/ray/ray_current_cluster names
+            kwargs.update(address="local", num_cpus=workers, include_dashboard=False)
+        else:
+            if address not in ("auto", "local"):
+                _probe(address)
+            kwargs["address"] = address
         ray.init(**kwargs)
+        if address is None:
+            from ray._private.worker import global_worker
+            node = getattr(global_worker, "node", None)
+            session_dir = node.get_session_dir_path() if node is not None else None
     try:
+        local = _worker_code()
+        remote = ray.get(ray.remote(num_cpus=1)(_worker_code).remote())
+        if remote["code_sha256"] != local["code_sha256"]:
+            raise RuntimeError(
+                f"Ray workers import other code than this driver (packages at "
+                f"{remote['package_dirs']}, driver's at {local['package_dirs']}): their "
+                f"datasets would differ; check the runtime_env / PYTHONPATH")
+        logger.info("Ray workers import the packages from %s", remote["package_dirs"])
         task = ray.remote(num_cpus=1, max_retries=2)(run_walk)
         config_ref = ray.put(config)
         pending = [task.remote(config_ref, i) for i in indices]
@@ -165,16 +373,13 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
                 yield ray.get(ref)
     finally:
         if started:
-            ray.shutdown()
+            _stop_local_ray(ray, session_dir) if address is None else ray.shutdown()
 
 
 def run_walks(config: GenerationConfig, indices: list[int], backend: str = "process",
               workers: int = 1, ray_address: str | None = None) -> Iterator[WalkRecord]:
     """Run walks ``indices`` on ``backend``; yields each record as it finishes (any order)."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_backend(backend, workers, ray_address)
     if not indices:
         return iter(())
     if backend == "ray":
@@ -195,13 +400,35 @@ def generate(config: GenerationConfig, out: str | os.PathLike,
     Each walk that fails to plan is logged (``logging``, logger ``demos.generate``) with its
     gait and reason, and counted; the run goes on. ``assemble=False`` stops after the walks
     (the Minari dataset is then made by a later call).
+
+    Every setting is checked before any walk runs (``ValueError`` naming it). Finished walks
+    whose files fail their checksums are logged, removed and run again. SIGTERM (in the main
+    thread) stops the run as Ctrl-C does: workers stopped, no half-written walk or dataset
+    left, ``Terminated`` raised.
     """
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
+    try:
+        return _generate(config, out, dataset_id, backend, workers, ray_address, progress,
+                         assemble, on_walk)
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _generate(config, out, dataset_id, backend, workers, ray_address, progress, assemble,
+              on_walk) -> dict:
+    if not isinstance(config, GenerationConfig):
+        raise ValueError(f"config must be a GenerationConfig, got {config!r}")
+    check_run_settings(out, dataset_id, backend, workers, ray_address)
     out = Path(out)
     directory = work_dir(out, dataset_id)
     _check_config(directory, config)
     walks_dir = directory / "walks"
     stats = RunStats(walks_total=config.n_walks, backend=backend, workers=workers)
     stats.partial_removed = remove_partial_walks(walks_dir)
+    damaged = remove_damaged_walks(walks_dir, logger)
+    stats.damaged_rerun = sorted(damaged)
     done = finished_walks(walks_dir)
     todo = [i for i in range(config.n_walks) if i not in done]
     stats.walks_resumed = config.n_walks - len(todo)
@@ -245,4 +472,5 @@ def generate(config: GenerationConfig, out: str | os.PathLike,
     return assemble_dataset(out, dataset_id, config, run=stats.to_dict())
 
 
-__all__ = ["generate", "run_walks", "work_dir", "BACKENDS", "DEFAULT_DATASET_ID", "RunStats"]
+__all__ = ["generate", "run_walks", "work_dir", "check_dataset_id", "check_run_settings",
+           "Terminated", "code_digest", "BACKENDS", "DEFAULT_DATASET_ID", "RunStats"]

@@ -28,6 +28,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -110,11 +111,25 @@ class GenerationConfig:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
-        if not 0.0 <= self.random_start <= 1.0:
+        if isinstance(self.random_start, bool) or not isinstance(self.random_start, (int, float)) \
+                or not 0.0 <= self.random_start <= 1.0:
             raise ValueError(f"random_start must be in [0, 1], got {self.random_start!r}")
         for name in ("noise_std", "reset_noise_scale"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+                    math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not isinstance(self.distribution, WalkDistribution):
+            raise ValueError(f"distribution must be a WalkDistribution, got {self.distribution!r}")
+        cap = self.max_admm_iterations
+        if cap is not None and (isinstance(cap, bool) or not isinstance(cap, int) or cap < 1):
+            raise ValueError(f"max_admm_iterations must be None or an integer >= 1, got {cap!r}")
+        limit = self.expert_time_limit
+        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+            raise ValueError(f"expert_time_limit must be a number > 0 [s], got {limit!r}")
+        for name in ("domain_randomization", "push"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
 
     def env_kwargs(self) -> dict:
         """Keywords of ``HRP2WalkEnv`` (besides ``reference``) every episode is rolled out with."""
@@ -181,7 +196,8 @@ class WalkRecord:
     gait: GaitParameters
     status: str
     """``"ok"``, ``"planning_failed"`` (the ADMM planner raised ``PlanningError``) or
-    ``"invalid_gait"`` (the gait was rejected before any solver ran, ``ValueError``)."""
+    ``"invalid_gait"`` (the gait validator rejected it before any solver ran,
+    :class:`InvalidGait`)."""
     reason: str = ""
     """Why the walk failed (the exception's message), empty when ok."""
     reference: WalkingReference | None = None
@@ -224,8 +240,47 @@ def _planner_arguments() -> dict:
                 robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
 
 
+class InvalidGait(ValueError):
+    """The gait validator (:func:`planner.gait.build_gait`) rejected a sampled gait: the walk is
+    recorded as ``invalid_gait``. Any other ``ValueError`` is a bad setting and stops the run."""
+
+
+def _leg_length(model) -> float:
+    """Hip-to-sole distance [m] of the straight right leg at the neutral configuration: the
+    bound ``planner.gait.validate`` takes (the planner measures it the same way, from the
+    sole frame to the first joint of its leg)."""
+    import pinocchio as pin
+
+    from envs import robot
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    frame = model.getFrameId(robot.RIGHT_SOLE)
+    joint = model.frames[frame].parentJoint
+    while model.parents[joint] > 1:
+        joint = model.parents[joint]
+    return float(np.linalg.norm(data.oMf[frame].translation - data.oMi[joint].translation))
+
+
+@functools.lru_cache(maxsize=1)
+def _gait_bounds() -> dict:
+    args = _planner_arguments()
+    return {"leg_length": _leg_length(args["model"]), "sole_half_size": args["sole_half_size"]}
+
+
+def check_gait(gait: GaitParameters) -> None:
+    """Raise :class:`InvalidGait` when ``planner.gait.build_gait`` rejects ``gait`` for the
+    HRP-2 legs (parameter ranges, step length against the legs' reach, sole clearance of turns
+    and sideways steps); its message is the validator's. Runs before any solver."""
+    from planner.gait import build_gait
+    try:
+        build_gait(gait, **_gait_bounds())
+    except ValueError as exc:
+        raise InvalidGait(str(exc)) from exc
+
+
 def plan(gait: GaitParameters, config: GenerationConfig) -> WalkingReference:
-    """Plan ``gait`` with ADMM; raises ``PlanningError`` or ``ValueError`` (invalid gait)."""
+    """Plan ``gait`` with ADMM (``config.max_admm_iterations`` caps it); raises
+    ``PlanningError`` when a subproblem fails."""
     from planner.admm import ADMMSettings, PlannerSettings, plan_walk
     settings = PlannerSettings()
     if config.max_admm_iterations is not None:
@@ -301,17 +356,23 @@ def make_env(reference: WalkingReference, config: GenerationConfig, noise: bool 
 
 
 def run_walk(config: GenerationConfig, index: int) -> WalkRecord:
-    """Walk ``index`` of ``config``: sample, plan, roll out K episodes. Never raises for a walk
-    that cannot be planned: the record then says why (``status``, ``reason``)."""
+    """Walk ``index`` of ``config``: sample, check the gait, plan, roll out K episodes.
+
+    A walk that cannot be planned does not raise: the record says why (``status``,
+    ``reason``): ``invalid_gait`` when :func:`check_gait` rejects the sampled gait,
+    ``planning_failed`` when the planner raises ``PlanningError``. Any other exception (a bad
+    setting, a bug) propagates and stops the run."""
     gait = config.distribution.sample(config.seed, index)
     start = time.perf_counter()
+    try:
+        check_gait(gait)
+    except InvalidGait as exc:
+        return WalkRecord(index, gait, WALK_INVALID_GAIT, f"ValueError: {exc}",
+                          plan_seconds=time.perf_counter() - start)
     try:
         reference = plan(gait, config)
     except PlanningError as exc:
         return WalkRecord(index, gait, WALK_PLANNING_FAILED, f"PlanningError: {exc}",
-                          plan_seconds=time.perf_counter() - start)
-    except ValueError as exc:
-        return WalkRecord(index, gait, WALK_INVALID_GAIT, f"ValueError: {exc}",
                           plan_seconds=time.perf_counter() - start)
     plan_seconds = time.perf_counter() - start
     start = time.perf_counter()
@@ -327,12 +388,30 @@ def walk_dir_name(index: int) -> str:
     return f"walk_{index:06d}"
 
 
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's bytes (read in 1 MiB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _write_synced(path: Path, write) -> None:
+    with open(path, "wb") as f:
+        write(f)
+        f.flush()
+        os.fsync(f.fileno())
+
+
 def write_walk(walks_dir: Path, record: WalkRecord) -> Path:
     """Write ``record`` to ``walks_dir/walk_<index>/`` atomically: ``walk.json`` (outcome,
-    gait, reason, timings), and for a planned walk ``reference.npz`` and ``episodes.npz``
-    (``ep<j>_<field>`` and ``ep<j>_info_<key>`` arrays). The folder is filled under a temporary
-    name and renamed: a reader (or a resumed run) sees the whole walk or nothing. A walk that is
-    already there is left as it is (never written twice)."""
+    gait, reason, timings, and ``files``: the SHA-256 of each other file), and for a planned
+    walk ``reference.npz`` and ``episodes.npz`` (``ep<j>_<field>`` and ``ep<j>_info_<key>``
+    arrays). The folder is filled under a temporary name and renamed: a reader (or a resumed
+    run) sees the whole walk or nothing; an interruption (an exception, SIGTERM turned into
+    one) removes the temporary folder. A walk that is already there is left as it is (never
+    written twice)."""
     walks_dir = Path(walks_dir)
     walks_dir.mkdir(parents=True, exist_ok=True)
     final = walks_dir / walk_dir_name(record.index)
@@ -340,6 +419,7 @@ def write_walk(walks_dir: Path, record: WalkRecord) -> Path:
         return final
     tmp = Path(tempfile.mkdtemp(dir=walks_dir, prefix=f".tmp-{final.name}-"))
     try:
+        files = {}
         if record.reference is not None:
             record.reference.save(tmp / "reference.npz")
             arrays = {}
@@ -349,20 +429,43 @@ def write_walk(walks_dir: Path, record: WalkRecord) -> Path:
                 for key, value in ep.infos.items():
                     arrays[f"ep{j}_info_{key}"] = value
                 arrays[f"ep{j}_seed"] = np.array(ep.seed)
-            with open(tmp / "episodes.npz", "wb") as f:
-                np.savez(f, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-        with open(tmp / "walk.json", "w") as f:
-            json.dump(record.summary(), f, indent=1, sort_keys=True)
-            f.flush()
-            os.fsync(f.fileno())
+            _write_synced(tmp / "episodes.npz", lambda f: np.savez(f, **arrays))
+            files = {name: file_sha256(tmp / name) for name in ("reference.npz", "episodes.npz")}
+        summary = {**record.summary(), "files": files}
+        _write_synced(tmp / "walk.json",
+                      lambda f: f.write(json.dumps(summary, indent=1, sort_keys=True).encode()))
         os.rename(tmp, final)  # atomic on POSIX; fails if another writer got there first
     except OSError:
         shutil.rmtree(tmp, ignore_errors=True)
         if not final.exists():
             raise
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     return final
+
+
+def walk_damage(path: Path) -> str | None:
+    """Why the walk folder ``path`` cannot be used, or None when it is whole: ``walk.json``
+    unreadable or without checksums, a file missing, or a file whose SHA-256 differs from the
+    one recorded when it was written (e.g. truncated)."""
+    path = Path(path)
+    try:
+        summary = json.loads((path / "walk.json").read_text())
+    except (OSError, ValueError) as exc:
+        return f"walk.json unreadable ({exc})"
+    files = summary.get("files")
+    if not isinstance(files, dict):
+        return "walk.json has no file checksums"
+    expected = {"reference.npz", "episodes.npz"} if summary.get("status") == WALK_OK else set()
+    if set(files) != expected:
+        return f"walk.json lists files {sorted(files)}, expected {sorted(expected)}"
+    for name, sha in files.items():
+        if not (path / name).is_file():
+            return f"{name} is missing"
+        if file_sha256(path / name) != sha:
+            return f"{name} does not match its SHA-256 in walk.json (damaged or truncated)"
+    return None
 
 
 def read_walk(path: Path) -> WalkRecord:
@@ -385,7 +488,8 @@ def read_walk(path: Path) -> WalkRecord:
 
 
 def finished_walks(walks_dir: Path) -> dict[int, Path]:
-    """Index → folder of every finished walk under ``walks_dir``."""
+    """Index → folder of every finished walk under ``walks_dir`` (a ``walk.json`` there; see
+    :func:`walk_damage` for checking their contents)."""
     walks_dir = Path(walks_dir)
     if not walks_dir.is_dir():
         return {}
@@ -394,6 +498,25 @@ def finished_walks(walks_dir: Path) -> dict[int, Path]:
         if p.is_dir() and (p / "walk.json").is_file():
             out[int(p.name.split("_")[1])] = p
     return out
+
+
+def remove_damaged_walks(walks_dir: Path, log=None) -> dict[int, str]:
+    """Check every finished walk under ``walks_dir`` (:func:`walk_damage`) and delete the
+    damaged ones, so that a resumed run plans them again; returns index → reason. ``log``
+    (``logging.Logger``) gets one warning per damaged walk naming its folder and the cause."""
+    damaged = {}
+    for index, path in sorted(finished_walks(walks_dir).items()):
+        reason = walk_damage(path)
+        if reason is None:
+            continue
+        damaged[index] = reason
+        if log is not None:
+            log.warning("walk %d (%s) is damaged: %s; it is run again", index, path, reason)
+        trash = path.with_name(f".tmp-{path.name}-damaged")
+        shutil.rmtree(trash, ignore_errors=True)
+        os.rename(path, trash)
+        shutil.rmtree(trash, ignore_errors=True)
+    return damaged
 
 
 def remove_partial_walks(walks_dir: Path) -> int:
@@ -406,5 +529,6 @@ def remove_partial_walks(walks_dir: Path) -> int:
 
 
 __all__ = ["GenerationConfig", "WalkRecord", "EpisodeRecord", "run_walk", "write_walk",
-           "read_walk", "finished_walks", "reference_sha256", "make_env", "INFO_FIELDS",
+           "read_walk", "finished_walks", "remove_damaged_walks", "walk_damage", "file_sha256",
+           "reference_sha256", "make_env", "check_gait", "InvalidGait", "INFO_FIELDS",
            "STATUS_CODES"]

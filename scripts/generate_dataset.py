@@ -22,7 +22,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from demos.distribution import WalkDistribution  # noqa: E402
-from demos.generate import BACKENDS, DEFAULT_DATASET_ID, generate  # noqa: E402
+from demos.generate import (BACKENDS, DEFAULT_DATASET_ID, Terminated,  # noqa: E402
+                            check_run_settings, generate)
 from demos.walk import GenerationConfig  # noqa: E402
 
 DEFAULT = GenerationConfig(n_walks=1)
@@ -54,27 +55,54 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="env domain randomisation at its default ranges")
     p.add_argument("--push", action="store_true", help="env random pushes at their defaults")
     p.add_argument("--max-admm-iterations", type=int, default=None,
-                   help="cap on ADMM iterations (default: the planner's)")
+                   help="cap on ADMM iterations, >= 1 (default: the planner's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
+
+
+def build_config(args: argparse.Namespace) -> GenerationConfig:
+    """The run's config from the arguments; ``ValueError`` naming a bad one."""
+    distribution = WalkDistribution()
+    if args.distribution is not None:
+        try:
+            overrides = json.loads(args.distribution.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"--distribution {str(args.distribution)!r}: {exc}") from exc
+        if not isinstance(overrides, dict):
+            raise ValueError(f"--distribution {str(args.distribution)!r} must hold a JSON object")
+        distribution = WalkDistribution.from_dict({**distribution.to_dict(), **overrides})
+    return GenerationConfig(n_walks=args.walks, seed=args.seed, episodes_per_walk=args.episodes,
+                            distribution=distribution, noise_std=args.noise_std,
+                            reset_noise_scale=args.reset_noise, random_start=args.random_start,
+                            max_admm_iterations=args.max_admm_iterations,
+                            domain_randomization=args.domain_randomization, push=args.push)
 
 
 def main(argv=None) -> int:
     args = parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("demos").setLevel(logging.INFO)
-    distribution = WalkDistribution()
-    if args.distribution is not None:
-        distribution = WalkDistribution.from_dict(
-            {**distribution.to_dict(), **json.loads(args.distribution.read_text())})
-    config = GenerationConfig(n_walks=args.walks, seed=args.seed, episodes_per_walk=args.episodes,
-                              distribution=distribution, noise_std=args.noise_std,
-                              reset_noise_scale=args.reset_noise, random_start=args.random_start,
-                              max_admm_iterations=args.max_admm_iterations,
-                              domain_randomization=args.domain_randomization, push=args.push)
-    summary = generate(config, args.out, args.dataset_id, backend=args.backend,
-                       workers=args.workers, ray_address=args.ray_address,
-                       progress=not args.no_progress)
+    try:  # every setting, before any walk is planned
+        config = build_config(args)
+        check_run_settings(args.out, args.dataset_id, args.backend, args.workers, args.ray_address)
+    except (ValueError, TypeError) as exc:
+        print(f"generate_dataset.py: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        summary = generate(config, args.out, args.dataset_id, backend=args.backend,
+                           workers=args.workers, ray_address=args.ray_address,
+                           progress=not args.no_progress)
+    except Terminated:
+        print("generate_dataset.py: stopped by SIGTERM; finished walks are kept, run the same "
+              "command to resume", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print("generate_dataset.py: interrupted; finished walks are kept, run the same command "
+              "to resume", file=sys.stderr)
+        return 130
+    except ConnectionError as exc:
+        print(f"generate_dataset.py: error: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps({k: v for k, v in summary.items() if k != "versions"}, indent=1))
     print(f"dataset: {args.out / args.dataset_id} (MINARI_DATASETS_PATH={args.out})")
     return 0
