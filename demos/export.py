@@ -62,42 +62,46 @@ def _datasets_path(root: Path):
             os.environ["MINARI_DATASETS_PATH"] = old
 
 
-def _buffers(records: list[WalkRecord]):
+def _walk_buffers(record: WalkRecord, first_id: int):
+    """One walk's episodes as Minari ``EpisodeBuffer`` (ids from ``first_id``) and metadata."""
     from minari.data_collector import EpisodeBuffer
     buffers, metadata = [], []
-    for record in records:
-        sha = record.reference_sha256
-        for j, ep in enumerate(record.episodes):
-            buffers.append(EpisodeBuffer(
-                id=len(buffers), seed=ep.seed, observations=ep.observations,
-                actions=ep.actions, rewards=ep.rewards, terminations=ep.terminations,
-                truncations=ep.truncations, infos=dict(ep.infos)))
-            metadata.append({"walk_index": record.index, "episode_in_walk": j,
-                             "reference_sha256": sha, "reference_file": f"references/{sha}.npz",
-                             "start_time": ep.start_time, "fell": ep.fell})
+    sha = record.reference_sha256
+    for j, ep in enumerate(record.episodes):
+        buffers.append(EpisodeBuffer(
+            id=first_id + j, seed=ep.seed, observations=ep.observations,
+            actions=ep.actions, rewards=ep.rewards, terminations=ep.terminations,
+            truncations=ep.truncations, infos=dict(ep.infos)))
+        metadata.append({"walk_index": record.index, "episode_in_walk": j,
+                         "reference_sha256": sha, "reference_file": f"references/{sha}.npz",
+                         "start_time": ep.start_time, "fell": ep.fell})
     return buffers, metadata
 
 
-def summarise(records: list[WalkRecord], config: GenerationConfig) -> dict:
-    """Counts and rates of the dataset (no timings: equal for equal datasets)."""
-    ok = [r for r in records if r.status == WALK_OK]
-    episodes = [e for r in ok for e in r.episodes]
-    lengths = np.array([e.n_steps for e in episodes]) if episodes else np.zeros(0)
-    fallen = sum(e.fell for e in episodes)
-    statuses = np.concatenate([e.infos["expert_status"] for e in episodes]) if episodes else np.zeros(0)
+def summarise(walks: list[dict], config: GenerationConfig,
+              status_counts: dict[int, int] | None = None) -> dict:
+    """Counts and rates of the dataset (no timings: equal for equal datasets). ``walks``: each
+    walk's outcome (``WalkRecord.summary()``, what ``walk.json`` holds); ``status_counts``:
+    expert-status code → number of observations with it, over all episodes."""
+    ok = [w for w in walks if w["status"] == WALK_OK]
+    episodes = [e for w in ok for e in w["episodes"]]
+    lengths = np.array([e["steps"] for e in episodes]) if episodes else np.zeros(0)
+    fallen = sum(bool(e["fell"]) for e in episodes)
+    counts = status_counts or {}
+    n_status = sum(counts.values())
     return {
-        "walks": len(records), "walks_planned": len(ok),
-        "walks_planning_failed": sum(r.status == WALK_PLANNING_FAILED for r in records),
-        "walks_invalid_gait": sum(r.status == WALK_INVALID_GAIT for r in records),
-        "planning_success_rate": len(ok) / len(records) if records else 0.0,
+        "walks": len(walks), "walks_planned": len(ok),
+        "walks_planning_failed": sum(w["status"] == WALK_PLANNING_FAILED for w in walks),
+        "walks_invalid_gait": sum(w["status"] == WALK_INVALID_GAIT for w in walks),
+        "planning_success_rate": len(ok) / len(walks) if walks else 0.0,
         "episodes": len(episodes), "episodes_fallen": int(fallen),
         "episode_success_rate": 1.0 - fallen / len(episodes) if episodes else 0.0,
-        "walks_all_episodes_walked": sum(all(not e.fell for e in r.episodes) for r in ok),
+        "walks_all_episodes_walked": sum(all(not e["fell"] for e in w["episodes"]) for w in ok),
         "steps": int(lengths.sum()),
         "episode_steps": ({"min": int(lengths.min()), "mean": float(lengths.mean()),
                            "max": int(lengths.max())} if len(lengths) else None),
         "control_step_s": 0.002 * config.frame_skip,
-        "expert_status_fractions": {k: float(np.mean(statuses == v)) if len(statuses) else 0.0
+        "expert_status_fractions": {k: counts.get(v, 0) / n_status if n_status else 0.0
                                     for k, v in STATUS_CODES.items() if v},
     }
 
@@ -118,40 +122,98 @@ def _versions() -> dict:
     return out
 
 
+DATASET_ENV_ENTRY_POINT = "demos.export:dataset_env"
+
+
+def dataset_env(dataset_id: str | None = None, dataset_dir: str | os.PathLike | None = None,
+                **kwargs):
+    """``HRP2Walk-v0`` on a dataset's own references: ``HRP2WalkEnv(reference=<dataset
+    folder>/references, **kwargs)``, which draws one of them at each reset (``np_random``).
+
+    The entry point of the datasets' ``env_spec`` and ``eval_env_spec``, so that
+    ``dataset.recover_environment()`` gives this env. The spec names the dataset by its id,
+    not by a path: the folder is found at ``make`` time where Minari finds the dataset
+    (``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``), so the folder may be moved with
+    the variable pointed at its new parent. ``dataset_dir`` [path] overrides the look-up
+    (``recover_environment(dataset_dir=...)``). ``kwargs``: ``HRP2WalkEnv`` keywords (the
+    spec holds the run's ``GenerationConfig.env_kwargs()``).
+    """
+    from envs.hrp2_walk import HRP2WalkEnv
+    if dataset_dir is None:
+        if dataset_id is None:
+            raise ValueError("dataset_env needs dataset_id or dataset_dir")
+        from minari.storage import get_dataset_path
+        dataset_dir = get_dataset_path(dataset_id)
+    references = Path(dataset_dir) / "references"
+    if not references.is_dir():
+        raise FileNotFoundError(
+            f"no references/ folder in {dataset_dir} (dataset {dataset_id!r}): set "
+            f"MINARI_DATASETS_PATH to the folder above the dataset's namespace, or pass "
+            f"dataset_dir=")
+    return HRP2WalkEnv(reference=str(references), **kwargs)
+
+
+def dataset_env_spec(dataset_id: str, config: GenerationConfig):
+    """The ``EnvSpec`` stored as the dataset's ``env_spec`` and ``eval_env_spec``:
+    ``HRP2Walk-v0`` made by :func:`dataset_env` with the run's env keywords and no
+    ``TimeLimit`` (each reference truncates its own episodes)."""
+    from gymnasium.envs.registration import EnvSpec
+    return EnvSpec(id="HRP2Walk-v0", entry_point=DATASET_ENV_ENTRY_POINT,
+                   max_episode_steps=None, disable_env_checker=True,
+                   kwargs={"dataset_id": dataset_id, **config.env_kwargs()})
+
+
+def _read_outcomes(done: dict[int, Path], n_walks: int, dataset_id: str) -> list[dict]:
+    """Each walk's ``walk.json``, in index order, after checking its files' checksums."""
+    from demos.walk import walk_damage
+    walks = []
+    for i in range(n_walks):
+        reason = walk_damage(done[i])
+        if reason is not None:
+            raise RuntimeError(f"cannot assemble {dataset_id}: walk {i} ({done[i]}) is damaged: "
+                               f"{reason}; run generate again, it re-runs the walk")
+        walks.append(json.loads((done[i] / "walk.json").read_text()))
+    return walks
+
+
 def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: GenerationConfig,
                      run: dict | None = None) -> dict:
-    """Build ``out/<dataset_id>`` from the finished walks of the run; returns the summary."""
+    """Build ``out/<dataset_id>`` from the finished walks of the run; returns the summary.
+
+    Streaming: the walks' outcomes (``walk.json``) are read first; then one walk at a time is
+    read, its episodes appended to the Minari HDF5 file (``MinariStorage.update_episodes``,
+    which appends) and its reference copied, so memory does not grow with the number of walks.
+    """
     import minari
     from gymnasium import spaces
 
-    from demos.generate import work_dir
+    from demos.generate import check_dataset_id, work_dir
     from envs.hrp2_walk import OBS_DIM
     from envs.robot import NJ
 
     out = Path(out)
+    check_dataset_id(out, dataset_id)
     done = finished_walks(work_dir(out, dataset_id) / "walks")
     missing = [i for i in range(config.n_walks) if i not in done]
     if missing:
         raise RuntimeError(f"cannot assemble {dataset_id}: walks {missing[:10]} "
                            f"{'...' if len(missing) > 10 else ''}are not finished; run again")
-    records = [read_walk(done[i]) for i in range(config.n_walks)]
-    buffers, episode_metadata = _buffers(records)
-    if not buffers:
-        raise RuntimeError(f"cannot assemble {dataset_id}: none of the {len(records)} walks "
+    walks = _read_outcomes(done, config.n_walks, dataset_id)
+    if not any(w["status"] == WALK_OK and w["episodes"] for w in walks):
+        raise RuntimeError(f"cannot assemble {dataset_id}: none of the {len(walks)} walks "
                            f"was planned (see {work_dir(out, dataset_id) / 'walks'})")
-    summary = {"dataset_id": dataset_id, **summarise(records, config),
-               "versions": _versions(), "run": run or {}}
     out.mkdir(parents=True, exist_ok=True)
     for stale in list(out.glob(".assembly-*")) + list(out.glob(".old-*")):  # a killed assembly's
         shutil.rmtree(stale, ignore_errors=True)
     tmp_root = Path(tempfile.mkdtemp(dir=out, prefix=".assembly-"))
     try:
+        tmp_dataset = tmp_root / dataset_id
+        status_counts: dict[int, int] = {}
         with _datasets_path(tmp_root), warnings.catch_warnings():
-            # (Minari's advice to set author, permalink and an env spec: there is no single env
-            # spec, each episode has its own reference; see episode_env)
+            # (Minari's advice to set a code permalink and an author email)
             warnings.filterwarnings("ignore", category=UserWarning, module="minari.utils")
             dataset = minari.create_dataset_from_buffers(
-                dataset_id, buffers, env=None,
+                dataset_id, [], env=None,
                 observation_space=spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64),
                 action_space=spaces.Box(-1.0, 1.0, (NJ,), np.float32),
                 algorithm_name=ALGORITHM_NAME, data_format="hdf5",
@@ -159,9 +221,31 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
                              "executed (expert + DART noise), infos['expert_action']: clean "
                              "labels; each episode's reference in references/ (see README.md)"),
                 author="hrp2-consensus-walk", requirements=["hrp2-consensus-walk"])
-            dataset.storage.update_episode_metadata(episode_metadata, range(len(buffers)))
-        tmp_dataset = tmp_root / dataset_id
-        _write_beside(tmp_dataset, records, config, summary)
+            storage = dataset.storage
+            spec = dataset_env_spec(dataset_id, config).to_json()
+            storage.update_metadata({"env_spec": spec, "eval_env_spec": spec})
+            refs = tmp_dataset / "references"
+            refs.mkdir(parents=True, exist_ok=True)
+            n_episodes = 0
+            for i, walk in enumerate(walks):
+                if walk["status"] != WALK_OK:
+                    continue
+                record = read_walk(done[i])
+                buffers, metadata = _walk_buffers(record, n_episodes)
+                storage.update_episodes(buffers)
+                storage.update_episode_metadata(metadata, range(n_episodes, n_episodes + len(buffers)))
+                n_episodes += len(buffers)
+                for ep in record.episodes:
+                    codes, counts = np.unique(ep.infos["expert_status"], return_counts=True)
+                    for code, count in zip(codes.tolist(), counts.tolist()):
+                        status_counts[code] = status_counts.get(code, 0) + count
+                path = refs / f"{walk['reference_sha256']}.npz"
+                if not path.exists():
+                    shutil.copyfile(done[i] / "reference.npz", path)
+                del record, buffers
+        summary = {"dataset_id": dataset_id, **summarise(walks, config, status_counts),
+                   "versions": _versions(), "run": run or {}}
+        _write_beside(tmp_dataset, walks, config, summary)
         final = out / dataset_id
         final.parent.mkdir(parents=True, exist_ok=True)
         # namespace metadata files Minari wrote (one per namespace level), if missing at out
@@ -181,25 +265,19 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
     return summary
 
 
-def _write_beside(folder: Path, records: list[WalkRecord], config: GenerationConfig,
+def _write_beside(folder: Path, walks: list[dict], config: GenerationConfig,
                   summary: dict) -> None:
-    refs = folder / "references"
-    refs.mkdir(parents=True, exist_ok=True)
     with open(folder / "walks.jsonl", "w") as f:
-        for record in records:
-            if record.reference is not None:
-                path = refs / f"{record.reference_sha256}.npz"
-                if not path.exists():
-                    record.reference.save(path)
-            s = record.summary()
-            s.pop("plan_seconds"), s.pop("rollout_seconds")
+        for walk in walks:
+            s = {k: v for k, v in walk.items()
+                 if k not in ("plan_seconds", "rollout_seconds", "files")}
             f.write(json.dumps(s, sort_keys=True) + "\n")
     generation = {"config": config.to_dict(), "env_kwargs": config.env_kwargs(),
                   "info_fields": INFO_FIELDS, "expert_status_codes": STATUS_CODES}
     (folder / "generation.json").write_text(json.dumps(generation, indent=1, sort_keys=True))
     (folder / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True))
     (folder / "README.md").write_text(dataset_card(summary, config))
-    plot_walks(records, config, folder / "walks.png")
+    plot_walks(walks, config, folder / "walks.png")
 
 
 def dataset_card(summary: dict, config: GenerationConfig) -> str:
@@ -258,7 +336,7 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
     return "\n".join(lines)
 
 
-def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) -> Path:
+def plot_walks(walks: list[dict], config: GenerationConfig, path: Path) -> Path:
     """PNG: each sampled parameter against the walk index, coloured by outcome (all episodes
     walked / some fell / planning failed), and each walk's fraction of fallen episodes."""
     import matplotlib
@@ -272,18 +350,19 @@ def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) 
     cols = 3
     rows = -(-n_panels // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 2.8 * rows), squeeze=False)
-    index = np.array([r.index for r in records])
+    index = np.array([w["index"] for w in walks])
 
-    def outcome(r: WalkRecord) -> str:
-        if r.status != WALK_OK:
+    def outcome(w: dict) -> str:
+        if w["status"] != WALK_OK:
             return "planning failed"
-        return "some episodes fell" if any(e.fell for e in r.episodes) else "all episodes walked"
+        return ("some episodes fell" if any(e["fell"] for e in w["episodes"])
+                else "all episodes walked")
 
     colours = {"all episodes walked": "tab:green", "some episodes fell": "tab:orange",
                "planning failed": "tab:red"}
-    kinds = np.array([outcome(r) for r in records])
+    kinds = np.array([outcome(w) for w in walks])
     for ax, name in zip(axes.flat, names):
-        values = np.array([getattr(r.gait, name) for r in records], dtype=float)
+        values = np.array([w["gait"][name] for w in walks], dtype=float)
         for kind, colour in colours.items():
             sel = kinds == kind
             if sel.any():
@@ -292,7 +371,8 @@ def plot_walks(records: list[WalkRecord], config: GenerationConfig, path: Path) 
         ax.set_title(name + unit, fontsize=9)
         ax.set_xlabel("walk index", fontsize=8)
     ax = axes.flat[len(names)]
-    fallen = [np.mean([e.fell for e in r.episodes]) if r.episodes else np.nan for r in records]
+    fallen = [np.mean([e["fell"] for e in w["episodes"]]) if w["episodes"] else np.nan
+              for w in walks]
     ax.bar(index, fallen, color="tab:orange")
     ax.set_ylim(0, 1)
     ax.set_title("fraction of episodes fallen", fontsize=9)
@@ -316,4 +396,5 @@ def episode_env(dataset_dir: str | os.PathLike, episode_metadata: dict):
     return make_env(reference, config, noise=False)
 
 
-__all__ = ["assemble_dataset", "summarise", "dataset_card", "plot_walks", "episode_env"]
+__all__ = ["assemble_dataset", "summarise", "dataset_card", "plot_walks", "episode_env",
+           "dataset_env", "dataset_env_spec"]

@@ -12,6 +12,12 @@ minute per core, 2 workers >= 1.8x one. The 1-minute load average before and aft
 configuration is recorded: on a shared machine other jobs take cores from the workers.
 
     python scripts/bench_dataset.py --walks 8 --out bench_dataset.json
+
+``--assembly-memory 8 32`` instead measures the Minari assembly's peak memory at each number of
+walks: synthetic walks (the shipped default reference, K episodes of ``--steps`` random steps:
+the real arrays' shapes and dtypes) are written to a temporary run folder, then assembled in a
+fresh subprocess whose peak RSS (``resource.getrusage(RUSAGE_SELF).ru_maxrss``) is reported.
+The assembly streams walk by walk, so the peaks should differ by far less than the data does.
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from demos.distribution import WalkDistribution  # noqa: E402
 from demos.generate import generate, work_dir  # noqa: E402
-from demos.walk import GenerationConfig, finished_walks, read_walk  # noqa: E402
+from demos.walk import (INFO_FIELDS, WALK_OK, EpisodeRecord, GenerationConfig,  # noqa: E402
+                        WalkRecord, finished_walks, read_walk, write_walk)
 
 DATASET_ID = "bench/admm-expert-v0"
 
@@ -46,7 +53,98 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="cap on ADMM iterations (default: the planner's, 30 with Boyd's test)")
     p.add_argument("--no-ray", action="store_true", help="skip the Ray configuration")
     p.add_argument("--out", type=Path, default=None, help="JSON file for the results")
+    p.add_argument("--assembly-memory", type=int, nargs="+", default=None, metavar="N",
+                   help="measure the assembly's peak RSS at each N synthetic walks instead")
+    p.add_argument("--steps", type=int, default=500,
+                   help="steps per synthetic episode (--assembly-memory)")
+    p.add_argument("--assemble-child", type=Path, default=None, help=argparse.SUPPRESS)
     return p.parse_args(argv)
+
+
+# ---------------------------------------------------------------------- assembly memory
+def fake_config(n_walks: int, episodes: int) -> GenerationConfig:
+    return GenerationConfig(n_walks=n_walks, seed=0, episodes_per_walk=episodes)
+
+
+def write_fake_walks(root: Path, n_walks: int, episodes: int, steps: int) -> GenerationConfig:
+    """``n_walks`` synthetic finished walks under ``root``'s run folder (shapes and dtypes of
+    real ones; the default reference, its torques offset by 1e-9 N m per walk so each has its own hash)."""
+    import dataclasses
+
+    import numpy as np
+
+    from envs.default_reference import load_default_reference
+    from envs.hrp2_walk import OBS_DIM
+    config = fake_config(n_walks, episodes)
+    walks_dir = work_dir(root, DATASET_ID) / "walks"
+    base = load_default_reference()
+    rng = np.random.default_rng(0)
+    for i in range(n_walks):
+        reference = dataclasses.replace(base, tau=np.asarray(base.tau) + 1e-9 * i)
+        eps = []
+        for j in range(episodes):
+            T = steps
+            infos = {"time": np.arange(T + 1) * 0.02,
+                     "expert_action": rng.uniform(-1, 1, (T + 1, 12)).astype(np.float32),
+                     "expert_status": np.ones(T + 1, np.int8),
+                     "expert_slack": np.zeros(T + 1),
+                     "reference_contacts": np.ones((T + 1, 2), bool),
+                     "sole_contacts": np.ones((T + 1, 2), bool),
+                     "fell": np.zeros(T + 1, bool)}
+            for key in INFO_FIELDS:
+                infos.setdefault(key, rng.random(T + 1))
+            truncations = np.zeros(T, bool)
+            truncations[-1] = True
+            eps.append(EpisodeRecord(seed=int(1000 * i + j),
+                                     observations=rng.standard_normal((T + 1, OBS_DIM)),
+                                     actions=rng.uniform(-1, 1, (T, 12)).astype(np.float32),
+                                     rewards=rng.random(T), terminations=np.zeros(T, bool),
+                                     truncations=truncations, infos=infos))
+        gait = config.distribution.sample(config.seed, i)
+        write_walk(walks_dir, WalkRecord(i, gait, WALK_OK, "", reference, eps))
+    return config
+
+
+def assembly_memory(sizes: list[int], episodes: int, steps: int) -> list[dict]:
+    import subprocess
+    results = []
+    for n in sizes:
+        root = Path(tempfile.mkdtemp(prefix="bench_assembly_"))
+        try:
+            write_fake_walks(root, n, episodes, steps)
+            data_mb = sum(f.stat().st_size for f in (work_dir(root, DATASET_ID) / "walks").rglob("*")
+                          if f.is_file()) / 2**20
+            child = subprocess.run(
+                [sys.executable, __file__, "--assemble-child", str(root), "--walks", str(n),
+                 "--episodes", str(episodes)], check=True, capture_output=True, text=True)
+            r = json.loads(child.stdout.strip().splitlines()[-1])
+        finally:
+            shutil.rmtree(root, ignore_errors=True)
+        r.update(walks=n, episodes=n * episodes, steps=n * episodes * steps, walk_files_mb=data_mb)
+        results.append(r)
+        print(f"assembly of {n:4d} walks ({n * episodes * steps} steps, {data_mb:.0f} MB of "
+              f"walk files): peak RSS {r['peak_rss_mb']:.0f} MB (before assembling "
+              f"{r['rss_before_mb']:.0f} MB), {r['assembly_s']:.1f} s", flush=True)
+    return results
+
+
+def _assemble_child(root: Path, n_walks: int, episodes: int) -> None:
+    import resource
+
+    from demos.export import assemble_dataset
+    import minari  # noqa: F401  (imports counted in the baseline, not the assembly)
+    import matplotlib.pyplot  # noqa: F401
+
+    def rss_mb() -> float:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+        return float("nan")
+    before = rss_mb()
+    t0 = time.perf_counter()
+    assemble_dataset(root, DATASET_ID, fake_config(n_walks, episodes))
+    print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "rss_before_mb": before, "assembly_s": time.perf_counter() - t0}))
 
 
 def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
@@ -87,6 +185,18 @@ def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    if args.assemble_child is not None:
+        _assemble_child(args.assemble_child, args.walks, args.episodes)
+        return 0
+    if args.assembly_memory is not None:
+        results = assembly_memory(args.assembly_memory, args.episodes, args.steps)
+        peaks = [r["peak_rss_mb"] for r in results]
+        out = {"results": results, "peak_ratio_max_min": max(peaks) / min(peaks)}
+        print(json.dumps({"peak_ratio_max_min": out["peak_ratio_max_min"]}))
+        if args.out is not None:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(json.dumps(out, indent=1))
+        return 0
     distribution = WalkDistribution()
     if args.distribution is not None:
         distribution = WalkDistribution.from_dict(
