@@ -1,8 +1,12 @@
 """Assemble the finished walks of a run into a Minari dataset, with its references, summary,
 dataset card (README.md) and figure.
 
-Minari 0.5.4's ``DataCollector`` imports ``jax`` for a tree map; the dataset is written with
-``minari.create_dataset_from_buffers`` from one ``EpisodeBuffer`` per episode instead. Episodes
+Minari 0.5.4's ``DataCollector`` imports ``jax`` for a tree map; the dataset is created with
+``minari.create_dataset_from_buffers`` (no episodes) instead, and the episodes are appended walk
+by walk (``MinariStorage.update_episodes``: the HDF5 file is opened in append mode), so the
+assembly holds one walk in memory at a time. The dataset's ``env_spec`` and ``eval_env_spec``
+are :func:`dataset_env_spec`: ``recover_environment()`` gives ``HRP2Walk-v0`` on the dataset's
+own references, wherever the folder is moved. Episodes
 are numbered in walk order (walk 0's K episodes, then walk 1's, ...); each episode's metadata
 (``dataset.storage.get_episode_metadata([i])``) ties it to its walk and reference:
 
@@ -326,6 +330,16 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
               "- `walks.jsonl`: one line per sampled walk: gait, status, reason, reference hash, "
               "episodes.", "- `generation.json`: the generation config (distribution included) and "
               "the env keywords.", "- `summary.json`, `walks.png`: counts and the figure.", "",
+              "## The environment", "",
+              "`dataset.recover_environment()` (and `recover_environment(eval_env=True)`) gives "
+              "`HRP2Walk-v0` with this run's env keywords (`generation.json`), drawing one of "
+              "this folder's `references/` at each reset. The env spec names the dataset by its "
+              "id, not by a path: the folder is found where Minari finds the dataset, so after "
+              "moving it set `MINARI_DATASETS_PATH` to the folder above its namespace (or pass "
+              "`recover_environment(dataset_dir=...)`). Needs this project installed "
+              "(`demos.export:dataset_env`). The exact env of one episode (its own reference) "
+              "is `demos.export.episode_env(folder, metadata)`: `reset(seed=metadata['seed'])` "
+              "then stepping the episode's `actions` reproduces its observations.", "",
               "## Fields", "", f"- `observations` (T+1, {OBS_DIM}): `envs.hrp2_walk.OBS_LAYOUT`.",
               "- `actions` (T, 12): executed normalised torques (label + noise, clipped).",
               "- `rewards`, `terminations` (fell), `truncations` (reference ended): (T,).",

@@ -140,6 +140,8 @@ class RunStats:
     backend: str = "process"
     workers: int = 1
     failed_walks: list[dict] = field(default_factory=list)
+    worker_code: dict = field(default_factory=dict)
+    """Ray: the workers' ``code_sha256`` (:func:`code_digest`) and package folders."""
 
     @property
     def walks_per_minute(self) -> float:
@@ -334,7 +336,7 @@ def _stop_local_ray(ray, session_dir: str | None) -> None:
 
 
 def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
-             address: str | None) -> Iterator[WalkRecord]:
+             address: str | None, info: dict | None = None) -> Iterator[WalkRecord]:
     try:
         import ray
     except ImportError as exc:
@@ -364,6 +366,8 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
                 f"{remote['package_dirs']}, driver's at {local['package_dirs']}): their "
                 f"datasets would differ; check the runtime_env / PYTHONPATH")
         logger.info("Ray workers import the packages from %s", remote["package_dirs"])
+        if info is not None:
+            info.update(remote)
         task = ray.remote(num_cpus=1, max_retries=2)(run_walk)
         config_ref = ray.put(config)
         pending = [task.remote(config_ref, i) for i in indices]
@@ -377,13 +381,15 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
 
 
 def run_walks(config: GenerationConfig, indices: list[int], backend: str = "process",
-              workers: int = 1, ray_address: str | None = None) -> Iterator[WalkRecord]:
-    """Run walks ``indices`` on ``backend``; yields each record as it finishes (any order)."""
+              workers: int = 1, ray_address: str | None = None,
+              info: dict | None = None) -> Iterator[WalkRecord]:
+    """Run walks ``indices`` on ``backend``; yields each record as it finishes (any order).
+    ``info`` (Ray): filled with the workers' code digest and package folders once they run."""
     _check_backend(backend, workers, ray_address)
     if not indices:
         return iter(())
     if backend == "ray":
-        return _run_ray(config, indices, workers, ray_address)
+        return _run_ray(config, indices, workers, ray_address, info)
     if workers == 1:
         return _run_serial(config, indices)
     return _run_pool(config, indices, workers)
@@ -439,7 +445,7 @@ def _generate(config, out, dataset_id, backend, workers, ray_address, progress, 
         bar = tqdm(total=config.n_walks, initial=stats.walks_resumed, unit="walk",
                    desc="walks", file=sys.stderr, dynamic_ncols=True)
     try:
-        for record in run_walks(config, todo, backend, workers, ray_address):
+        for record in run_walks(config, todo, backend, workers, ray_address, stats.worker_code):
             write_walk(walks_dir, record)
             stats.walks_run += 1
             stats.plan_seconds += record.plan_seconds

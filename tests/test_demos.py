@@ -1,5 +1,8 @@
 """Planner datasets (``demos``): the walk distribution, a small Minari dataset read back and
-replayed, determinism across workers and backends, resuming after SIGKILL, failing walks.
+replayed, determinism across workers and backends (a process pool, a local Ray instance, a
+Ray head node reached through ``ray://``), resuming after SIGKILL and over a damaged walk,
+failing walks, settings refused up front, workers that die with their driver, the assembly's
+memory, and the env recovered from a moved dataset.
 
 The walks are short (one step, ~1 s) so that planning one takes ~1-2 s.
 """
@@ -8,9 +11,12 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -171,6 +177,17 @@ def test_one_worker_gives_the_same_dataset(tmp_path, reference_fingerprint):
     assert _fingerprint(tmp_path) == reference_fingerprint
 
 
+def _run_script(command: list[str], timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    """Run ``command`` with this checkout first on ``PYTHONPATH``; on a non-zero exit, fail
+    showing its stderr (the cause is there, e.g. a Ray start-up error)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **kwargs.pop("env", {})}
+    done = subprocess.run(command, env=env, capture_output=True, text=True, timeout=timeout, **kwargs)
+    if done.returncode != 0:
+        pytest.fail(f"{' '.join(command[1:3])} ... exited with {done.returncode}; stderr:\n"
+                    f"{done.stderr[-6000:]}", pytrace=False)
+    return done
+
+
 def _command(out: Path, *extra: str) -> list[str]:
     """``scripts/generate_dataset.py`` with :data:`CONFIG`'s arguments."""
     dist = out / "dist.json"
@@ -188,8 +205,7 @@ def test_ray_backend_gives_the_same_dataset(tmp_path, reference_fingerprint):
     script in a subprocess: Ray in the test process would leave its threads and global state
     (it reseeds the C library's RNG, which pinocchio.randomConfiguration draws from)."""
     pytest.importorskip("ray")
-    subprocess.run(_command(tmp_path, "--backend", "ray", "--workers", "2"), check=True,
-                   capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    _run_script(_command(tmp_path, "--backend", "ray", "--workers", "2"), timeout=300)
     assert json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]["backend"] == "ray"
     assert _fingerprint(tmp_path) == reference_fingerprint
 
@@ -264,3 +280,335 @@ def test_planning_error_is_logged_counted_and_the_run_completes(tmp_path, monkey
     assert [w["status"] for w in walks] == [WALK_OK, "planning_failed", WALK_OK]
     assert "injected" in walks[1]["reason"] and walks[1]["episodes"] == []
     assert _load(tmp_path).total_episodes == 4
+
+
+# ---------------------------------------------------------------------- settings, up front
+def _distribution_file(tmp_path: Path, overrides: dict) -> str:
+    path = tmp_path / "bad_dist.json"
+    path.write_text(json.dumps({**CONFIG.distribution.to_dict(), **overrides}))
+    return str(path)
+
+
+BAD_SETTINGS = [
+    (["--max-admm-iterations", "0"], "max_admm_iterations"),
+    (["--max-admm-iterations", "-3"], "max_admm_iterations"),
+    (["--dataset-id", "notversioned"], "'notversioned' has no version"),
+    (["--dataset-id", "../../escape-v0"], "'../../escape-v0'"),
+    (["--dataset-id", "hrp2walk/admm expert-v0"], "is not a Minari dataset id"),
+    (["--walks", "0"], "n_walks"),
+    (["--episodes", "0"], "episodes_per_walk"),
+    (["--workers", "0"], "workers"),
+    (["--noise-std", "nan"], "noise_std"),
+    (["--reset-noise", "-0.1"], "reset_noise_scale"),
+    (["--random-start", "1.5"], "random_start"),
+    (["--ray-address", "127.0.0.1:1"], "--ray-address '127.0.0.1:1' needs --backend ray"),
+    (["--backend", "ray", "--ray-address", "head-without-port"], "--ray-address"),
+    ([], "'step_length'"),  # with a distribution of inverted range (below)
+]
+
+
+@pytest.mark.parametrize("args, message", BAD_SETTINGS,
+                         ids=[" ".join(a) or "bad-distribution" for a, _ in BAD_SETTINGS])
+def test_bad_settings_fail_fast_naming_the_setting_with_no_walk_planned(tmp_path, args, message):
+    out = tmp_path / "out"
+    command = _command(out, *args)
+    if not args:
+        command[command.index("--distribution") + 1] = _distribution_file(
+            tmp_path, {"step_length": [0.3, 0.1]})
+    start = time.monotonic()
+    done = subprocess.run(command, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                          capture_output=True, text=True, timeout=60)
+    elapsed = time.monotonic() - start
+    assert done.returncode == 2, done.stderr[-3000:]
+    assert message in done.stderr and "error:" in done.stderr
+    assert elapsed < 15.0
+    assert not (out / ".generation").exists() and not list(tmp_path.rglob("walk_*"))
+    assert not list(tmp_path.parent.glob("escape-v0*")) and not list(tmp_path.glob("escape-v0*"))
+
+
+def test_a_dataset_id_through_a_symlink_out_of_out_is_refused(tmp_path):
+    """Minari's parser accepts ``ns/x-v0``; ``out/ns`` being a link to another folder would
+    put the dataset outside ``out``."""
+    from demos.generate import check_dataset_id
+    (tmp_path / "out").mkdir()
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "out" / "ns").symlink_to(tmp_path / "elsewhere")
+    assert check_dataset_id(tmp_path / "out", "other/x-v3") == ("other", "x", 3)
+    with pytest.raises(ValueError, match="'ns/x-v0' leads outside --out"):
+        check_dataset_id(tmp_path / "out", "ns/x-v0")
+    with pytest.raises(ValueError, match="'ns/x-v0' leads outside --out"):
+        generate(CONFIG, tmp_path / "out", "ns/x-v0", progress=False)
+    assert not list((tmp_path / "elsewhere").iterdir())
+
+
+def test_a_value_error_inside_a_walk_stops_the_run_and_is_not_a_finished_walk(tmp_path,
+                                                                              monkeypatch):
+    """Only the gait validator's InvalidGait marks a walk ``invalid_gait``; another ValueError
+    (here the planner refusing a setting) stops the run, and nothing is recorded for the walk,
+    so that a corrected run plans it."""
+    import demos.walk
+
+    def plan(gait, config):
+        raise ValueError("max_iterations must be at least 1, got 0")
+
+    monkeypatch.setattr(demos.walk, "plan", plan)
+    with pytest.raises(ValueError, match="max_iterations must be at least 1"):
+        generate(CONFIG, tmp_path, DATASET_ID, workers=1, progress=False)
+    assert not list((work_dir(tmp_path, DATASET_ID) / "walks").glob("walk_*"))
+
+
+def test_the_gait_check_is_the_planners_validator():
+    """check_gait rejects what planner.gait.build_gait rejects for the HRP-2 legs' reach and
+    sole size, with its message, and accepts the default distribution's gaits."""
+    from demos.walk import InvalidGait, check_gait
+    from planner.gait import build_gait
+    gait = GaitParameters(step_length=1.5)
+    with pytest.raises(ValueError) as planner_error:
+        build_gait(gait, leg_length=0.6, sole_half_size=(0.115, 0.07))
+    with pytest.raises(InvalidGait) as ours:
+        check_gait(gait)
+    assert "step_length" in str(ours.value) and "step_length" in str(planner_error.value)
+    turn = GaitParameters(n_steps=2, turn=40.0, step_width=0.16)  # feet turned past the hips
+    with pytest.raises(InvalidGait, match="intersect|turn"):
+        check_gait(turn)
+    for i in range(5):
+        check_gait(WalkDistribution().sample(0, i))
+
+
+# ---------------------------------------------------------------------- workers die with the driver
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, dead but not yet reaped by its new parent, does not)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.add(int(entry.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+def test_killing_the_driver_kills_its_workers(tmp_path, sig):
+    """A 2-worker run's driver killed once both workers run: none of them (nor any other
+    child of the driver) is alive 15 s later. SIGTERM also stops the driver itself cleanly:
+    exit status 143, no half-written walk, no dataset."""
+    pid_file = tmp_path / "workers.pid"
+    command = _command(tmp_path / "out", "--workers", "2")
+    proc = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT),
+                                          "DEMOS_WORKER_PID_FILE": str(pid_file)},
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (pid_file.exists() and len(pid_file.read_text().split()) == 2):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() < deadline, "the 2 workers did not start in 120 s"
+        time.sleep(0.1)
+    workers = {int(p) for p in pid_file.read_text().split()}
+    children = _children(proc.pid)
+    assert workers <= children and all(_alive(p) for p in workers)
+    proc.send_signal(sig)
+    rc = proc.wait(timeout=30)
+    stderr = proc.stderr.read()
+    proc.stderr.close()
+    deadline = time.monotonic() + 15
+    while any(_alive(p) for p in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [p for p in children if _alive(p)], f"workers alive 15 s after {sig.name}"
+    if sig == signal.SIGTERM:
+        assert rc == 143, stderr[-3000:]
+        assert "stopped by SIGTERM" in stderr
+        walks = work_dir(tmp_path / "out", DATASET_ID) / "walks"
+        assert not list(walks.glob(".tmp-*")) if walks.exists() else True
+        assert not (tmp_path / "out" / DATASET_ID).exists()
+    else:
+        assert rc == -signal.SIGKILL
+
+
+# ---------------------------------------------------------------------- damaged walks
+def test_a_damaged_walk_is_named_and_rerun_on_resume(tmp_path, two_workers,
+                                                     reference_fingerprint, caplog):
+    """Walk 1's episodes.npz truncated after the run: the assembly refuses it naming the walk;
+    a resume logs it, plans it again, and the dataset equals the undamaged run's."""
+    from demos.export import assemble_dataset
+    shutil.copytree(work_dir(two_workers, DATASET_ID), work_dir(tmp_path, DATASET_ID))
+    walks = work_dir(tmp_path, DATASET_ID) / "walks"
+    episodes = walks / "walk_000001" / "episodes.npz"
+    size = episodes.stat().st_size
+    with open(episodes, "r+b") as f:
+        f.truncate(size // 2)
+    kept = (walks / "walk_000000" / "walk.json").stat().st_mtime_ns
+    with pytest.raises(RuntimeError, match="walk 1 .*episodes.npz does not match its SHA-256"):
+        assemble_dataset(tmp_path, DATASET_ID, CONFIG)
+    with caplog.at_level("WARNING", logger="demos.generate"):
+        summary = generate(CONFIG, tmp_path, DATASET_ID, workers=1, progress=False)
+    assert any("walk 1 " in r.message and "episodes.npz" in r.message and "damaged" in r.message
+               for r in caplog.records)
+    assert summary["run"]["damaged_rerun"] == [1] and summary["run"]["walks_run"] == 1
+    assert (walks / "walk_000000" / "walk.json").stat().st_mtime_ns == kept
+    assert (walks / "walk_000001" / "episodes.npz").stat().st_size == size
+    assert _fingerprint(tmp_path) == reference_fingerprint
+
+
+# ---------------------------------------------------------------------- assembly memory
+def test_assembly_memory_is_flat_in_the_number_of_walks(tmp_path):
+    """Peak RSS of the assembly (a fresh process each) at 8 and 32 synthetic walks of 4 x 500
+    steps: the walk files grow 4x (~18 to ~72 MB), the peak by < 20 % (an assembly that holds
+    every walk grows by ~60 MB, ~27 %)."""
+    result = tmp_path / "memory.json"
+    _run_script([sys.executable, str(ROOT / "scripts" / "bench_dataset.py"), "--assembly-memory",
+                 "8", "32", "--episodes", "4", "--steps", "500", "--out", str(result)], timeout=300)
+    small, large = json.loads(result.read_text())["results"]
+    assert large["walk_files_mb"] > 3.5 * small["walk_files_mb"]
+    assert large["peak_rss_mb"] < 1.2 * small["peak_rss_mb"]
+
+
+# ---------------------------------------------------------------------- the env, recovered
+def test_recover_environment_draws_the_datasets_references_after_a_move(tmp_path, two_workers):
+    """The dataset folder copied elsewhere (the original's path nowhere in its env spec):
+    ``recover_environment()`` and ``recover_environment(eval_env=True)`` give HRP2Walk-v0 with
+    the run's env keywords, drawing at each reset one of the moved folder's references, whose
+    arrays hash to the episodes' ``reference_sha256``."""
+    import minari
+    moved = tmp_path / "moved"
+    shutil.copytree(two_workers / DATASET_ID, moved / DATASET_ID)
+    for meta in two_workers.rglob("namespace_metadata.json"):
+        target = moved / meta.relative_to(two_workers)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(meta, target)
+    assert str(two_workers) not in (moved / DATASET_ID / "data" / "metadata.json").read_text()
+    old = os.environ.get("MINARI_DATASETS_PATH")
+    os.environ["MINARI_DATASETS_PATH"] = str(moved)
+    try:
+        dataset = minari.load_dataset(DATASET_ID)
+        ids = list(range(dataset.total_episodes))
+        hashes = {m["reference_sha256"] for m in dataset.storage.get_episode_metadata(ids)}
+        for eval_env in (False, True):
+            env = dataset.recover_environment(eval_env=eval_env)
+            base = env.unwrapped
+            assert env.spec.id == "HRP2Walk-v0"
+            assert base.frame_skip == CONFIG.frame_skip
+            assert base.reset_noise_scale == CONFIG.reset_noise_scale
+            drawn = set()
+            for seed in range(12):
+                env.reset(seed=seed)
+                drawn.add(reference_sha256(base.reference))
+            assert drawn <= hashes and len(drawn) >= 2
+            pool = {str(p) for p in base._reference_pool}
+            assert all(p.startswith(str(moved)) for p in pool) and len(pool) == len(hashes)
+            env.close()
+    finally:
+        if old is None:
+            del os.environ["MINARI_DATASETS_PATH"]
+        else:
+            os.environ["MINARI_DATASETS_PATH"] = old
+    assert "recover_environment" in (moved / DATASET_ID / "README.md").read_text()
+
+
+# ---------------------------------------------------------------------- Ray cluster path
+def test_an_unreachable_ray_address_fails_fast_naming_it(tmp_path):
+    pytest.importorskip("ray")
+    for address in ("ray://127.0.0.1:1", "127.0.0.1:1"):
+        start = time.monotonic()
+        done = subprocess.run(_command(tmp_path / "out", "--backend", "ray", "--ray-address",
+                                       address),
+                              env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True,
+                              text=True, timeout=120)
+        assert time.monotonic() - start < 30.0
+        assert done.returncode == 1, done.stderr[-3000:]
+        assert f"cannot reach the Ray cluster at --ray-address {address!r}" in done.stderr
+        assert not list((tmp_path / "out").rglob("walk_*"))
+
+
+def _free_ports(n: int) -> list[int]:
+    sockets = [socket.socket() for _ in range(n)]
+    try:
+        for s in sockets:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
+def _processes_naming(text: str) -> list[int]:
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if text in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(entry.name))
+            except OSError:
+                pass
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, reference_fingerprint):
+    """A real head node (``ray start --head --block``, its own temp dir and ports), the
+    dataset generated through ``ray://127.0.0.1:<client port>``: the same dataset as the
+    process backend's; the workers ran this checkout's code (shipped as py_modules: their
+    code digest is this checkout's, and the package folders are Ray's copies, not a
+    checkout); the head node is stopped by the process ids it started (~60 s)."""
+    pytest.importorskip("ray")
+    from demos.generate import code_digest, package_dirs
+    gcs, client, agent, metrics = _free_ports(4)
+    temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # (Ray's socket paths are short)
+    ray_bin = Path(sys.executable).with_name("ray")
+    head = subprocess.Popen(
+        [str(ray_bin), "start", "--head", f"--port={gcs}", f"--ray-client-server-port={client}",
+         f"--dashboard-agent-listen-port={agent}", f"--metrics-export-port={metrics}",
+         "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
+         f"--temp-dir={temp}", "--block"],
+        env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}, stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            assert head.poll() is None, head.stderr.read()[-3000:]
+            try:
+                socket.create_connection(("127.0.0.1", client), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "the head node did not listen in 120 s"
+                time.sleep(0.5)
+        _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
+                             f"ray://127.0.0.1:{client}"), timeout=400)
+        run = json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]
+        assert run["backend"] == "ray"
+        assert run["worker_code"]["code_sha256"] == code_digest()
+        for folder in run["worker_code"]["package_dirs"]:
+            assert folder not in package_dirs() and not folder.startswith("/work/main")
+        assert _fingerprint(tmp_path) == reference_fingerprint
+    finally:
+        started = set(_processes_naming(str(temp))) | {head.pid}
+        head.send_signal(signal.SIGTERM)
+        try:
+            head.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            pass
+        for pid in started:
+            if _alive(pid):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+        head.wait(timeout=30)
+        head.stderr.close()
+        deadline = time.monotonic() + 15
+        while _processes_naming(str(temp)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        left = _processes_naming(str(temp))
+        shutil.rmtree(temp, ignore_errors=True)
+    assert not left, f"head-node processes {left} outlived the test"
