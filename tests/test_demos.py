@@ -397,7 +397,6 @@ def _children(pid: int) -> set[int]:
     return out
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_killing_the_driver_kills_its_workers(tmp_path, sig):
@@ -406,25 +405,30 @@ def test_killing_the_driver_kills_its_workers(tmp_path, sig):
     exit status 143, no half-written walk, no dataset."""
     pid_file = tmp_path / "workers.pid"
     command = _command(tmp_path / "out", "--workers", "2")
-    proc = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT),
-                                          "DEMOS_WORKER_PID_FILE": str(pid_file)},
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    log = tmp_path / "stderr.txt"  # (a file: orphaned workers would hold a pipe open)
+    with open(log, "w") as stderr_file:
+        proc = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT),
+                                              "DEMOS_WORKER_PID_FILE": str(pid_file)},
+                                stdout=subprocess.DEVNULL, stderr=stderr_file)
     deadline = time.monotonic() + 120
     while not (pid_file.exists() and len(pid_file.read_text().split()) == 2):
-        assert proc.poll() is None, proc.stderr.read()
+        assert proc.poll() is None, log.read_text()
         assert time.monotonic() < deadline, "the 2 workers did not start in 120 s"
         time.sleep(0.1)
     workers = {int(p) for p in pid_file.read_text().split()}
-    children = _children(proc.pid)
+    children = _children(proc.pid)  # the workers and multiprocessing's resource tracker
     assert workers <= children and all(_alive(p) for p in workers)
+    time.sleep(1.0)  # (the workers are planning their first walk)
     proc.send_signal(sig)
     rc = proc.wait(timeout=30)
-    stderr = proc.stderr.read()
-    proc.stderr.close()
     deadline = time.monotonic() + 15
     while any(_alive(p) for p in children) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert not [p for p in children if _alive(p)], f"workers alive 15 s after {sig.name}"
+    alive = [p for p in children if _alive(p)]
+    for pid in alive:  # (the test's own clean-up when it fails)
+        os.kill(pid, signal.SIGKILL)
+    assert not alive, f"children {alive} of the driver alive 15 s after {sig.name}"
+    stderr = log.read_text()
     if sig == signal.SIGTERM:
         assert rc == 143, stderr[-3000:]
         assert "stopped by SIGTERM" in stderr
