@@ -398,11 +398,13 @@ def _children(pid: int) -> set[int]:
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT],
+                         ids=["SIGKILL", "SIGTERM", "SIGINT"])
 def test_killing_the_driver_kills_its_workers(tmp_path, sig):
     """A 2-worker run's driver killed once both workers run: none of them (nor any other
-    child of the driver) is alive 15 s later. SIGTERM also stops the driver itself cleanly:
-    exit status 143, no half-written walk, no dataset."""
+    child of the driver) is alive 15 s later. SIGTERM and SIGINT (Ctrl-C; from a terminal
+    the workers get it too and ignore it) also stop the driver itself cleanly: exit status
+    143 / 130, no half-written walk, no dataset."""
     pid_file = tmp_path / "workers.pid"
     command = _command(tmp_path / "out", "--workers", "2")
     log = tmp_path / "stderr.txt"  # (a file: orphaned workers would hold a pipe open)
@@ -429,9 +431,9 @@ def test_killing_the_driver_kills_its_workers(tmp_path, sig):
         os.kill(pid, signal.SIGKILL)
     assert not alive, f"children {alive} of the driver alive 15 s after {sig.name}"
     stderr = log.read_text()
-    if sig == signal.SIGTERM:
-        assert rc == 143, stderr[-3000:]
-        assert "stopped by SIGTERM" in stderr
+    if sig != signal.SIGKILL:
+        assert rc == (143 if sig == signal.SIGTERM else 130), stderr[-3000:]
+        assert ("stopped by SIGTERM" if sig == signal.SIGTERM else "interrupted") in stderr
         walks = work_dir(tmp_path / "out", DATASET_ID) / "walks"
         assert not list(walks.glob(".tmp-*")) if walks.exists() else True
         assert not (tmp_path / "out" / DATASET_ID).exists()
