@@ -141,7 +141,8 @@ class RunStats:
     workers: int = 1
     failed_walks: list[dict] = field(default_factory=list)
     worker_code: dict = field(default_factory=dict)
-    """Ray: the workers' ``code_sha256`` (:func:`code_digest`) and package folders."""
+    """Ray: the workers' ``code_sha256`` (:func:`code_digest`) and package folders, and the
+    session folder of the local instance the run started (all of whose processes it stops)."""
 
     @property
     def walks_per_minute(self) -> float:
@@ -352,11 +353,19 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
             if address not in ("auto", "local"):
                 _probe(address)
             kwargs["address"] = address
-        ray.init(**kwargs)
+        try:
+            ray.init(**kwargs)
+        except ConnectionError as exc:
+            raise ConnectionError(
+                f"cannot connect to the Ray cluster at --ray-address {address!r}: {exc} (a "
+                f"cluster with token authentication needs RAY_AUTH_MODE=token and its "
+                f"RAY_AUTH_TOKEN in this driver's environment)") from exc
         if address is None:
             from ray._private.worker import global_worker
             node = getattr(global_worker, "node", None)
             session_dir = node.get_session_dir_path() if node is not None else None
+            if info is not None:
+                info["local_session_dir"] = session_dir
     try:
         local = _worker_code()
         remote = ray.get(ray.remote(num_cpus=1)(_worker_code).remote())

@@ -201,12 +201,21 @@ def _command(out: Path, *extra: str) -> list[str]:
 
 @pytest.mark.slow
 def test_ray_backend_gives_the_same_dataset(tmp_path, reference_fingerprint):
-    """A local Ray instance with 2 CPUs (~20 s, most of it Ray's start-up). Run through the
-    script in a subprocess: Ray in the test process would leave its threads and global state
-    (it reseeds the C library's RNG, which pinocchio.randomConfiguration draws from)."""
+    """A local Ray instance with 2 CPUs (~20 s, most of it Ray's start-up), started by the run
+    itself (``address="local"``, never a cluster ``/tmp/ray`` names), and none of its
+    processes left after it. Run through the script in a subprocess: Ray in the test process
+    would leave its threads and global state (it reseeds the C library's RNG, which
+    pinocchio.randomConfiguration draws from); its stderr is shown if it fails."""
     pytest.importorskip("ray")
     _run_script(_command(tmp_path, "--backend", "ray", "--workers", "2"), timeout=300)
-    assert json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]["backend"] == "ray"
+    run = json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]
+    assert run["backend"] == "ray"
+    from demos.generate import code_digest
+    assert run["worker_code"]["code_sha256"] == code_digest()
+    # the instance the run started is gone: GCS, raylet, dashboard and runtime-env agents
+    session = run["worker_code"]["local_session_dir"]
+    assert session and Path(session).is_dir()
+    assert not _processes_naming(session)
     assert _fingerprint(tmp_path) == reference_fingerprint
 
 
@@ -569,28 +578,30 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
     checkout); the head node is stopped by the process ids it started (~60 s)."""
     pytest.importorskip("ray")
     from demos.generate import code_digest, package_dirs
+    import secrets
     gcs, client, agent, metrics = _free_ports(4)
+    # token authentication, explicit on both sides (Ray enables it by itself on a head node
+    # when ~/.ray/auth_token exists, which a local ray.init() writes)
+    auth = {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
     temp = Path(tempfile.mkdtemp(prefix="ray", dir="/tmp"))  # (Ray's socket paths are short)
     ray_bin = Path(sys.executable).with_name("ray")
+    log = tmp_path / "head.log"
+    log_file = open(log, "w")
     head = subprocess.Popen(
         [str(ray_bin), "start", "--head", f"--port={gcs}", f"--ray-client-server-port={client}",
          f"--dashboard-agent-listen-port={agent}", f"--metrics-export-port={metrics}",
          "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats",
          f"--temp-dir={temp}", "--block"],
-        env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}, stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE, text=True)
+        env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0", **auth}, stdout=log_file,
+        stderr=subprocess.STDOUT)
     try:
-        deadline = time.monotonic() + 120
-        while True:
-            assert head.poll() is None, head.stderr.read()[-3000:]
-            try:
-                socket.create_connection(("127.0.0.1", client), timeout=1).close()
-                break
-            except OSError:
-                assert time.monotonic() < deadline, "the head node did not listen in 120 s"
-                time.sleep(0.5)
+        deadline = time.monotonic() + 180
+        while "block forever" not in log.read_text():  # (printed once every process runs)
+            assert head.poll() is None, log.read_text()[-3000:]
+            assert time.monotonic() < deadline, "the head node did not start in 180 s"
+            time.sleep(0.5)
         _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
-                             f"ray://127.0.0.1:{client}"), timeout=400)
+                             f"ray://127.0.0.1:{client}"), timeout=400, env=auth)
         run = json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]
         assert run["backend"] == "ray"
         assert run["worker_code"]["code_sha256"] == code_digest()
@@ -611,7 +622,7 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
                 except OSError:
                     pass
         head.wait(timeout=30)
-        head.stderr.close()
+        log_file.close()
         deadline = time.monotonic() + 15
         while _processes_naming(str(temp)) and time.monotonic() < deadline:
             time.sleep(0.2)
