@@ -20,11 +20,18 @@ at any moment loses at most the walks in flight.
 driver writes walks in whatever order they finish, and the assembly reads them by index.
 
 **Backends.** ``process``: ``workers`` = 1 runs in this process; more use a
-``ProcessPoolExecutor`` (``spawn``: each worker imports the planner once and plans many walks).
-``ray``: the same function as Ray tasks (``num_cpus=1`` each) on the cluster at
-``ray_address``, or on a local Ray instance with ``workers`` CPUs when no address is given.
-Results (a few MB a walk) come back to the driver, which alone writes to ``out``: workers on
-other machines need no shared file system.
+``ProcessPoolExecutor`` (``spawn``: each worker imports the planner once and plans many walks;
+each asks the kernel to SIGKILL it when the driver dies, ``PR_SET_PDEATHSIG``, so no worker
+outlives a killed driver). ``ray``: the same function as Ray tasks (``num_cpus=1`` each) on the
+cluster at ``ray_address`` (the packages shipped as ``py_modules`` folders; the address is
+probed first, so an unreachable one fails in seconds naming it), or on a local Ray instance of
+the run's own with ``workers`` CPUs when no address is given (``address="local"``; stopped with
+all its processes at the end). Results (a few MB a walk) come back to the driver, which alone
+writes to ``out``: workers on other machines need no shared file system.
+
+**Stopping.** SIGTERM and Ctrl-C stop the driver cleanly: workers stopped, the walk being
+written removed (a resumed run would remove it anyway), no dataset half-assembled.
+**Settings** are all checked (:func:`check_run_settings`, ``GenerationConfig``) before any walk.
 """
 
 from __future__ import annotations
