@@ -303,44 +303,34 @@ def _probe(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
                               f"'ray start --head' or check the address") from exc
 
 
-def _session_processes(session_dir: str) -> list[int]:
-    """Pids of live processes whose command line names ``session_dir`` (a local Ray instance's
-    GCS, raylet, agents and workers)."""
-    pids = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit() or int(entry.name) == os.getpid():
-            continue
-        try:
-            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if session_dir in cmdline:
-            pids.append(int(entry.name))
-    return pids
+def _start_reaper(session_dir: str) -> "subprocess.Popen":
+    """:mod:`demos._ray_reaper` beside the local instance of ``session_dir``: it stops the
+    session's processes when this driver closes the pipe or dies (even by SIGKILL)."""
+    import subprocess
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [package_root()] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    reaper = subprocess.Popen([sys.executable, "-m", "demos._ray_reaper"], stdin=subprocess.PIPE,
+                              env=env, start_new_session=True)
+    reaper.stdin.write(f"{session_dir}\t{os.getpid()}\n".encode())
+    reaper.stdin.flush()
+    return reaper
 
 
-def _stop_local_ray(ray, session_dir: str | None) -> None:
-    """``ray.shutdown()``, then SIGTERM (SIGKILL after 5 s) to what is left of the local
-    instance this process started (agents outliving the raylet)."""
+def _stop_local_ray(ray, session_dir: str | None, reaper=None) -> None:
+    """``ray.shutdown()``, then SIGTERM (SIGKILL 5 s later) to what is left of the local
+    instance this process started (its agents outlive the raylet), then the reaper."""
     ray.shutdown()
-    if not session_dir or not Path("/proc").is_dir():
-        return
-    deadline = time.monotonic() + 5.0
-    left = _session_processes(session_dir)
-    while left and time.monotonic() < deadline:
-        time.sleep(0.2)
-        left = _session_processes(session_dir)
-    for sig in (signal.SIGTERM, signal.SIGKILL):
-        for pid in left:
-            try:
-                os.kill(pid, sig)
-            except OSError:
-                pass
-        time.sleep(1.0)
-        left = _session_processes(session_dir)
-        if not left:
-            return
-    logger.warning("Ray processes %s of %s still alive after shutdown", left, session_dir)
+    if session_dir and Path("/proc").is_dir():
+        from demos._ray_reaper import stop_session
+        left = stop_session(session_dir, exclude=(os.getpid(),))
+        if left:
+            logger.warning("Ray processes %s of %s still alive after shutdown", left, session_dir)
+    if reaper is not None:
+        reaper.stdin.close()
+        try:
+            reaper.wait(timeout=20)
+        except Exception:  # (it stops by itself once it finds nothing)
+            pass
 
 
 def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
@@ -350,7 +340,7 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
     except ImportError as exc:
         raise ImportError("--backend ray needs the 'ray' package: pip install -e \".[cluster]\"") from exc
     started = not ray.is_initialized()
-    session_dir = None
+    session_dir = reaper = None
     if started:
         kwargs = dict(runtime_env=ray_runtime_env(address), logging_level=logging.WARNING,
                       log_to_driver=False)
@@ -373,6 +363,9 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
             session_dir = node.get_session_dir_path() if node is not None else None
             if info is not None:
                 info["local_session_dir"] = session_dir
+            if session_dir and Path("/proc").is_dir():
+                reaper = _start_reaper(session_dir)
+            logger.info("local Ray instance: session %s", session_dir)
     try:
         local = _worker_code()
         remote = ray.get(ray.remote(num_cpus=1)(_worker_code).remote())
@@ -393,7 +386,7 @@ def _run_ray(config: GenerationConfig, indices: list[int], workers: int,
                 yield ray.get(ref)
     finally:
         if started:
-            _stop_local_ray(ray, session_dir) if address is None else ray.shutdown()
+            _stop_local_ray(ray, session_dir, reaper) if address is None else ray.shutdown()
 
 
 def run_walks(config: GenerationConfig, indices: list[int], backend: str = "process",

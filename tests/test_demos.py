@@ -557,15 +557,59 @@ def _free_ports(n: int) -> list[int]:
 
 
 def _processes_naming(text: str) -> list[int]:
+    """Live processes whose command line holds ``text``, or that hold a file open whose path
+    starts with it (Ray's agents rename their command line but keep their logs open)."""
     pids = []
     for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                if text in (entry / "cmdline").read_bytes().decode(errors="replace"):
-                    pids.append(int(entry.name))
-            except OSError:
-                pass
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            if text in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                pids.append(int(entry.name))
+                continue
+            for fd in (entry / "fd").iterdir():
+                try:
+                    if os.readlink(fd).startswith(text):
+                        pids.append(int(entry.name))
+                        break
+                except OSError:
+                    pass
+        except OSError:
+            pass
     return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc")
+def test_killing_a_ray_driver_leaves_nothing_of_its_local_instance(tmp_path):
+    """SIGKILL of a driver running on its own local Ray instance, once a walk is written:
+    15 s later no process of that instance is alive (Ray's GCS and raylet share the driver's
+    fate by themselves; its dashboard and runtime-env agents do not) (~30 s)."""
+    pytest.importorskip("ray")
+    log = tmp_path / "stderr.txt"
+    walks = work_dir(tmp_path / "out", DATASET_ID) / "walks"
+    command = _command(tmp_path / "out", "--backend", "ray", "--workers", "2")
+    command[command.index("--walks") + 1] = "40"
+    with open(log, "w") as stderr_file:
+        proc = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                                stdout=subprocess.DEVNULL, stderr=stderr_file)
+    deadline = time.monotonic() + 180
+    while not (walks.is_dir() and list(walks.glob("walk_*"))):
+        assert proc.poll() is None, log.read_text()[-3000:]
+        assert time.monotonic() < deadline, "no walk finished in 180 s"
+        time.sleep(0.2)
+    session = log.read_text().split("local Ray instance: session ")[1].split()[0]
+    before = _processes_naming(session)
+    assert len(before) >= 4  # GCS, raylet, agents, workers
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 15
+    while _processes_naming(session) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    left = _processes_naming(session)
+    for pid in left:  # (the test's own clean-up when it fails)
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"processes {left} of the killed driver's Ray instance alive after 15 s"
 
 
 @pytest.mark.slow
