@@ -209,9 +209,20 @@ def _worker_init(parent: int, pid_file: str | None) -> None:
             f.write(f"{os.getpid()}\n")
 
 
+def _note_walk(exc: BaseException, index: int) -> None:
+    if isinstance(exc, Exception):
+        exc.add_note(f"(raised by walk {index}; the run stopped: a walk that cannot be planned "
+                     f"is recorded only for an invalid gait or a PlanningError)")
+
+
 def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRecord]:
     for i in indices:
-        yield run_walk(config, i)
+        try:
+            record = run_walk(config, i)
+        except Exception as exc:
+            _note_walk(exc, i)
+            raise
+        yield record
 
 
 def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Iterator[WalkRecord]:
@@ -221,11 +232,17 @@ def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Ite
                                initargs=(os.getpid(), os.environ.get("DEMOS_WORKER_PID_FILE")))
     finished = False
     try:
-        pending = {pool.submit(run_walk, config, i) for i in indices}
+        index = {pool.submit(run_walk, config, i): i for i in indices}
+        pending = set(index)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                yield future.result()
+                try:
+                    record = future.result()
+                except Exception as exc:
+                    _note_walk(exc, index[future])
+                    raise
+                yield record
         finished = True
     finally:
         if not finished:  # an error, Ctrl-C or SIGTERM: the walks in flight are lost anyway

@@ -361,8 +361,9 @@ def test_a_value_error_inside_a_walk_stops_the_run_and_is_not_a_finished_walk(tm
         raise ValueError("max_iterations must be at least 1, got 0")
 
     monkeypatch.setattr(demos.walk, "plan", plan)
-    with pytest.raises(ValueError, match="max_iterations must be at least 1"):
+    with pytest.raises(ValueError, match="max_iterations must be at least 1") as error:
         generate(CONFIG, tmp_path, DATASET_ID, workers=1, progress=False)
+    assert any("raised by walk 0" in note for note in error.value.__notes__)
     assert not list((work_dir(tmp_path, DATASET_ID) / "walks").glob("walk_*"))
 
 
