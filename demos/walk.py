@@ -289,13 +289,16 @@ def plan(gait: GaitParameters, config: GenerationConfig) -> WalkingReference:
 
 
 def _sole_contacts(env) -> np.ndarray:
-    """(2,) bool: whether each sole geom [left, right] is in a contact now."""
+    """(2,) bool: whether each sole geom [left, right] touches the floor now (a sole touching
+    the other leg is not a floor contact)."""
     import mujoco
 
-    from envs.robot import SOLE_GEOMS
+    from envs.robot import FLOOR_GEOM, SOLE_GEOMS
     ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SOLE_GEOMS]
-    geoms = env.data.contact.geom[:env.data.ncon]
-    return np.array([bool(np.any(geoms == g)) for g in ids])
+    floor = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+    pairs = env.data.contact.geom[:env.data.ncon]
+    on_floor = pairs[(pairs == floor).any(axis=1)]
+    return np.array([bool(np.any(on_floor == g)) for g in ids])
 
 
 def rollout(env, seed: int) -> EpisodeRecord:
