@@ -168,6 +168,22 @@ class CentroidalSettings:
     iterations instead of 3 with 1e-6, which spent one iteration on a barrier update)."""
     warm_bound_push: float = 1e-9
     """IPOPT ``warm_start_bound_push`` / ``warm_start_mult_bound_push`` (and slack variants)."""
+    force_rate_weight: float = 1e-6
+    """w_ḟ on ‖(f_i,k+1 − f_i,k) / dt‖² [1/(N/s)²], each sole, every pair of consecutive
+    intervals, a swinging sole's force being 0 (chosen here). It spreads each lift-off's
+    unloading and each touch-down's loading over the double support: on the default walk the
+    largest joint-torque change between knots is 12 N m with 1e-6 (15 N m with 3e-7, 11 N m
+    with 3e-6, whose ADMM converges more slowly), 46 N m without it, where the leaving sole
+    carried 66 % of m g one knot before lift-off."""
+    switch_force_fraction: float = 0.05
+    """ε: ceiling of a sole's normal force on its last stance interval before lift-off and on
+    its first after touch-down, as a fraction of m g (chosen here, below the issue's 10 %):
+    a hard bound of the f_z row of K there (:func:`normal_force_ceilings`)."""
+    max_remainder_fraction: float = 0.01
+    """Bound on the discretisation remainder added to the dynamics (``solve(remainder=...)``):
+    max_k ‖δh_k‖ / dt, as a fraction of m g (the issue's 1 %). Above it
+    :meth:`CentroidalProblem.check_remainder` raises ``PlanningError``: the two models'
+    discretisations then disagree by more than a correction should cover."""
 
 
 @dataclass(frozen=True)
@@ -194,6 +210,21 @@ class CentroidalSolution:
     @property
     def consensus(self) -> Consensus:
         return Consensus(self.com.copy(), self.momentum.copy(), self.wrenches.copy())
+
+
+def normal_force_ceilings(gait: Gait, weight: float, switch_fraction: float) -> np.ndarray:
+    """(N, 2) ceiling [N] on each sole's normal force f_z on each interval (inf where none):
+    ε weight (ε = ``switch_fraction``) on a sole's last stance interval before each lift-off
+    (stance on k, swing on k + 1) and on its first stance interval after each touch-down
+    (stance on k ≥ 1, swing on k − 1). With the force-rate cost (``force_rate_weight``) the
+    load then moves between the soles over the double support instead of in one knot."""
+    contacts, n = gait.contacts, gait.n_knots
+    out = np.full((n, 2), np.inf)
+    leaving = contacts[:n] & ~contacts[1:n + 1]
+    arriving = np.zeros_like(leaving)
+    arriving[1:] = contacts[1:n] & ~contacts[:n - 1]
+    out[leaving | arriving] = switch_fraction * weight
+    return out
 
 
 def _relaxed_log(s, delta: float):
@@ -280,10 +311,17 @@ class CentroidalProblem:
         self.z_band = (float(self.com0[2] - settings.height_band_below * self.leg_length),
                        float(self.com0[2] + settings.height_band_above * self.leg_length))
         self.final_midpoint = gait.footsteps[-1].mean(axis=0)
+        _non_negative("settings.switch_force_fraction", settings.switch_force_fraction)
+        _non_negative("settings.force_rate_weight", settings.force_rate_weight)
+        ceilings = normal_force_ceilings(gait, self.mass * 9.81, settings.switch_force_fraction)
+        self.normal_force_ceiling = {(k, i): float(ceilings[k, i]) for k, i in zip(*np.nonzero(np.isfinite(ceilings)))
+                                     if gait.contacts[k, i]}
+        """{(k, i): ceiling [N] on f_z of stance sole i on interval k} (:func:`normal_force_ceilings`)."""
+        self._normal_row = int(np.flatnonzero(np.all(np.isclose(self.cone_A, np.eye(6)[2]), axis=1))[0])
         self._build()
         # one IPOPT instance, built here (~0.5-0.8 s, the CasADi derivative generation), for
         # every solve: cold solves are started from the guess with zero multipliers
-        self._ipopt = ca.nlpsol("centroidal", "ipopt", self._nlp, self._options(True))
+        self._ipopt = ca.nlpsol("centroidal", "ipopt", self._nlp, self._options())
         self.last_solution: CentroidalSolution | None = None
 
     # ------------------------------------------------------------------ building
@@ -326,156 +364,222 @@ class CentroidalProblem:
         self._R_rows = [r for r in finite if r not in chosen]
 
     def _build(self) -> None:
-        n, dt, m = self.n, self.dt, self.mass
-        contacts = self.gait.contacts
-        sole = self.gait.sole_positions
-        s = self.settings
-        blocks = []
-        offset = 0
+        """The NLP: variables, parameters, dynamics and cone rows, costs, bounds, guess."""
+        sym = self._variables()
+        p, params = self._parameters()
+        g_dyn = self._dynamics(sym, params["delta"])
+        g_cone, lbg_cone, ubg_cone = self._cone_rows(sym)
+        self.ndyn = g_dyn.numel()
+        self.lbg = np.r_[np.zeros(self.ndyn), lbg_cone]
+        self.ubg = np.r_[np.zeros(self.ndyn), ubg_cone]
+        J = params["s_init"] * self._own_objective(sym) + self._penalty(sym, params)
+        self._nlp = {"x": sym["x"], "p": p, "f": J, "g": ca.vertcat(g_dyn, g_cone)}
+        self._lbx, self._ubx = self._variable_bounds()
+        self._x_guess = self._initial_guess()
+
+    def _variables(self) -> dict:
+        """Decision variables, in time order: c_k, h_k, L_k (k = 0..N) and each stance sole's
+        wrench variables on interval k (the wrench itself in the face form, y = T B(R)ᵀ w in
+        the mixed form, the edge intensities β in the span form).
+
+        Sets ``nx``, the index arrays ``ic``, ``ih``, ``iL`` (N+1, 3) and ``iw`` {(k, i): idx},
+        ``stance`` (sorted (k, i) of every wrench variable) and ``_B`` {(k, i): diag(R, R)} of
+        every rotated stance sole. Returns the symbols: "x" (all), "c", "h", "L" (lists over
+        knots) and "w" {(k, i): the world-axes wrench as an expression}.
+        """
+        n, contacts = self.n, self.gait.contacts
+        blocks, offset = [], 0
 
         def new(name: str, size: int):
             nonlocal offset
-            sym = ca.SX.sym(name, size)
-            blocks.append(sym)
+            block = ca.SX.sym(name, size)
+            blocks.append(block)
             idx = np.arange(offset, offset + size)
             offset += size
-            return sym, idx
+            return block, idx
 
-        self._B = {}  # B(R_ik) = diag(R_ik, R_ik) of every rotated stance sole
+        self._B = {}
         for k in range(n):
             for i in range(2):
                 if contacts[k, i] and self.gait.sole_yaws[k, i] != 0.0:
                     R = self.gait.sole_rotation(k, i)
                     self._B[k, i] = np.block([[R, np.zeros((3, 3))], [np.zeros((3, 3)), R]])
-        c, h, L = [], [], []
-        ic, ih, iL = np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int), np.zeros((n + 1, 3), int)
-        w = {}
-        iw = {}
+        c, h, L, w, iw = [], [], [], {}, {}
+        ic, ih, iL = (np.zeros((n + 1, 3), int) for _ in range(3))
         for k in range(n + 1):
             ck, ic[k] = new(f"c{k}", 3)
             hk, ih[k] = new(f"h{k}", 3)
             Lk, iL[k] = new(f"L{k}", 3)
             c.append(ck), h.append(hk), L.append(Lk)
-            if k < n:
-                for i in range(2):
-                    if contacts[k, i]:
-                        B = self._B.get((k, i))
-                        if self.span:
-                            beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
-                            w[k, i] = ca.mtimes(ca.DM(self.G if B is None else B @ self.G), beta)
-                        elif self.mixed:
-                            y, iw[k, i] = new(f"y{k}_{i}", 6)
-                            w[k, i] = ca.mtimes(ca.DM(self._T_inv if B is None else B @ self._T_inv), y)
-                        else:
-                            w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
+            if k == n:
+                break
+            for i in range(2):
+                if not contacts[k, i]:
+                    continue
+                B = self._B.get((k, i))
+                if self.span:
+                    beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
+                    w[k, i] = ca.mtimes(ca.DM(self.G if B is None else B @ self.G), beta)
+                elif self.mixed:
+                    y, iw[k, i] = new(f"y{k}_{i}", 6)
+                    w[k, i] = ca.mtimes(ca.DM(self._T_inv if B is None else B @ self._T_inv), y)
+                else:
+                    w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
         x = ca.vertcat(*blocks)
-        if self.mixed:  # the y variables themselves (the cone rows are linear in them)
-            self._y = {key: x[idx] for key, idx in iw.items()}
         self.nx = offset
         self.ic, self.ih, self.iL, self.iw = ic, ih, iL, iw
-        self.stance = sorted(iw)  # (k, i) of every wrench variable
-        nw = len(self.stance)
+        self.stance = sorted(iw)
+        return {"x": x, "c": c, "h": h, "L": L, "w": w,
+                "var": {key: x[idx] for key, idx in iw.items()}}
 
-        # parameters: [s_init, ρ_c, ρ_m, ρ_λ, c_ref (N+1)*3, m_ref (N+1)*6, w_ref nw*6]
-        s_init = ca.SX.sym("s_init")
-        rho = ca.SX.sym("rho", 3)
-        c_ref = ca.SX.sym("c_ref", 3, n + 1)
-        m_ref = ca.SX.sym("m_ref", 6, n + 1)
-        w_ref = ca.SX.sym("w_ref", 6, max(nw, 1))
-        # δ: the whole-body integrator's remainder per interval, [δh; δc; δL] (see
-        # ``discretisation_remainder``), 0 unless given
-        delta = ca.SX.sym("delta", 9, n)
-        p = ca.vertcat(s_init, rho, ca.vec(c_ref), ca.vec(m_ref), ca.vec(w_ref), ca.vec(delta))
+    def _parameters(self) -> tuple:
+        """The parameter vector p = [s_init, ρ_c, ρ_m, ρ_λ, c_ref (N+1)×3, m_ref (N+1)×6,
+        w_ref n_w×6, δ N×9] (packed by :meth:`_pack_reference`) and its parts by name."""
+        n, nw = self.n, max(len(self.stance), 1)
+        params = {"s_init": ca.SX.sym("s_init"), "rho": ca.SX.sym("rho", 3),
+                  "c_ref": ca.SX.sym("c_ref", 3, n + 1), "m_ref": ca.SX.sym("m_ref", 6, n + 1),
+                  "w_ref": ca.SX.sym("w_ref", 6, nw),
+                  # δ: the whole-body integrator's remainder per interval, [δh; δc; δL]
+                  # (``discretisation_remainder``), 0 unless given
+                  "delta": ca.SX.sym("delta", 9, n)}
+        p = ca.vertcat(params["s_init"], params["rho"], ca.vec(params["c_ref"]),
+                       ca.vec(params["m_ref"]), ca.vec(params["w_ref"]), ca.vec(params["delta"]))
         self.np_ = p.numel()
+        return p, params
 
-        g_dyn, g_cone, lbg, ubg = [], [], [], []
-        mg = m * GRAVITY
-        rows = [r for r in range(self.cone_A.shape[0])
-                if np.isfinite(self.cone_lb[r]) or np.isfinite(self.cone_ub[r])]
-        A = ca.DM(self.cone_A[rows])
+    def _dynamics(self, sym: dict, delta) -> ca.SX:
+        """The 9 N equality rows of the semi-implicit Euler step of eq. (2), plus δ."""
+        n, dt, m = self.n, self.dt, self.mass
+        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
+        sole = self.gait.sole_positions
+        rows = []
         for k in range(n):
-            ftot = ca.DM(mg)
-            torque = ca.DM.zeros(3)
+            ftot, torque = ca.DM(m * GRAVITY), ca.DM.zeros(3)
             for i in range(2):
                 if (k, i) in w:
                     f, tau = w[k, i][:3], w[k, i][3:]
                     ftot = ftot + f
                     torque = torque + ca.cross(ca.DM(sole[k, i]) - c[k], f) + tau
-            g_dyn.append(h[k + 1] - h[k] - dt * ftot - delta[0:3, k])
-            g_dyn.append(c[k + 1] - c[k] - dt * h[k + 1] / m - delta[3:6, k])
-            g_dyn.append(L[k + 1] - L[k] - dt * torque - delta[6:9, k])
-        ndyn = 9 * n
-        lbg += [0.0] * ndyn
-        ubg += [0.0] * ndyn
-        if self.mixed:
-            rows = self._R_rows
-            A = ca.DM(self.cone_A[rows] @ self._T_inv)
-        for key in self.stance if not self.span else ():
-            if not self.mixed and key in self._B:  # face form on a rotated sole: A B(R)ᵀ
-                g_cone.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._B[key].T), w[key]))
-            else:
-                g_cone.append(ca.mtimes(A, self._y[key] if self.mixed else w[key]))
-            lbg += list(self.cone_lb[rows])
-            ubg += list(self.cone_ub[rows])
-        g = ca.vertcat(*g_dyn, *g_cone)
-        self.ndyn = ndyn
-        self.lbg = np.array(lbg)
-        self.ubg = np.array(ubg)
+            rows.append(h[k + 1] - h[k] - dt * ftot - delta[0:3, k])
+            rows.append(c[k + 1] - c[k] - dt * h[k + 1] / m - delta[3:6, k])
+            rows.append(L[k + 1] - L[k] - dt * torque - delta[6:9, k])
+        return ca.vertcat(*rows)
 
-        # initial-solve cost
+    def _cone_rows(self, sym: dict) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+        """Inequality rows of K for every stance wrench (face form: all finite rows of A; mixed
+        form: the rows that are not variable bounds), with the normal-force ceilings of the
+        unloading and loading ramps (:func:`normal_force_ceilings`) as the upper bound of
+        the f_z row; the span form has no cone rows, only a ceiling row f_z ≤ ub where one is
+        finite."""
+        finite = [r for r in range(self.cone_A.shape[0])
+                  if np.isfinite(self.cone_lb[r]) or np.isfinite(self.cone_ub[r])]
+        rows = self._R_rows if self.mixed else finite
+        fz_row = self._normal_row
+        g, lbg, ubg = [], [], []
+        for key in self.stance:
+            ceiling = self.normal_force_ceiling.get(key, np.inf)
+            if self.span:
+                if np.isfinite(ceiling):
+                    g.append(sym["w"][key][2])
+                    lbg.append([-np.inf])
+                    ubg.append([ceiling])
+                continue
+            if self.mixed:  # in y the polytope does not depend on the sole's rotation
+                g.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._T_inv), sym["var"][key]))
+            elif key in self._B:  # face form on a rotated sole: A B(R)ᵀ
+                g.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._B[key].T), sym["w"][key]))
+            else:
+                g.append(ca.mtimes(ca.DM(self.cone_A[rows]), sym["w"][key]))
+            ub = self.cone_ub[rows].copy()
+            ub[rows.index(fz_row)] = min(ub[rows.index(fz_row)], ceiling)
+            lbg.append(self.cone_lb[rows])
+            ubg.append(ub)
+        if not g:
+            return ca.SX(0, 1), np.zeros(0), np.zeros(0)
+        return ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
+
+    def _own_objective(self, sym: dict):
+        """The first solve's objective (module docstring, "Costs")."""
+        n, dt, m, s = self.n, self.dt, self.mass, self.settings
+        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
+        contacts, sole = self.gait.contacts, self.gait.sole_positions
         z_lo, z_hi = self.z_band
         band = z_hi - z_lo
         delta = s.barrier_delta
         r_lo2, r_hi2 = self.reach[0] ** 2, self.reach[1] ** 2
         r_band = r_hi2 - r_lo2
-        J0 = 0
+        J = 0
         for k in range(n + 1):
-            vel = h[k] / m
             bar = _relaxed_log((c[k][2] - z_lo) / band, delta) + _relaxed_log((z_hi - c[k][2]) / band, delta)
             for i in range(2):
                 if contacts[k, i]:
                     d2 = ca.sumsqr(c[k] - ca.DM(sole[k, i]))
                     bar = bar + _relaxed_log((r_hi2 - d2) / r_band, delta) \
                         + _relaxed_log((d2 - r_lo2) / r_band, delta)
-            J0 = J0 + dt * (s.com_velocity_weight * ca.sumsqr(vel)
-                            + s.com_height_weight * (c[k][2] - self.com0[2]) ** 2
-                            + s.angular_momentum_weight * ca.sumsqr(L[k])
-                            + s.barrier_weight * bar)
+            J = J + dt * (s.com_velocity_weight * ca.sumsqr(h[k] / m)
+                          + s.com_height_weight * (c[k][2] - self.com0[2]) ** 2
+                          + s.angular_momentum_weight * ca.sumsqr(L[k])
+                          + s.barrier_weight * bar)
         for key in self.stance:
-            J0 = J0 + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
-        # augmented-Lagrangian cost
-        J1 = 0
-        for k in range(n + 1):
-            J1 = J1 + dt / 2 * (rho[0] * ca.sumsqr(c[k] - c_ref[:, k])
-                                + rho[1] * ca.sumsqr(ca.vertcat(h[k], L[k]) - m_ref[:, k]))
-        for j, key in enumerate(self.stance):
-            J1 = J1 + dt / 2 * rho[2] * ca.sumsqr(w[key] - w_ref[:, j])
-        J = s_init * J0 + J1
-        self._nlp = {"x": x, "p": p, "f": J, "g": g}
+            J = J + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
+        if s.force_rate_weight > 0:
+            zero = ca.DM.zeros(3)
+            for i in range(2):
+                for k in range(n - 1):
+                    if (k, i) in w or (k + 1, i) in w:
+                        f0 = w[k, i][:3] if (k, i) in w else zero
+                        f1 = w[k + 1, i][:3] if (k + 1, i) in w else zero
+                        J = J + dt * s.force_rate_weight * ca.sumsqr((f1 - f0) / dt)
+        return J
 
-        # default bounds and the cold initial guess
-        lbx = np.full(self.nx, -np.inf)
-        ubx = np.full(self.nx, np.inf)
-        for idx, val in ((ic[0], self.com0), (ih[0], np.zeros(3)), (iL[0], np.zeros(3)),
-                         (ih[n], np.zeros(3)), (iL[n], np.zeros(3)),
-                         (ic[n][:2], self.final_midpoint[:2])):
+    def _penalty(self, sym: dict, params: dict):
+        """The augmented-Lagrangian terms of eq. (9) toward the reference parameters."""
+        n, dt = self.n, self.dt
+        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
+        rho, c_ref, m_ref, w_ref = params["rho"], params["c_ref"], params["m_ref"], params["w_ref"]
+        J = 0
+        for k in range(n + 1):
+            J = J + dt / 2 * (rho[0] * ca.sumsqr(c[k] - c_ref[:, k])
+                              + rho[1] * ca.sumsqr(ca.vertcat(h[k], L[k]) - m_ref[:, k]))
+        for j, key in enumerate(self.stance):
+            J = J + dt / 2 * rho[2] * ca.sumsqr(w[key] - w_ref[:, j])
+        return J
+
+    def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Default variable bounds: the boundary conditions, and the cone rows that are bounds
+        (span form: β ≥ 0; mixed form: lb_T ≤ y ≤ ub_T)."""
+        n = self.n
+        lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
+        for idx, val in ((self.ic[0], self.com0), (self.ih[0], np.zeros(3)), (self.iL[0], np.zeros(3)),
+                         (self.ih[n], np.zeros(3)), (self.iL[n], np.zeros(3)),
+                         (self.ic[n][:2], self.final_midpoint[:2])):
             lbx[idx] = val
             ubx[idx] = val
-        if self.span:
-            for idx in iw.values():
+        for idx in self.iw.values():
+            if self.span:
                 lbx[idx] = 0.0
-        if self.mixed:
-            for idx in iw.values():
+            elif self.mixed:
                 lbx[idx] = self.cone_lb[self._T_rows]
                 ubx[idx] = self.cone_ub[self._T_rows]
-        self._lbx, self._ubx = lbx, ubx
+        return lbx, ubx
+
+    def _initial_guess(self) -> np.ndarray:
+        """The cold guess: the CoM on a straight line from com0 to above the final midpoint,
+        the weight shared by the stance soles (clipped under the ramps' ceilings)."""
+        n, m = self.n, self.mass
+        contacts = self.gait.contacts
         x0 = np.zeros(self.nx)
         for k in range(n + 1):
             a = k / n
-            x0[ic[k]] = (1 - a) * self.com0 + a * np.r_[self.final_midpoint[:2], self.com0[2]]
-        for (k, i), idx in iw.items():
-            x0[idx] = self._wrench_to_x(np.r_[0.0, 0.0, m * 9.81 / contacts[k].sum(), 0, 0, 0], (k, i))
-        self._x_guess = x0
+            x0[self.ic[k]] = (1 - a) * self.com0 + a * np.r_[self.final_midpoint[:2], self.com0[2]]
+        weight = m * 9.81
+        for (k, i), idx in self.iw.items():
+            # the weight shared in proportion to the soles' ceilings (capped at the weight):
+            # a linear transfer over the double support, inside the ramps
+            share = [min(self.normal_force_ceiling.get((k, j), np.inf), weight) if contacts[k, j] else 0.0
+                     for j in range(2)]
+            x0[idx] = self._wrench_to_x(np.r_[0.0, 0.0, weight * share[i] / sum(share), 0, 0, 0], (k, i))
+        return x0
 
     def _wrench_to_x(self, wrench: np.ndarray, key: tuple[int, int] | None = None) -> np.ndarray:
         """Decision variables of the world-axes wrench of stance ``key`` = (k, i) (span form: a
@@ -491,22 +595,20 @@ class CentroidalProblem:
         beta = np.maximum(self._G_pinv @ wrench, 0.0)
         return beta + 1e-3 * max(wrench[2], 0.0) / len(beta)
 
-    def _options(self, warm: bool) -> dict:
+    def _options(self) -> dict:
+        """IPOPT options: MUMPS, exact Hessian and the warm-start options (``warm_start_init_point``,
+        ``warm_mu_init``, ``warm_bound_push``) for every solve; a cold solve passes zero
+        multipliers, which the bound pushes move off 0."""
         s = self.settings
         ipopt = {"print_level": 0, "sb": "yes", "tol": s.tolerance, "max_iter": int(s.max_iterations),
-                 "linear_solver": "mumps", "hessian_approximation": "exact"}
-        if warm:
-            ipopt.update({"warm_start_init_point": "yes", "mu_init": s.warm_mu_init,
-                          "warm_start_bound_push": s.warm_bound_push,
-                          "warm_start_bound_frac": s.warm_bound_push,
-                          "warm_start_slack_bound_push": s.warm_bound_push,
-                          "warm_start_slack_bound_frac": s.warm_bound_push,
-                          "warm_start_mult_bound_push": s.warm_bound_push})
+                 "linear_solver": "mumps", "hessian_approximation": "exact",
+                 "warm_start_init_point": "yes", "mu_init": s.warm_mu_init,
+                 "warm_start_bound_push": s.warm_bound_push,
+                 "warm_start_bound_frac": s.warm_bound_push,
+                 "warm_start_slack_bound_push": s.warm_bound_push,
+                 "warm_start_slack_bound_frac": s.warm_bound_push,
+                 "warm_start_mult_bound_push": s.warm_bound_push}
         return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
-
-    def _solver(self, warm: bool = True):
-        """The IPOPT instance (the same for cold and warm solves; ``warm`` is kept for callers)."""
-        return self._ipopt
 
     # ------------------------------------------------------------------ packing
     def _pack_reference(self, reference: Consensus | None, s_init: float,

@@ -103,13 +103,19 @@ def test_warm_resolve_on_its_own_consensus_reproduces_it(problem, initial):
     assert np.abs(warm.com - initial.com).max() < 1e-5
     assert np.abs(warm.momentum - initial.momentum).max() < 1e-3
     assert np.abs(warm.wrenches - initial.wrenches).max() < 1e-1
-    assert warm.cost < 1e-8
+    # the penalty left is that of the interior point's distance to the active normal-force
+    # ceilings (weakly active, with a multiplier of the order of ρ_λ: IPOPT stops ~0.05 N
+    # inside them, and the force-rate cost spreads that to the neighbouring knots): below
+    # the penalty of the 0.1 N wrench tolerance above at every ceiling knot
+    ceiling_knots = len(problem.normal_force_ceiling)
+    assert warm.cost < 0.5 * problem.dt * problem.weights.wrench * 0.1 ** 2 * ceiling_knots
     problem.reset()
     cold = problem.solve(reference, own_objective=0.0)  # no previous solution: cold, from the reference
     assert np.abs(cold.com - initial.com).max() < 1e-5
     # the cold start (primal guess packed from the reference, zero multipliers) goes through the
     # same IPOPT instance as warm starts: from its own optimum it is as cheap as a warm start
-    assert cold.iterations <= 3 and warm.iterations <= 3
+    # (2-4 IPOPT iterations: the weakly active normal-force ceilings cost up to 2 of them)
+    assert cold.iterations <= 4 and warm.iterations <= 4
     again = problem.solve(reference, own_objective=0.0)  # reuses the last solution
     assert again.iterations <= 2
 
