@@ -142,6 +142,12 @@ class IterationRecord:
     """Boyd's ε_pri at this iteration (NaN where the test does not apply)."""
     dual_tolerance: float = float("nan")
     """Boyd's ε_dual at this iteration (NaN where the test does not apply)."""
+    remainder_force: float = float("nan")
+    """max_k ‖δh_k‖ / dt [N] of the discretisation remainder δ added to this iteration's
+    centroidal dynamics (from the previous whole-body iterate; NaN where none is added)."""
+    remainder_weight_fraction: float = float("nan")
+    """The same as a fraction of m g (above ``CentroidalSettings.max_remainder_fraction``
+    the centroidal step raises ``PlanningError``)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -177,6 +183,8 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         iterations_centroidal=int(centroidal.iterations), iterations_wholebody=int(wholebody.iterations),
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
         primal_tolerance=float(tolerances[0]), dual_tolerance=float(tolerances[1]),
+        remainder_force=centroidal.remainder_force,
+        remainder_weight_fraction=centroidal.remainder_weight_fraction,
     )
 
 

@@ -105,6 +105,7 @@ of 8 with IPOPT's default cold start, to the same optimum).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -206,6 +207,10 @@ class CentroidalSolution:
     lam_g: np.ndarray = field(repr=False, default=None)
     ipopt_time: float = field(repr=False, default=float("nan"))
     """IPOPT's own t_wall_total [s] (for profiling)."""
+    remainder_force: float = float("nan")
+    """max_k ‖δh_k‖ / dt [N] of the discretisation remainder added to the dynamics (NaN: none)."""
+    remainder_weight_fraction: float = float("nan")
+    """The same as a fraction of m g (:meth:`CentroidalProblem.check_remainder` bounds it)."""
 
     @property
     def consensus(self) -> Consensus:
@@ -689,7 +694,9 @@ class CentroidalProblem:
         literal reading of section V-A, "we solely minimize the dual terms").
 
         ``remainder`` (N, 9): the whole-body integrator's remainder δ_k = [δh; δc; δL] added to
-        each interval's discrete dynamics (:meth:`discretisation_remainder`; None: 0).
+        each interval's discrete dynamics (:meth:`discretisation_remainder`; None: 0); its size
+        is returned in the solution (``remainder_force``) and bounded
+        (:meth:`check_remainder`: ``PlanningError`` above ``settings.max_remainder_fraction``).
         ``fixed_angular_momentum`` (N+1, 3): L is fixed to it (section IV-E). ``warm_start``:
         a previous solution of this problem (primal-dual warm start); None reuses the last
         solution of this problem, or, if there is none, starts cold from the reference.
@@ -712,14 +719,21 @@ class CentroidalProblem:
         warm = warm_start if warm_start is not None else self.last_solution
         if warm is not None and (warm.x is None or warm.x.shape != (self.nx,)):
             raise ValueError("warm_start is not a solution of this problem")
+        sizes = {}
         if remainder is not None:
             remainder = _finite_array("remainder", remainder, (n, 9))
+            stats = self.check_remainder(remainder)
+            sizes = {name: stats[name] for name in ("remainder_force", "remainder_weight_fraction")}
         p, const = self._pack_reference(reference, _non_negative("own_objective", own_objective), remainder)
         if warm is None:
             x0 = self._pack_x(reference.com, reference.momentum, reference.wrenches)
-            return self._run(p, const, lbx, ubx, x0)
-        x0 = np.clip(warm.x, lbx, ubx)
-        return self._run(p, const, lbx, ubx, x0, warm.lam_x, warm.lam_g)
+            solution = self._run(p, const, lbx, ubx, x0)
+        else:
+            solution = self._run(p, const, lbx, ubx, np.clip(warm.x, lbx, ubx), warm.lam_x, warm.lam_g)
+        if sizes:
+            solution = dataclasses.replace(solution, **sizes)
+            self.last_solution = solution
+        return solution
 
     def reset(self) -> None:
         """Forget the last solution: the next :meth:`solve` without ``warm_start`` starts cold."""
@@ -747,6 +761,37 @@ class CentroidalProblem:
         d_c = c[1:] - c[:-1] - dt * h[1:] / m
         d_L = L[1:] - L[:-1] - dt * (np.cross(lever, f) + tau).sum(axis=1)
         return np.concatenate([d_h, d_c, d_L], axis=1)
+
+    def remainder_stats(self, remainder: np.ndarray) -> dict[str, float]:
+        """Sizes of a remainder δ (N, 9) = [δh; δc; δL] (:meth:`discretisation_remainder`):
+
+        - ``remainder_force`` [N]: max_k ‖δh_k‖ / dt, the force it adds to an interval;
+        - ``remainder_weight_fraction``: the same as a fraction of m g;
+        - ``remainder_momentum`` [kg m/s]: max_k ‖δh_k‖;
+        - ``remainder_angular`` [N m]: max_k ‖δL_k‖ / dt;
+        - ``remainder_com`` [m]: max_k ‖δc_k‖.
+        """
+        remainder = np.asarray(remainder, dtype=float)
+        dh = float(np.linalg.norm(remainder[:, 0:3], axis=1).max(initial=0.0))
+        return {"remainder_force": dh / self.dt,
+                "remainder_weight_fraction": dh / self.dt / (self.mass * 9.81),
+                "remainder_momentum": dh,
+                "remainder_angular": float(np.linalg.norm(remainder[:, 6:9], axis=1).max(initial=0.0)) / self.dt,
+                "remainder_com": float(np.linalg.norm(remainder[:, 3:6], axis=1).max(initial=0.0))}
+
+    def check_remainder(self, remainder: np.ndarray) -> dict[str, float]:
+        """:meth:`remainder_stats` of a remainder to be added to the dynamics; raises
+        ``PlanningError`` (naming the quantity and its value; the ADMM loop adds the iteration)
+        when max_k ‖δh_k‖ / dt exceeds ``settings.max_remainder_fraction`` of m g."""
+        stats = self.remainder_stats(remainder)
+        bound = self.settings.max_remainder_fraction
+        if not stats["remainder_weight_fraction"] <= bound:
+            raise PlanningError(
+                f"discretisation remainder: max_k |dh_k|/dt = "
+                f"{stats['remainder_force']:.3f} N = {100 * stats['remainder_weight_fraction']:.3f} % of m g "
+                f"exceeds the bound {100 * bound:.3g} % (CentroidalSettings.max_remainder_fraction)",
+                subproblem="centroidal")
+        return stats
 
     def dynamics_defects(self, solution: CentroidalSolution) -> np.ndarray:
         """Max-abs residual of the discretised dynamics, recomputed in numpy (0-d array).

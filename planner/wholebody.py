@@ -121,6 +121,26 @@ class WholeBodySettings:
     impulse node (chosen here, as Crocoddyl's biped example's 1e8 foot-switch tracking)."""
     terminal_velocity_weight: float = 1e3
     """‖v_N‖² at the last knot (chosen here): the walk ends at rest (paper constraint 3j)."""
+    torque_limit_weight: float = 1e2
+    """Weight of the quadratic barrier on the joint torques outside ±(``model.effortLimit`` −
+    ``torque_limit_margin``) on every interval (chosen here; 0 switches it off). For the MJCF
+    robot Pinocchio reads the effort limit from each joint's ``actuatorfrcrange``, the limit of
+    the env's actuators. A barrier rather than Crocoddyl's box-constrained FDDP: from the
+    kinematic warm start, and from the unbounded optimum when a bound is active, Box-FDDP
+    (crocoddyl 3.2) accepts no step on this problem and raises its regularisation until it
+    stops."""
+    torque_limit_margin: float = 2.0
+    """Distance [N m] inside each torque limit where the barrier starts (chosen here)."""
+    joint_limit_weight: float = 1e4
+    """Weight of the quadratic barrier on the joint positions outside
+    [lowerPositionLimit + joint_limit_margin, upperPositionLimit − joint_limit_margin] of the
+    model (the MJCF joints' ``range``), on every knot (chosen here: ½ w dt e² per knot, stiff
+    enough that on a test walk whose unbounded knee exceeds a lowered range by 0.09 rad, the
+    bounded one stays inside the inner bound to within 2 mrad, the margin taking up the rest;
+    0 switches it off). The free-flyer and the velocities are not bounded."""
+    joint_limit_margin: float = 0.02
+    """Distance [rad] inside each joint range where the barrier starts (chosen here): the
+    barrier is a penalty, so it may be entered by a little; the margin keeps q inside the range."""
     wrench_cone_weight: float = 10.0
     """Quadratic barrier on the sole wrench cone (friction, CoP in the sole, unilaterality)
     of each stance sole (chosen here, as Crocoddyl's biped examples)."""
@@ -243,6 +263,19 @@ class WholeBodyProblem:
         self.mass = float(pin.computeTotalMass(model))
         self.com0 = pin.centerOfMass(model, self.data, q0).copy()
 
+        self.effort_limit = np.asarray(model.effortLimit[6:], dtype=float).copy()
+        """(nu,) joint torque limits [N m] (the model's ``effortLimit``, joint rows)."""
+        margin = float(settings.joint_limit_margin)
+        self.joint_bounds = (np.asarray(model.lowerPositionLimit[7:], dtype=float) + margin,
+                             np.asarray(model.upperPositionLimit[7:], dtype=float) - margin)
+        """(lower, upper) joint positions [rad] where the joint-limit barrier starts."""
+        if settings.joint_limit_weight > 0 and not np.all(self.joint_bounds[0] < self.joint_bounds[1]):
+            raise ValueError(f"settings.joint_limit_margin = {margin} rad leaves an empty joint range")
+        self.torque_bound = self.effort_limit - float(settings.torque_limit_margin)
+        """(nu,) |τ| [N m] where the torque-limit barrier starts."""
+        if settings.torque_limit_weight > 0 and not np.all(self.torque_bound > 0):
+            raise ValueError(f"settings.torque_limit_margin = {settings.torque_limit_margin} N m leaves no "
+                             f"torque within the model's effortLimit {self.effort_limit}")
         self.state = crocoddyl.StateMultibody(model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
@@ -356,6 +389,16 @@ class WholeBodyProblem:
         base = crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, self.base_rotation(k), nu))
         costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
+        if s.joint_limit_weight > 0:
+            # r = x ⊖ x_zero: its joint rows are the joint positions themselves (x_zero has the
+            # joints at 0); the free-flyer and velocity rows are unbounded
+            lower = np.r_[np.full(6, -np.inf), self.joint_bounds[0], np.full(nv, -np.inf)]
+            upper = np.r_[np.full(6, np.inf), self.joint_bounds[1], np.full(nv, np.inf)]
+            x_zero = np.r_[self.q0[:7], np.zeros(self.model.nq - 7), np.zeros(nv)]
+            limits = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lower, upper, 1.0)),
+                crocoddyl.ResidualModelState(self.state, x_zero, nu))
+            costs.addCost("joint_limits", limits, s.joint_limit_weight * scale)
         if s.com_height_weight > 0:
             height = crocoddyl.CostModelResidual(
                 self.state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0.0, 1.0])),
@@ -369,6 +412,11 @@ class WholeBodyProblem:
         self._regularisation(costs, 1.0, self.nu, k)
         costs.addCost("control", crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelControl(self.state, self.nu)), s.control_weight)
+        if s.torque_limit_weight > 0:
+            bounds = crocoddyl.ActivationBounds(-self.torque_bound, self.torque_bound, 1.0)
+            costs.addCost("torque_limits", crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelQuadraticBarrier(bounds),
+                crocoddyl.ResidualModelControl(self.state, self.nu)), s.torque_limit_weight)
         hx, hy = s.sole_half_size
         wrench_items: list = [None, None]
         for side in (LEFT, RIGHT):
@@ -622,22 +670,24 @@ class WholeBodyProblem:
         iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
         t0 = time.perf_counter()
         ok = self.solver.solve(xs, us, iterations, feasible)
+        used = int(self.solver.iter)
         solve_time = time.perf_counter() - t0
         ffeas = float(self.solver.ffeas)
         converged = bool(ok) and ffeas <= self.settings.feasibility_threshold
         if require_convergence and not converged:
             raise PlanningError(
                 "whole-body solve did not converge: "
-                f"{self.solver.iter} FDDP iterations (limit {iterations}), stop = {self.solver.stop:.3e} "
+                f"{used} FDDP iterations (limit {iterations}), stop = {self.solver.stop:.3e} "
                 f"(threshold {self.settings.stop_threshold:.1e}), dynamics defect = {ffeas:.3e} "
                 f"(threshold {self.settings.feasibility_threshold:.1e})",
                 subproblem="wholebody")
-        solution = self._extract(solve_time, converged, ffeas)
+        solution = self._extract(solve_time, converged, ffeas, used)
         self.last_solution = solution
         self._last_feasible = ffeas <= self.settings.feasibility_threshold
         return solution
 
-    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan")) -> WholeBodySolution:
+    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan"),
+                 iterations: int | None = None) -> WholeBodySolution:
         model, data, nq = self.model, self.data, self.model.nq
         xs = [np.array(x) for x in self.solver.xs]
         us = [np.array(u) for u in self.solver.us]
@@ -668,7 +718,8 @@ class WholeBodyProblem:
             com[k] = pin.centerOfMass(model, data, q[k], False)
             momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
         return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
-                                 float(self.solver.cost), int(self.solver.iter), converged,
+                                 float(self.solver.cost), int(self.solver.iter if iterations is None else iterations),
+                                 converged,
                                  solve_time, xs, us, ffeas, v_pre, impulses)
 
     # ------------------------------------------------------------------ checks
