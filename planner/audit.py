@@ -17,6 +17,14 @@ legged-robotics engineer asks of a walk before a robot takes it:
   polytope (friction pyramid, CoP in the sole, unilaterality) by either model's wrenches;
 - are the stored whole-body CoM and momentum the ones its ``q``, ``v`` give?
   ``stored_com_error`` [m], ``stored_momentum_error``.
+- are the limits kept? ``joint_range_margin`` [rad], the smallest distance of a saved joint
+  angle to its end of the model's range (``lowerPositionLimit``/``upperPositionLimit``,
+  negative if outside), and ``torque_limit_margin`` [N m], the smallest ``effortLimit`` − |τ|;
+- are lift-offs and touch-downs gradual? ``liftoff_force_fraction``, the largest normal force
+  of a sole on its last stance interval before a lift-off, and ``touchdown_force_fraction``, on
+  its first after a touch-down, as fractions of m g (m from the model); ``max_torque_jump``
+  [N m], the largest change of a joint torque between consecutive intervals of the saved
+  ``tau``, at interval ``max_torque_jump_knot`` (the change from it to the next).
 
 Frames: world frame, z up; the soles are flat rectangles of half size (hx, hy) whose frame
 origin is the sole centre; wrenches [f; τ] at the sole origin, world-aligned axes. The cone
@@ -52,6 +60,12 @@ class WalkAudit:
     centroidal_cone_violation: float
     stored_com_error: float
     stored_momentum_error: float
+    joint_range_margin: float
+    torque_limit_margin: float
+    liftoff_force_fraction: float
+    touchdown_force_fraction: float
+    max_torque_jump: float
+    max_torque_jump_knot: int
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -137,6 +151,16 @@ def audit(model: pin.Model, reference: WalkingReference, sole_frames: tuple[str,
                 touchdown = max(touchdown, float(np.linalg.norm(soles[k - 1, side] - soles[k - 2, side]) / dt))
                 at_contact = max(at_contact, float(np.linalg.norm(soles[k, side] - soles[k - 1, side]) / dt))
 
+    qj, tau = q[:, 7:], np.asarray(reference.tau)
+    joint_margin = float(min((qj - model.lowerPositionLimit[7:]).min(), (model.upperPositionLimit[7:] - qj).min()))
+    torque_margin = float((np.asarray(model.effortLimit[6:]) - np.abs(tau)).min())
+    weight = float(pin.computeTotalMass(model)) * 9.81
+    fz = np.asarray(reference.wrenches)[:, :, 2]
+    leaving = contacts[:n] & ~contacts[1:n + 1]
+    arriving = np.zeros_like(leaving)
+    arriving[1:] = contacts[1:n] & ~contacts[:n - 1]
+    jumps = np.abs(np.diff(tau, axis=0)).max(axis=1) if len(tau) > 1 else np.zeros(1)
+
     final_rest = max(float(np.abs(v[-1]).max()), float(np.linalg.norm(momentum[-1, 3:])))
     c_com = np.asarray(reference.centroidal_com)
     c_mom = np.asarray(reference.centroidal_momentum)
@@ -158,4 +182,10 @@ def audit(model: pin.Model, reference: WalkingReference, sole_frames: tuple[str,
                                                   friction_coefficient, sole_half_size, rotations),
         stored_com_error=float(np.abs(com - np.asarray(reference.com)).max()),
         stored_momentum_error=float(np.abs(momentum - np.asarray(reference.momentum)).max()),
+        joint_range_margin=joint_margin,
+        torque_limit_margin=torque_margin,
+        liftoff_force_fraction=float(fz[leaving].max(initial=0.0) / weight),
+        touchdown_force_fraction=float(fz[arriving].max(initial=0.0) / weight),
+        max_torque_jump=float(jumps.max()),
+        max_torque_jump_knot=int(np.argmax(jumps)),
     )

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Audit walking references with Pinocchio: knees, CoM height, still soles, soft touch-downs,
-rest at the end, consensus gaps and wrench cones, recomputed from each file's own q, v.
+rest at the end, consensus gaps, wrench cones, joint and torque limits, lift-off and touch-down
+forces and torque jumps, recomputed from each file's own q, v, tau and wrenches.
 
     python scripts/audit.py out/walk.npz [more.npz ...] [--json out/audit.json]
 

@@ -8,7 +8,9 @@ height within 3 cm, stance soles still (< 0.5 mm), soft touch-downs (< 0.15 m/s 
 before), rest at the end (< 1e-2), and the consensus: CoM gap < 5 mm, momentum gaps < 5 % of
 their peaks, every wrench in its cone (in each sole's own, rotated frame); the final base
 heading within 2° of n_steps × turn; on the turning walks the soles' rectangles, recomputed from
-the planned q, never intersect.
+the planned q, never intersect; q within the joint ranges and tau within the torque limits;
+≤ 10 % of m g on a sole at its lift-off and touch-down knots, and on the default walk no
+torque jump above 15 N m between knots.
 
 The turning walks need wider stances than the straight walks' 0.12 m: the model's soles are
 0.14 m wide, so at 0.12 m they overlap in plan view already standing side by side (MuJoCo
@@ -161,3 +163,22 @@ def test_audit_sees_a_sinking_sole():
     sunk = audit(model, dataclasses.replace(reference, q=q), robot.SOLE_FRAMES, KNEES)
     assert sunk.stance_sole_drift > 0.9e-3
     assert sunk.stored_com_error == pytest.approx(1e-3, rel=1e-6)
+
+
+def test_limits_are_kept(planned):
+    """Saved q within the model's joint ranges and tau within its effort limits (the MJCF's
+    range and actuatorfrcrange), recomputed by the audit from the saved trajectory."""
+    report = planned[1]
+    assert report.joint_range_margin > 0.0
+    assert report.torque_limit_margin > 0.0
+
+
+def test_lift_offs_and_touch_downs_are_gradual(planned):
+    """The leaving sole carries ≤ 10 % of m g on its last stance interval and the arriving one
+    on its first; on the default walk no joint torque changes by more than 15 N m between
+    consecutive intervals (46 N m when the load left the sole in one knot)."""
+    report, name = planned[1], planned[2]
+    assert report.liftoff_force_fraction <= 0.10
+    assert report.touchdown_force_fraction <= 0.10
+    if name == "default":
+        assert report.max_torque_jump <= 15.0, f"at interval {report.max_torque_jump_knot}"
