@@ -78,7 +78,7 @@ class ADMMSettings:
     """Section IV-F: once the whole-body step tracks the centroidal wrenches, which lie in K
     (hard constraints of the centroidal problem), its own cone (3f) "can be relaxed": in the
     ADMM steps the wrench-cone barriers are kept only within this many knots of a contact
-    switch, where a sole's wrench reaches the cone's apex and the barrier is active, and are
+    switch, where a sole's normal force is smallest and the barrier can be active, and are
     off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
     every barrier on in every step. The audit checks the final whole-body wrenches."""
     discretisation_correction: bool = True

@@ -30,7 +30,8 @@ Frames: world frame, z up; the soles are flat rectangles of half size (hx, hy) w
 origin is the sole centre; wrenches [f; τ] at the sole origin, world-aligned axes. The cone
 check takes each wrench into its sole's frame first, [R_iᵀ f; R_iᵀ τ] with R_i the sole's
 orientation recomputed from q (forward kinematics), so rotated soles (turning walks) are
-checked against their own rectangle.
+checked against their own rectangle; the centroidal wrenches are checked in the soles the
+centroidal model has, the gait's (``reference.sole_rotations``).
 """
 
 from __future__ import annotations
@@ -178,8 +179,10 @@ def audit(model: pin.Model, reference: WalkingReference, sole_frames: tuple[str,
         angular_momentum_gap=float(np.linalg.norm(c_mom[:, 3:] - momentum[:, 3:], axis=1).max() / ang_peak),
         cone_violation=_cone_violation(np.asarray(reference.wrenches), contacts,
                                        friction_coefficient, sole_half_size, rotations),
+        # the centroidal model's soles are the gait's (``sole_rotations``), not the ones q places
         centroidal_cone_violation=_cone_violation(np.asarray(reference.centroidal_wrenches), contacts,
-                                                  friction_coefficient, sole_half_size, rotations),
+                                                  friction_coefficient, sole_half_size,
+                                                  np.asarray(reference.sole_rotations)),
         stored_com_error=float(np.abs(com - np.asarray(reference.com)).max()),
         stored_momentum_error=float(np.abs(momentum - np.asarray(reference.momentum)).max()),
         joint_range_margin=joint_margin,

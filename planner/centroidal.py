@@ -42,6 +42,10 @@ Constraints
   inequality rows A_R T⁻¹ y: in y the polytope does not depend on the sole's rotation (each
   sole's T_ik = T B(R_ik)ᵀ is handled per stance knot); solutions are reported as wrenches
   w = B(R_ik) T⁻¹ y. The "face" and "span" forms rotate A and the generators G per sole.
+- Normal-force ceilings (:func:`normal_force_ceilings`): f_z,ik ≤ ε m g on sole i's last
+  stance interval before each lift-off and on its first after each touch-down, ε =
+  ``switch_force_fraction`` (5 %): the upper bound of the f_z row of K there. With the
+  force-rate cost below the load then moves between the soles over the double support.
 - Boundary: c_0 = com0, h_0 = 0, L_0 = 0 (the walk starts at rest); h_N = 0, L_N = 0 and
   c_N xy = midpoint of the final footsteps (the walk ends at rest over the final support).
   All boundary conditions are simple variable bounds.
@@ -55,8 +59,10 @@ First solve, :meth:`CentroidalProblem.solve_initial` (paper V-A):
 
     Σ_{k=0..N} dt [ w_v ‖h_k/m‖² + w_z (c_kz − com0_z)² + w_b B_k(c_k) ]
   + Σ_{k=0..N−1} dt Σ_i [ w_f ‖f_ik‖² + w_τ ‖τ_ik‖² ]
+  + Σ_{k=0..N−2} dt Σ_i w_ḟ ‖(f_i,k+1 − f_ik) / dt‖²      (f_ik = 0 on a swinging sole)
 
-with w_v = 10 (CoM velocity), w_f = 1e-4 (forces), w_τ = 1e-2 (torques), a weak CoM-height
+with w_v = 10 (CoM velocity), w_f = 1e-4 (forces), w_τ = 1e-2 (torques), the force-rate
+weight w_ḟ = ``force_rate_weight`` (1e-6, chosen here: smooth unloading and loading), a weak CoM-height
 regularisation w_z (default 1) toward the initial height, and the kinematic-feasibility
 proxy B_k, a smooth (relaxed) log barrier standing in for the paper's learned feasibility
 measure [7]:
@@ -84,23 +90,13 @@ All knots are treated alike, the terminal knot N included (weight ρ dt; the who
 puts ρ dt on its terminal model, which Crocoddyl does not multiply by dt). Swinging soles
 contribute the constant ρ_λ/2 dt ‖w_ref‖², which is included in the reported ``cost``.
 
-Implementation (measured on the default walk, 190 intervals, 2 shared CPU cores, replaying the
-9 ADMM re-solves of a default plan: cold ``solve_initial`` ~45 ms / 4 iterations, warm ``solve``
-~27 ms / 2 iterations (3 on the first three ADMM re-solves), mean ~29-32 ms; before the
-"mixed" cone form and ``warm_mu_init`` 1e-9 it was ~54-62 ms / 5 and ~38-42 ms / 3. A warm
-solve is ~9 ms of MUMPS symbolic analysis (redone on every IPOPT call) plus ~8 ms per
-iteration; the CasADi function evaluations are ~4 ms. Tried and not faster: MUMPS pivot orders
-and scalings, SPRAL, the "span" cone form, IPOPT's NLP scaling, ``bound_relax_factor`` 0,
-``honor_original_bounds`` no; FATROP (stage-wise form, casadi 3.8 / fatrop 1.1.8: ~5 ms per
-iteration but no dual warm start, 10-13 iterations per warm solve, ~50 ms); CasADi's
-``sqpmethod`` with qrqp (far slower on the 4,420-row QP)): one CasADi SX NLP built once per problem (all references, weights and the
-initial/ADMM cost switch are parameters; boundary values and the fixed L are variable
-bounds), solved by IPOPT (MUMPS, exact Hessian). One IPOPT instance, built in the
-constructor (~0.5-0.8 s of CasADi derivative generation, no longer paid inside the first
-solve), serves every solve with the warm-start options (``warm_start_init_point``, small
-``mu_init`` and bound pushes): re-solves start from the last primal-dual solution, cold solves
-from their primal guess with zero multipliers (the first solve then takes 4 iterations instead
-of 8 with IPOPT's default cold start, to the same optimum).
+Implementation: one CasADi SX NLP built once per problem (all references, weights, the
+remainder δ and the initial/ADMM cost switch are parameters; boundary values and the fixed L
+are variable bounds), solved by IPOPT (MUMPS, exact Hessian). One IPOPT instance, built in the
+constructor (the CasADi derivative generation, ~0.5-0.8 s), serves every solve with the
+warm-start options (``warm_start_init_point``, small ``mu_init`` and bound pushes):
+re-solves start from the last primal-dual solution, cold solves from their primal guess with
+zero multipliers.
 """
 
 from __future__ import annotations

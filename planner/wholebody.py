@@ -41,25 +41,24 @@ the gait's heading R_z(``gait.sole_yaws[k, i]``); the cone barrier of a stance s
 ``crocoddyl.WrenchCone(R, ...)`` (rows A diag(R, R)ᵀ for the world-aligned λ); a swinging sole
 of a turning walk also tracks its heading (``<side>_swing_heading``, weight
 ``swing_tracking_weight``); the base is regularised toward upright with the soles' mean
-heading (:meth:`base_rotation`). On straight walks every rotation is exactly the identity and
-the problem is the one before issue 8.
+heading (:meth:`base_rotation`). On straight walks every rotation is exactly the identity.
 
-Cost per FDDP iteration (default walk, 190 knots, one core): ~35-40 ms, of which calc+calcDiff
-~25-30 ms, the backward pass ~6-7 ms and each line-search rollout ~3-5 ms; a knot's
-calc+calcDiff is ~80-110 µs, about half of it the contact dynamics and half the costs (the
-wrench-cone barrier, 17 rows per stance sole, and the wrench tracking being the dearest terms).
-Crocoddyl's own SimpleBipedGaitProblem on talos_legs costs about the same per knot. Two
-reductions with an identical cost function: the posture and velocity regularisations share one
-state residual, and tracking terms whose ρ is 0 (``reference=None``) are switched off rather
-than evaluated with weight 0 (cold solve without reference: calcDiff 26 -> 16 ms).
+Limits: every knot carries a quadratic barrier on the joint positions outside the model's
+ranges shrunk by ``joint_limit_margin`` (free flyer and velocities unbounded), every interval
+one on the joint torques outside ±(``model.effortLimit`` − ``torque_limit_margin``); Pinocchio
+reads both from the MJCF (``range``, ``actuatorfrcrange``). The margins keep the saved q and
+tau inside the limits themselves, which ``planner/audit.py`` checks.
 
-Convergence (measured): a cold tracking solve of the default walk takes 7 FDDP iterations
-from the kinematic fit of the reference CoM (:meth:`WholeBodyProblem.kinematic_guess`) and 20
-from the standing state; an ADMM step 1-2. On talos_legs (Crocoddyl's two-step example,
-tracking a centroidal plan with strong weights) it takes 66, Crocoddyl's own
-SimpleBipedGaitProblem 14: most of ours restore dynamic feasibility from the kinematic guess
-with line-search steps of 1/4-1/8, and the tail is the wrench-cone barrier at lift-off and
-touch-down, where a sole's wrench sits at the cone's apex (``scripts/bench_planner.py``).
+Lift-off and touch-down: this problem has no force ceiling of its own. The centroidal problem
+bounds a sole's normal force to ``CentroidalSettings.switch_force_fraction`` of m g on its last
+stance interval before lift-off and its first after touch-down, and its force-rate cost
+spreads the load transfer over the double support; the whole-body wrenches follow them
+through the consensus (Φ's λ): on the default walk the leaving sole carries 5 % of m g at its
+last stance knot and the arriving one at its first (``planner/audit.py`` measures both).
+
+Cost of a derivative pass: the posture and velocity regularisations share one state residual,
+and tracking terms whose ρ is 0 (``reference=None``) are switched off rather than evaluated
+with weight 0 (same cost function, less work).
 """
 
 from __future__ import annotations
@@ -625,7 +624,8 @@ class WholeBodyProblem:
     def set_cones(self, active: bool, keep_near_switches: int = 0) -> None:
         """Switch the stance soles' wrench-cone barriers (constraint (3f)) on or off; with
         ``active=False``, those within ``keep_near_switches`` knots of a contact switch
-        (lift-off or touch-down, where a sole's wrench goes to the cone's apex) stay on."""
+        (lift-off or touch-down, where a sole's normal force is smallest, 5 % of m g at the
+        switch knot) stay on."""
         contacts = self.gait.contacts
         switches = [k for k in range(1, self.n_knots + 1) if np.any(contacts[k] != contacts[k - 1])]
         for k, names in enumerate(self._contact_names):
