@@ -1,5 +1,6 @@
 """The discretisation remainder δ added to the centroidal dynamics: recorded per ADMM
-iteration in the plan's meta, and bounded (PlanningError above 1 % of m g)."""
+iteration in the plan's meta, and bounded (PlanningError above
+``CentroidalSettings.max_remainder_fraction`` of m g)."""
 
 from __future__ import annotations
 
@@ -32,7 +33,7 @@ def test_default_walk_records_remainder_below_the_bound(default_plan):
         force = np.linalg.norm(dh, axis=1).max() / dt
         assert record["remainder_force"] == pytest.approx(force, rel=1e-9)
         assert record["remainder_weight_fraction"] == pytest.approx(force / (mass * 9.81), rel=1e-9)
-        assert record["remainder_weight_fraction"] < 0.01
+        assert record["remainder_weight_fraction"] < 0.01  # the issue's 1 % (measured ≤ 0.4 %)
 
 
 def test_remainder_above_the_bound_raises():
