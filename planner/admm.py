@@ -74,13 +74,16 @@ class ADMMSettings:
     """Tracking weights of the ``hierarchical`` baseline's whole-body solve (chosen here: CoM
     1e4 [1/m²], momentum 1, wrenches 1e-2, strong enough that the CoM is tracked to a few
     millimetres, as a hierarchical pipeline does)."""
-    relax_wholebody_cones: int | None = 3
+    relax_wholebody_cones: int | None = 0
     """Section IV-F: once the whole-body step tracks the centroidal wrenches, which lie in K
-    (hard constraints of the centroidal problem), its own cone (3f) "can be relaxed": in the
-    ADMM steps the wrench-cone barriers are kept only within this many knots of a contact
-    switch, where a sole's normal force is smallest and the barrier can be active, and are
-    off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
-    every barrier on in every step. The audit checks the final whole-body wrenches."""
+    (hard constraints of the centroidal problem, with its lift-off and touch-down ceilings),
+    its own cone (3f) "can be relaxed": in the ADMM steps the wrench-cone barriers are kept
+    only on this many intervals each side of a contact switch (0, the default: none; they
+    cost a third of each derivative pass). At the switch knots the wrenches sit on faces of
+    K (5 % of m g, the CoP at a sole corner): barriers kept there are active and their
+    switching Hessian stalls FDDP's inexact steps (primal residual rising at iterations 5-8
+    with 3 kept). None: every barrier on in every step. The audit checks the final
+    whole-body wrenches."""
     discretisation_correction: bool = True
     """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
     (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler

@@ -172,6 +172,9 @@ class CentroidalSettings:
     largest joint-torque change between knots is 12 N m with 1e-6 (15 N m with 3e-7, 11 N m
     with 3e-6, whose ADMM converges more slowly), 46 N m without it, where the leaving sole
     carried 66 % of m g one knot before lift-off."""
+    torque_rate_weight: float = 0.0
+    """w_τ̇ on ‖(τ_i,k+1 − τ_i,k) / dt‖² [1/(N m/s)²], the sole torques' counterpart of
+    ``force_rate_weight`` (chosen here)."""
     switch_force_fraction: float = 0.05
     """ε: ceiling of a sole's normal force on its last stance interval before lift-off and on
     its first after touch-down, as a fraction of m g (chosen here, below the issue's 10 %):
@@ -317,6 +320,7 @@ class CentroidalProblem:
         self.final_midpoint = gait.footsteps[-1].mean(axis=0)
         _non_negative("settings.switch_force_fraction", settings.switch_force_fraction)
         _non_negative("settings.force_rate_weight", settings.force_rate_weight)
+        _non_negative("settings.torque_rate_weight", settings.torque_rate_weight)
         ceilings = normal_force_ceilings(gait, self.mass * 9.81, settings.switch_force_fraction)
         self.normal_force_ceiling = {(k, i): float(ceilings[k, i]) for k, i in zip(*np.nonzero(np.isfinite(ceilings)))
                                      if gait.contacts[k, i]}
@@ -526,14 +530,14 @@ class CentroidalProblem:
                           + s.barrier_weight * bar)
         for key in self.stance:
             J = J + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
-        if s.force_rate_weight > 0:
-            zero = ca.DM.zeros(3)
+        if s.force_rate_weight > 0 or s.torque_rate_weight > 0:
+            zero = ca.DM.zeros(6)
             for i in range(2):
                 for k in range(n - 1):
                     if (k, i) in w or (k + 1, i) in w:
-                        f0 = w[k, i][:3] if (k, i) in w else zero
-                        f1 = w[k + 1, i][:3] if (k + 1, i) in w else zero
-                        J = J + dt * s.force_rate_weight * ca.sumsqr((f1 - f0) / dt)
+                        rate = ((w[k + 1, i] if (k + 1, i) in w else zero) - (w[k, i] if (k, i) in w else zero)) / dt
+                        J = J + dt * (s.force_rate_weight * ca.sumsqr(rate[:3])
+                                      + s.torque_rate_weight * ca.sumsqr(rate[3:]))
         return J
 
     def _penalty(self, sym: dict, params: dict):

@@ -623,13 +623,14 @@ class WholeBodyProblem:
 
     def set_cones(self, active: bool, keep_near_switches: int = 0) -> None:
         """Switch the stance soles' wrench-cone barriers (constraint (3f)) on or off; with
-        ``active=False``, those within ``keep_near_switches`` knots of a contact switch
-        (lift-off or touch-down, where a sole's normal force is smallest, 5 % of m g at the
-        switch knot) stay on."""
+        ``active=False``, those on the ``keep_near_switches`` intervals each side of a contact
+        switch stay on (the switch between intervals kk − 1 and kk: intervals
+        kk − n .. kk + n − 1; 0 keeps none)."""
         contacts = self.gait.contacts
         switches = [k for k in range(1, self.n_knots + 1) if np.any(contacts[k] != contacts[k - 1])]
+        n = int(keep_near_switches)
         for k, names in enumerate(self._contact_names):
-            near = any(abs(k - kk) <= keep_near_switches for kk in switches)
+            near = any(-n <= k - kk < n for kk in switches)
             costs = self._knots[k].costs
             for side, name in enumerate(names):
                 if name is not None:
