@@ -201,3 +201,23 @@ def test_mixed_form_splits_the_face_rows_into_bounds_and_rows(problem):
     np.testing.assert_allclose(problem._unpack(problem._pack_x(
         np.zeros((problem.n + 1, 3)), np.zeros((problem.n + 1, 6)),
         np.broadcast_to(w, (problem.n, 2, 6))))[2][problem.stance[0]], w, atol=1e-12)
+
+
+def test_normal_force_ceilings_at_lift_offs_and_touch_downs(problem, initial, hrp2):
+    """f_z ≤ ε m g on a sole's last stance interval before each lift-off and its first after
+    each touch-down, and the force-rate cost spreads each transfer over the double support."""
+    gait, weight = problem.gait, hrp2["mass"] * 9.81
+    eps = problem.settings.switch_force_fraction
+    expected = {(k, side) for k, side in gait.touchdown_knots() if k < gait.n_knots}
+    for k in range(gait.n_knots):
+        for side in (0, 1):
+            if gait.contacts[k, side] and not gait.contacts[k + 1, side]:
+                expected.add((k, side))
+    assert set(problem.normal_force_ceiling) == expected and len(expected) == 6
+    for key in expected:
+        assert problem.normal_force_ceiling[key] == pytest.approx(eps * weight)
+        assert initial.wrenches[key][2] <= eps * weight + 1e-6
+    # the largest change of a sole's normal force between intervals (a swinging sole's is 0)
+    # is a fraction of the weight, not the whole of its share in one knot
+    fz = initial.wrenches[:, :, 2]
+    assert np.abs(np.diff(fz, axis=0)).max() < 0.25 * weight
