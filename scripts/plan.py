@@ -2,7 +2,8 @@
 """Plan a walk of the HRP-2 legs with the ADMM consensus planner (or a baseline).
 
     python scripts/plan.py --steps 3 --step-length 0.4 --out out/walk.npz --plots out/figures
-    python scripts/plan.py --steps 6 --turn 15 --step-width 0.2 --out out/turn90.npz   # 90 deg left
+    python scripts/plan.py --steps 6 --turn 15 --out out/turn90.npz          # 90 deg to the left
+    python scripts/plan.py --steps 4 --lateral 0.05 --out out/sideways.npz   # 0.2 m to the left
 
 Prints one line per iteration (residuals and times), writes the WalkingReference (only once the
 plan has succeeded) and, with --plots, the paper's Figs. 2-4.
@@ -38,13 +39,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--dt", type=float, default=DEFAULT.dt, help="time step [s]")
     p.add_argument("--turn", type=float, default=DEFAULT.turn, metavar="DEG",
                    help="heading change per step [deg], positive to the left: the walk ends facing "
-                        "steps x DEG (turning walks need a wider --step-width, e.g. 0.20)")
+                        "steps x DEG")
     p.add_argument("--lateral", type=float, default=DEFAULT.lateral, metavar="M",
                    help="sideways displacement per step [m], positive to the left: the walk ends "
                         "steps x M to the side")
     p.add_argument("--max-iters", type=int, default=ADMMSettings().max_iterations,
-                   help="ADMM (or feedback) iterations")
-    p.add_argument("--method", choices=METHODS, default="admm")
+                   help="most ADMM (or feedback) iterations; ADMM stops earlier at Boyd's test")
+    p.add_argument("--method", choices=METHODS, default="admm",
+                   help="admm: Algorithm 1; hierarchical: a standalone centroidal plan holding the CoM "
+                        "height, tracked once with strong weights; feedback: alternate without a dual, "
+                        "strong tracking; first_iteration: ADMM's iteration 1 alone")
     p.add_argument("--dual-init", choices=("residual", "zero"), default="residual",
                    help="initial dual: Algorithm 1 line 3, or zero (the section IV-D variant)")
     p.add_argument("--out", type=Path, default=Path("out/walk.npz"), help="reference file (.npz)")

@@ -27,9 +27,9 @@ def lowered():
     q0 = robot.half_sitting_configuration()
     data = model.createData()
     pin.framesForwardKinematics(model, data, q0)
-    start = 0.5 * (data.oMf[model.getFrameId(robot.LEFT_SOLE)].translation
-                   + data.oMf[model.getFrameId(robot.RIGHT_SOLE)].translation)
-    gait = build_gait(GaitParameters(n_steps=2), start=start)
+    left = data.oMf[model.getFrameId(robot.LEFT_SOLE)].translation
+    right = data.oMf[model.getFrameId(robot.RIGHT_SOLE)].translation
+    gait = build_gait(GaitParameters(n_steps=2), start=0.5 * (left + right), initial_width=abs(left[1] - right[1]))
     centroidal = CentroidalProblem(gait, pin.computeTotalMass(model), pin.centerOfMass(model, data, q0),
                                    robot.SOLE_HALF_SIZE, _leg_length(model, data, robot.RIGHT_SOLE))
     reference = centroidal.solve_initial().consensus
