@@ -169,9 +169,9 @@ class CentroidalSettings:
     """w_ḟ on ‖(f_i,k+1 − f_i,k) / dt‖² [1/(N/s)²], each sole, every pair of consecutive
     intervals, a swinging sole's force being 0 (chosen here). It spreads each lift-off's
     unloading and each touch-down's loading over the double support: on the default walk the
-    largest joint-torque change between knots is 12 N m with 1e-6 (15 N m with 3e-7, 11 N m
-    with 3e-6, whose ADMM converges more slowly), 46 N m without it, where the leaving sole
-    carried 66 % of m g one knot before lift-off."""
+    largest joint-torque change between knots is about 12 N m with 1e-6 (15 N m with 3e-7,
+    11 N m with 3e-6, whose ADMM converges more slowly) and 47 N m without the ceilings and
+    this cost, where the leaving sole carries 72 % of m g one knot before lift-off."""
     torque_rate_weight: float = 0.0
     """w_τ̇ on ‖(τ_i,k+1 − τ_i,k) / dt‖² [1/(N m/s)²], the sole torques' counterpart of
     ``force_rate_weight`` (chosen here)."""
