@@ -49,6 +49,9 @@ Constraints
 - Boundary: c_0 = com0, h_0 = 0, L_0 = 0 (the walk starts at rest); h_N = 0, L_N = 0 and
   c_N xy = midpoint of the final footsteps (the walk ends at rest over the final support).
   All boundary conditions are simple variable bounds.
+- Discretisation remainder: ``solve(..., remainder=δ)`` adds δ_k to interval k's dynamics
+  (:meth:`CentroidalProblem.discretisation_remainder`); max_k ‖δh_k‖ / dt above
+  ``max_remainder_fraction`` of m g raises ``PlanningError``.
 - Fixed angular momentum (section IV-E): ``solve(..., fixed_angular_momentum=L)`` bounds
   L_k = L[k] for every knot k = 0..N (so L_0 = 0 / L_N = 0 are replaced by the given L) and
   the angular-momentum dynamics then constrain the wrenches and c.
@@ -59,11 +62,13 @@ First solve, :meth:`CentroidalProblem.solve_initial` (paper V-A):
 
     Σ_{k=0..N} dt [ w_v ‖h_k/m‖² + w_z (c_kz − com0_z)² + w_b B_k(c_k) ]
   + Σ_{k=0..N−1} dt Σ_i [ w_f ‖f_ik‖² + w_τ ‖τ_ik‖² ]
-  + Σ_{k=0..N−2} dt Σ_i w_ḟ ‖(f_i,k+1 − f_ik) / dt‖²      (f_ik = 0 on a swinging sole)
+  + Σ_{k=0..N−2} dt Σ_i [ w_ḟ ‖(f_i,k+1 − f_ik) / dt‖² + w_τ̇ ‖(τ_i,k+1 − τ_ik) / dt‖² ]
+                                                          (w_ik = 0 on a swinging sole)
 
-with w_v = 10 (CoM velocity), w_f = 1e-4 (forces), w_τ = 1e-2 (torques), the force-rate
-weight w_ḟ = ``force_rate_weight`` (1e-6, chosen here: smooth unloading and loading), a weak CoM-height
-regularisation w_z (default 1) toward the initial height, and the kinematic-feasibility
+with w_v = 10 (CoM velocity), w_f = 1e-4 (forces), w_τ = 1e-2 (torques), the rate weights
+w_ḟ = ``force_rate_weight`` (1e-6, chosen here: smooth unloading and loading) and w_τ̇ =
+``torque_rate_weight`` (0), a weak CoM-height regularisation w_z (default 1) toward the
+initial height, w_L ‖L_k‖² (``angular_momentum_weight``), and the kinematic-feasibility
 proxy B_k, a smooth (relaxed) log barrier standing in for the paper's learned feasibility
 measure [7]:
 
