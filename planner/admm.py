@@ -109,13 +109,16 @@ class ADMMSettings:
     """μ of the residual balancing (Boyd et al. suggest 10)."""
     balancing_factor: float = 2.0
     """τ of the residual balancing (Boyd et al. suggest 2)."""
-    relax_wholebody_cones: int | None = 3
+    relax_wholebody_cones: int | None = 0
     """Section IV-F: once the whole-body step tracks the centroidal wrenches, which lie in K
-    (hard constraints of the centroidal problem), its own cone (3f) "can be relaxed": in the
-    ADMM steps the wrench-cone barriers are kept only within this many knots of a contact
-    switch, where a sole's wrench reaches the cone's apex and the barrier is active, and are
-    off elsewhere, where they are inactive yet cost a third of each derivative pass. None:
-    every barrier on in every step. The audit checks the final whole-body wrenches."""
+    (hard constraints of the centroidal problem, with its lift-off and touch-down ceilings),
+    its own cone (3f) "can be relaxed": in the ADMM steps the wrench-cone barriers are kept
+    only on this many intervals each side of a contact switch (0, the default: none; they
+    cost a third of each derivative pass). At the switch knots the wrenches sit on faces of
+    K (5 % of m g, the CoP at a sole corner): barriers kept there are active and their
+    switching Hessian stalls FDDP's inexact steps (primal residual rising at iterations 5-8
+    with 3 kept). None: every barrier on in every step. The audit checks the final
+    whole-body wrenches."""
     discretisation_correction: bool = True
     """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
     (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler
@@ -183,6 +186,12 @@ class IterationRecord:
     """ρ_m of this iteration's steps."""
     rho_wrench: float = float("nan")
     """ρ_λ of this iteration's steps [1/N²]."""
+    remainder_force: float = float("nan")
+    """max_k ‖δh_k‖ / dt [N] of the discretisation remainder δ added to this iteration's
+    centroidal dynamics (from the previous whole-body iterate; NaN where none is added)."""
+    remainder_weight_fraction: float = float("nan")
+    """The same as a fraction of m g (above ``CentroidalSettings.max_remainder_fraction``
+    the centroidal step raises ``PlanningError``)."""
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -261,6 +270,8 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         time_centroidal=float(centroidal.solve_time), time_wholebody=float(wholebody.solve_time),
         primal_tolerance=float(thresholds[0]), dual_tolerance=float(thresholds[1]),
         rho_com=float(penalty.com), rho_momentum=float(penalty.momentum), rho_wrench=float(penalty.wrench),
+        remainder_force=centroidal.remainder_force,
+        remainder_weight_fraction=centroidal.remainder_weight_fraction,
     )
 
 

@@ -41,25 +41,24 @@ the gait's heading R_z(``gait.sole_yaws[k, i]``); the cone barrier of a stance s
 ``crocoddyl.WrenchCone(R, ...)`` (rows A diag(R, R)ᵀ for the world-aligned λ); a swinging sole
 of a turning walk also tracks its heading (``<side>_swing_heading``, weight
 ``swing_tracking_weight``); the base is regularised toward upright with the soles' mean
-heading (:meth:`base_rotation`). On straight walks every rotation is exactly the identity and
-the problem is the one before issue 8.
+heading (:meth:`base_rotation`). On straight walks every rotation is exactly the identity.
 
-Cost per FDDP iteration (default walk, 190 knots, one core): ~35-40 ms, of which calc+calcDiff
-~25-30 ms, the backward pass ~6-7 ms and each line-search rollout ~3-5 ms; a knot's
-calc+calcDiff is ~80-110 µs, about half of it the contact dynamics and half the costs (the
-wrench-cone barrier, 17 rows per stance sole, and the wrench tracking being the dearest terms).
-Crocoddyl's own SimpleBipedGaitProblem on talos_legs costs about the same per knot. Two
-reductions with an identical cost function: the posture and velocity regularisations share one
-state residual, and tracking terms whose ρ is 0 (``reference=None``) are switched off rather
-than evaluated with weight 0 (cold solve without reference: calcDiff 26 -> 16 ms).
+Limits: every knot carries a quadratic barrier on the joint positions outside the model's
+ranges shrunk by ``joint_limit_margin`` (free flyer and velocities unbounded), every interval
+one on the joint torques outside ±(``model.effortLimit`` − ``torque_limit_margin``); Pinocchio
+reads both from the MJCF (``range``, ``actuatorfrcrange``). The margins keep the saved q and
+tau inside the limits themselves, which ``planner/audit.py`` checks.
 
-Convergence (measured): a cold tracking solve of the default walk takes 7 FDDP iterations
-from the kinematic fit of the reference CoM (:meth:`WholeBodyProblem.kinematic_guess`) and 20
-from the standing state; an ADMM step 1-2. On talos_legs (Crocoddyl's two-step example,
-tracking a centroidal plan with strong weights) it takes 66, Crocoddyl's own
-SimpleBipedGaitProblem 14: most of ours restore dynamic feasibility from the kinematic guess
-with line-search steps of 1/4-1/8, and the tail is the wrench-cone barrier at lift-off and
-touch-down, where a sole's wrench sits at the cone's apex (``scripts/bench_planner.py``).
+Lift-off and touch-down: this problem has no force ceiling of its own. The centroidal problem
+bounds a sole's normal force to ``CentroidalSettings.switch_force_fraction`` of m g on its last
+stance interval before lift-off and its first after touch-down, and its force-rate cost
+spreads the load transfer over the double support; the whole-body wrenches follow them
+through the consensus (Φ's λ): on the default walk the leaving sole carries 5 % of m g at its
+last stance knot and the arriving one at its first (``planner/audit.py`` measures both).
+
+Cost of a derivative pass: the posture and velocity regularisations share one state residual,
+and tracking terms whose ρ is 0 (``reference=None``) are switched off rather than evaluated
+with weight 0 (same cost function, less work).
 """
 
 from __future__ import annotations
@@ -121,6 +120,26 @@ class WholeBodySettings:
     impulse node (chosen here, as Crocoddyl's biped example's 1e8 foot-switch tracking)."""
     terminal_velocity_weight: float = 1e3
     """‖v_N‖² at the last knot (chosen here): the walk ends at rest (paper constraint 3j)."""
+    torque_limit_weight: float = 1e2
+    """Weight of the quadratic barrier on the joint torques outside ±(``model.effortLimit`` −
+    ``torque_limit_margin``) on every interval (chosen here; 0 switches it off). For the MJCF
+    robot Pinocchio reads the effort limit from each joint's ``actuatorfrcrange``, the limit of
+    the env's actuators. A barrier rather than Crocoddyl's box-constrained FDDP: from the
+    kinematic warm start, and from the unbounded optimum when a bound is active, Box-FDDP
+    (crocoddyl 3.2) accepts no step on this problem and raises its regularisation until it
+    stops."""
+    torque_limit_margin: float = 2.0
+    """Distance [N m] inside each torque limit where the barrier starts (chosen here)."""
+    joint_limit_weight: float = 1e4
+    """Weight of the quadratic barrier on the joint positions outside
+    [lowerPositionLimit + joint_limit_margin, upperPositionLimit − joint_limit_margin] of the
+    model (the MJCF joints' ``range``), on every knot (chosen here: ½ w dt e² per knot, stiff
+    enough that on a test walk whose unbounded knee exceeds a lowered range by 0.09 rad, the
+    bounded one stays inside the inner bound to within 2 mrad, the margin taking up the rest;
+    0 switches it off). The free-flyer and the velocities are not bounded."""
+    joint_limit_margin: float = 0.02
+    """Distance [rad] inside each joint range where the barrier starts (chosen here): the
+    barrier is a penalty, so it may be entered by a little; the margin keeps q inside the range."""
     wrench_cone_weight: float = 10.0
     """Quadratic barrier on the sole wrench cone (friction, CoP in the sole, unilaterality)
     of each stance sole (chosen here, as Crocoddyl's biped examples)."""
@@ -243,6 +262,19 @@ class WholeBodyProblem:
         self.mass = float(pin.computeTotalMass(model))
         self.com0 = pin.centerOfMass(model, self.data, q0).copy()
 
+        self.effort_limit = np.asarray(model.effortLimit[6:], dtype=float).copy()
+        """(nu,) joint torque limits [N m] (the model's ``effortLimit``, joint rows)."""
+        margin = float(settings.joint_limit_margin)
+        self.joint_bounds = (np.asarray(model.lowerPositionLimit[7:], dtype=float) + margin,
+                             np.asarray(model.upperPositionLimit[7:], dtype=float) - margin)
+        """(lower, upper) joint positions [rad] where the joint-limit barrier starts."""
+        if settings.joint_limit_weight > 0 and not np.all(self.joint_bounds[0] < self.joint_bounds[1]):
+            raise ValueError(f"settings.joint_limit_margin = {margin} rad leaves an empty joint range")
+        self.torque_bound = self.effort_limit - float(settings.torque_limit_margin)
+        """(nu,) |τ| [N m] where the torque-limit barrier starts."""
+        if settings.torque_limit_weight > 0 and not np.all(self.torque_bound > 0):
+            raise ValueError(f"settings.torque_limit_margin = {settings.torque_limit_margin} N m leaves no "
+                             f"torque within the model's effortLimit {self.effort_limit}")
         self.state = crocoddyl.StateMultibody(model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
@@ -356,6 +388,16 @@ class WholeBodyProblem:
         base = crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelFrameRotation(self.state, self.base_id, self.base_rotation(k), nu))
         costs.addCost("base_orientation", base, s.base_orientation_weight * scale)
+        if s.joint_limit_weight > 0:
+            # r = x ⊖ x_zero: its joint rows are the joint positions themselves (x_zero has the
+            # joints at 0); the free-flyer and velocity rows are unbounded
+            lower = np.r_[np.full(6, -np.inf), self.joint_bounds[0], np.full(nv, -np.inf)]
+            upper = np.r_[np.full(6, np.inf), self.joint_bounds[1], np.full(nv, np.inf)]
+            x_zero = np.r_[self.q0[:7], np.zeros(self.model.nq - 7), np.zeros(nv)]
+            limits = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(lower, upper, 1.0)),
+                crocoddyl.ResidualModelState(self.state, x_zero, nu))
+            costs.addCost("joint_limits", limits, s.joint_limit_weight * scale)
         if s.com_height_weight > 0:
             height = crocoddyl.CostModelResidual(
                 self.state, crocoddyl.ActivationModelWeightedQuad(np.array([0.0, 0.0, 1.0])),
@@ -369,6 +411,11 @@ class WholeBodyProblem:
         self._regularisation(costs, 1.0, self.nu, k)
         costs.addCost("control", crocoddyl.CostModelResidual(
             self.state, crocoddyl.ResidualModelControl(self.state, self.nu)), s.control_weight)
+        if s.torque_limit_weight > 0:
+            bounds = crocoddyl.ActivationBounds(-self.torque_bound, self.torque_bound, 1.0)
+            costs.addCost("torque_limits", crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelQuadraticBarrier(bounds),
+                crocoddyl.ResidualModelControl(self.state, self.nu)), s.torque_limit_weight)
         hx, hy = s.sole_half_size
         wrench_items: list = [None, None]
         for side in (LEFT, RIGHT):
@@ -576,12 +623,14 @@ class WholeBodyProblem:
 
     def set_cones(self, active: bool, keep_near_switches: int = 0) -> None:
         """Switch the stance soles' wrench-cone barriers (constraint (3f)) on or off; with
-        ``active=False``, those within ``keep_near_switches`` knots of a contact switch
-        (lift-off or touch-down, where a sole's wrench goes to the cone's apex) stay on."""
+        ``active=False``, those on the ``keep_near_switches`` intervals each side of a contact
+        switch stay on (the switch between intervals kk − 1 and kk: intervals
+        kk − n .. kk + n − 1; 0 keeps none)."""
         contacts = self.gait.contacts
         switches = [k for k in range(1, self.n_knots + 1) if np.any(contacts[k] != contacts[k - 1])]
+        n = int(keep_near_switches)
         for k, names in enumerate(self._contact_names):
-            near = any(abs(k - kk) <= keep_near_switches for kk in switches)
+            near = any(-n <= k - kk < n for kk in switches)
             costs = self._knots[k].costs
             for side, name in enumerate(names):
                 if name is not None:
@@ -622,22 +671,24 @@ class WholeBodyProblem:
         iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
         t0 = time.perf_counter()
         ok = self.solver.solve(xs, us, iterations, feasible)
+        used = int(self.solver.iter)
         solve_time = time.perf_counter() - t0
         ffeas = float(self.solver.ffeas)
         converged = bool(ok) and ffeas <= self.settings.feasibility_threshold
         if require_convergence and not converged:
             raise PlanningError(
                 "whole-body solve did not converge: "
-                f"{self.solver.iter} FDDP iterations (limit {iterations}), stop = {self.solver.stop:.3e} "
+                f"{used} FDDP iterations (limit {iterations}), stop = {self.solver.stop:.3e} "
                 f"(threshold {self.settings.stop_threshold:.1e}), dynamics defect = {ffeas:.3e} "
                 f"(threshold {self.settings.feasibility_threshold:.1e})",
                 subproblem="wholebody")
-        solution = self._extract(solve_time, converged, ffeas)
+        solution = self._extract(solve_time, converged, ffeas, used)
         self.last_solution = solution
         self._last_feasible = ffeas <= self.settings.feasibility_threshold
         return solution
 
-    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan")) -> WholeBodySolution:
+    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan"),
+                 iterations: int | None = None) -> WholeBodySolution:
         model, data, nq = self.model, self.data, self.model.nq
         xs = [np.array(x) for x in self.solver.xs]
         us = [np.array(u) for u in self.solver.us]
@@ -668,7 +719,8 @@ class WholeBodyProblem:
             com[k] = pin.centerOfMass(model, data, q[k], False)
             momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
         return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
-                                 float(self.solver.cost), int(self.solver.iter), converged,
+                                 float(self.solver.cost), int(self.solver.iter if iterations is None else iterations),
+                                 converged,
                                  solve_time, xs, us, ffeas, v_pre, impulses)
 
     # ------------------------------------------------------------------ checks

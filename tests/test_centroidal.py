@@ -103,13 +103,19 @@ def test_warm_resolve_on_its_own_consensus_reproduces_it(problem, initial):
     assert np.abs(warm.com - initial.com).max() < 1e-5
     assert np.abs(warm.momentum - initial.momentum).max() < 1e-3
     assert np.abs(warm.wrenches - initial.wrenches).max() < 1e-1
-    assert warm.cost < 1e-8
+    # the penalty left is that of the interior point's distance to the active normal-force
+    # ceilings (weakly active, with a multiplier of the order of ρ_λ: IPOPT stops ~0.05 N
+    # inside them, and the force-rate cost spreads that to the neighbouring knots): below
+    # the penalty of the 0.1 N wrench tolerance above at every ceiling knot
+    ceiling_knots = len(problem.normal_force_ceiling)
+    assert warm.cost < 0.5 * problem.dt * problem.weights.wrench * 0.1 ** 2 * ceiling_knots
     problem.reset()
     cold = problem.solve(reference, own_objective=0.0)  # no previous solution: cold, from the reference
     assert np.abs(cold.com - initial.com).max() < 1e-5
     # the cold start (primal guess packed from the reference, zero multipliers) goes through the
     # same IPOPT instance as warm starts: from its own optimum it is as cheap as a warm start
-    assert cold.iterations <= 3 and warm.iterations <= 3
+    # (2-4 IPOPT iterations: the weakly active normal-force ceilings cost up to 2 of them)
+    assert cold.iterations <= 4 and warm.iterations <= 4
     again = problem.solve(reference, own_objective=0.0)  # reuses the last solution
     assert again.iterations <= 2
 
@@ -195,3 +201,23 @@ def test_mixed_form_splits_the_face_rows_into_bounds_and_rows(problem):
     np.testing.assert_allclose(problem._unpack(problem._pack_x(
         np.zeros((problem.n + 1, 3)), np.zeros((problem.n + 1, 6)),
         np.broadcast_to(w, (problem.n, 2, 6))))[2][problem.stance[0]], w, atol=1e-12)
+
+
+def test_normal_force_ceilings_at_lift_offs_and_touch_downs(problem, initial, hrp2):
+    """f_z ≤ ε m g on a sole's last stance interval before each lift-off and its first after
+    each touch-down, and the force-rate cost spreads each transfer over the double support."""
+    gait, weight = problem.gait, hrp2["mass"] * 9.81
+    eps = problem.settings.switch_force_fraction
+    expected = {(k, side) for k, side in gait.touchdown_knots() if k < gait.n_knots}
+    for k in range(gait.n_knots):
+        for side in (0, 1):
+            if gait.contacts[k, side] and not gait.contacts[k + 1, side]:
+                expected.add((k, side))
+    assert set(problem.normal_force_ceiling) == expected and len(expected) == 6
+    for key in expected:
+        assert problem.normal_force_ceiling[key] == pytest.approx(eps * weight)
+        assert initial.wrenches[key][2] <= eps * weight + 1e-6
+    # the largest change of a sole's normal force between intervals (a swinging sole's is 0)
+    # is a fraction of the weight, not the whole of its share in one knot
+    fz = initial.wrenches[:, :, 2]
+    assert np.abs(np.diff(fz, axis=0)).max() < 0.25 * weight

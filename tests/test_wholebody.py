@@ -20,9 +20,10 @@ def _setup():
     q0 = half_sitting_configuration()
     data = model.createData()
     pin.framesForwardKinematics(model, data, q0)
-    start = 0.5 * (data.oMf[model.getFrameId(LEFT_SOLE)].translation
-                   + data.oMf[model.getFrameId(RIGHT_SOLE)].translation)
-    return model, q0, build_gait(start=start)
+    left = data.oMf[model.getFrameId(LEFT_SOLE)].translation
+    right = data.oMf[model.getFrameId(RIGHT_SOLE)].translation
+    # the walk starts where q0 stands the soles (as the planner builds a straight walk)
+    return model, q0, build_gait(start=0.5 * (left + right), initial_width=abs(left[1] - right[1]))
 
 
 def _centroidal_plan(model, q0, gait):
