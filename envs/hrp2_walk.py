@@ -311,10 +311,8 @@ class HRP2WalkEnv(gym.Env):
     0.65 m), the base tilts more than ``max_tilt`` (0.6 rad) from upright, or a geom other
     than a sole touches the floor. Truncated when less than one control step of the reference
     is left (at its end for a start on the control grid) or after ``max_episode_steps`` steps.
-    ``gym.make`` registers ``max_episode_steps`` = the default walk's length at the default
-    control step (its ``TimeLimit``); with another reference or ``frame_skip`` pass
-    ``max_episode_steps=`` to ``gym.make`` (``-1``: none; the env truncates at the reference's
-    end by itself). Calling :meth:`step` after a terminal step (or before :meth:`reset`)
+    ``HRP2Walk-v0`` is registered without a ``TimeLimit``, so an episode made by ``gym.make``
+    also ends at its own reference's end, whatever the reference's length. Calling :meth:`step` after a terminal step (or before :meth:`reset`)
     raises ``RuntimeError``: call :meth:`reset`.
 
     ## Expert

@@ -1,13 +1,19 @@
-"""Evaluate a policy (or the ID expert) on a folder of walks: results.json, a table, plots.
+"""Evaluate a policy (or a no-learning baseline) on a folder of walks: results.json, a table, plots.
 
     python scripts/evaluate.py --policy expert --references walks/eval --episodes 3 --out out/eval/expert
     python scripts/evaluate.py --policy runs/bc/model.zip --references walks/eval --out out/eval/bc \
         --compare out/eval/expert/results.json
+    python scripts/evaluate.py --policy runs/bc/model.zip --references walks/eval --baselines \
+        --domain-randomization --push --out out/eval/bc_push
 
-Writes ``OUT/results.json`` (``summary``: completion rate, falls, CoM RMS error, final position
-error, mean return, tracking errors; ``walks``: one entry per walk with its episodes),
-``OUT/results.md`` (a markdown table, the expert first when ``--compare`` gives it),
-``OUT/per_walk.png`` and, with ``--video``, one MP4 per walk. Metrics: ``policies.evaluation``.
+``--policy`` is a PPO zip or a baseline (``expert``, ``open_loop_pd``, ``stand_still``);
+``--baselines`` evaluates the three baselines too, in the same run and on the same seeds.
+Success = no fall, the walk's end reached, the final base within 5 cm and the final heading
+within 10° of the reference's final ones (``policies.evaluation``). Writes
+``OUT/results.json`` (the policy's: ``summary``, ``families``, ``walks``),
+``OUT/baselines/NAME.json`` with ``--baselines``, ``OUT/results.md`` (one row per policy and
+walk family: success count with its Wilson 95 % interval, survival, falls, final errors,
+CoM RMS), ``OUT/per_walk.png`` and, with ``--video``, one MP4 per walk.
 """
 
 from __future__ import annotations
@@ -19,12 +25,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policies.evaluation import evaluate, markdown_table, plot_results  # noqa: E402
+from policies.evaluation import (BASELINES, evaluate, markdown_table,  # noqa: E402
+                                 plot_results)
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policy", required=True, help="a PPO .zip, or 'expert'")
+    parser.add_argument("--policy", required=True,
+                        help=f"a PPO .zip, or a baseline: {', '.join(BASELINES)}")
     parser.add_argument("--references", required=True, type=Path,
                         help="a folder of walking references (.npz) or one .npz")
     parser.add_argument("--episodes", type=int, default=1, help="episodes per walk")
@@ -34,7 +42,21 @@ def main(argv=None) -> dict:
     parser.add_argument("--compare", type=Path, nargs="*", default=[],
                         help="other results.json to put in the table (e.g. the expert's)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--domain-randomization", action="store_true",
+                        help="the env's domain randomisation at its default ranges")
+    parser.add_argument("--push", action="store_true",
+                        help="random pushes (needs --domain-randomization: the condition "
+                             "'randomized_push')")
+    parser.add_argument("--baselines", action="store_true",
+                        help=f"also evaluate {', '.join(BASELINES)} on the same walks and seeds")
+    parser.add_argument("--family", default=None,
+                        help="name every walk's family (e.g. out_of_distribution); default: "
+                             "straight/turning/sideways from each walk's gait")
     args = parser.parse_args(argv)
+    if args.push and not args.domain_randomization:
+        parser.error("--push is evaluated with --domain-randomization (condition randomized_push)")
+    condition = ("randomized_push" if args.push else
+                 "randomized" if args.domain_randomization else "nominal")
     import torch
     torch.set_num_threads(args.threads)
 
@@ -47,13 +69,24 @@ def main(argv=None) -> dict:
     else:
         raise SystemExit(f"--references {args.references} does not exist")
     args.out.mkdir(parents=True, exist_ok=True)
-    results = evaluate(args.policy, references, episodes=args.episodes, seed=args.seed,
-                       video_dir=args.out if args.video else None, progress=True)
+    common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
+                  families=args.family, progress=True)
+    results = evaluate(args.policy, references, video_dir=args.out if args.video else None,
+                       **common)
     (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     others = [json.loads(p.read_text()) for p in args.compare]
+    if args.baselines:
+        (args.out / "baselines").mkdir(exist_ok=True)
+        for name in BASELINES:
+            if name == results["policy"]:
+                continue
+            baseline = evaluate(name, references, **common)
+            (args.out / "baselines" / f"{name}.json").write_text(json.dumps(baseline, indent=2) + "\n")
+            others.append(baseline)
     table = markdown_table([results] + others)
     (args.out / "results.md").write_text(table)
-    plot_results(sorted([results] + others, key=lambda r: r["policy"] != "expert"),
+    order = {name: i for i, name in enumerate(BASELINES)}
+    plot_results(sorted([results] + others, key=lambda r: order.get(r["policy"], len(order))),
                  args.out / "per_walk.png")
     print(table)
     print(json.dumps(results["summary"], indent=2))

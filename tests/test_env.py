@@ -340,16 +340,21 @@ def test_unknown_reset_option_raises(env):
 
 
 # ---------------------------------------------------------------- conventions (issue 9)
-def test_spec_max_episode_steps_is_the_default_walks_length():
-    e = gym.make("HRP2Walk-v0")
+def test_gym_make_episode_ends_at_its_own_references_end():
+    """No silent truncation (issue 16): the registration has no TimeLimit, so an episode longer
+    than the default walk's 190 steps (here the default walk at a 10 ms control step: 380
+    steps) runs to its reference's end under gym.make too."""
+    e = gym.make("HRP2Walk-v0", frame_skip=5)
+    assert e.spec.max_episode_steps is None
     steps = round(load_default_reference().duration / e.unwrapped.dt)
-    assert e.spec.max_episode_steps == steps
+    assert steps > 190
     e.reset(seed=0)
     n, done = 0, False
     while not done:
-        _, _, terminated, truncated, _ = e.step(e.unwrapped.expert_action())
+        _, _, terminated, truncated, info = e.step(e.unwrapped.expert_action())
         n, done = n + 1, terminated or truncated
     assert truncated and not terminated and n == steps
+    assert info["time"] == pytest.approx(load_default_reference().duration, abs=1e-9)
     e.close()
 
 

@@ -193,6 +193,7 @@ def test_evaluate_script_on_expert_completes_two_walks(two_walks, tmp_path):
                           "--seed", "0", "--out", str(out)])
     results = json.loads((out / "results.json").read_text())
     assert results["summary"]["completion_rate"] == 1.0
+    assert results["summary"]["success_rate"] == 1.0
     assert results["summary"]["falls"] == 0
     assert len(results["walks"]) == 2
     assert all(w["summary"]["completion_rate"] == 1.0 for w in results["walks"])

@@ -1,0 +1,123 @@
+"""policies/evaluation.py: a success test that tells walking from standing, the no-learning
+baselines, Wilson intervals and walk families (issue 16)."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from envs.default_reference import default_reference_path, load_default_reference
+from policies.evaluation import (BASELINES, Controller, SuccessCriteria, evaluate, markdown_table,
+                                 walk_family, wilson_interval)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_wilson_interval_matches_hand_computation():
+    # 8 of 10: p = 0.8, z = 1.96; centre (0.8 + 0.19208) / 1.38416, half-width
+    # 1.96 sqrt(0.016 + 0.0096040) / 1.38416
+    low, high = wilson_interval(8, 10)
+    centre = (0.8 + 1.96 ** 2 / 20) / (1 + 1.96 ** 2 / 10)
+    half = 1.96 * math.sqrt(0.8 * 0.2 / 10 + 1.96 ** 2 / 400) / (1 + 1.96 ** 2 / 10)
+    assert (low, high) == pytest.approx((centre - half, centre + half), abs=1e-12)
+    assert (low, high) == pytest.approx((0.4902, 0.9433), abs=1e-4)  # published tables
+    assert wilson_interval(0, 5)[0] == 0.0 and wilson_interval(0, 5)[1] > 0.4
+    assert wilson_interval(5, 5)[1] == 1.0 and wilson_interval(5, 5)[0] < 0.6
+    with pytest.raises(ValueError, match="successes"):
+        wilson_interval(6, 5)
+    with pytest.raises(ValueError, match="trials"):
+        wilson_interval(0, 0)
+
+
+def test_walk_family_reads_the_gait():
+    ref = load_default_reference()
+    assert walk_family(ref) == "straight"
+    gait = dict(ref.meta["gait"])
+    ref.meta["gait"] = {**gait, "turn": 10.0, "lateral": 0.02}
+    assert walk_family(ref) == "turning"
+    ref.meta["gait"] = {**gait, "lateral": -0.03}
+    assert walk_family(ref) == "sideways"
+
+
+def test_success_criteria_refuse_bad_tolerances():
+    with pytest.raises(ValueError, match="position_tolerance_m"):
+        SuccessCriteria(position_tolerance_m=0.0)
+    with pytest.raises(ValueError, match="heading_tolerance_deg"):
+        SuccessCriteria(heading_tolerance_deg=float("nan"))
+
+
+@pytest.fixture(scope="module")
+def default_walk_results():
+    ref = [default_reference_path()]
+    return {name: evaluate(name, ref, episodes=1, seed=3) for name in BASELINES}
+
+
+def test_stand_still_pd_survives_but_scores_zero_success(default_walk_results):
+    """The PD that holds the start posture does not fall, reaches the walk's end in time, and
+    still fails: it ends about a walk's length from the reference's final base."""
+    s = default_walk_results["stand_still"]["summary"]
+    assert s["falls"] == 0 and s["completion_rate"] == 1.0
+    assert s["success_rate"] == 0.0
+    walked = float(np.linalg.norm(load_default_reference().q[-1][:2] - load_default_reference().q[0][:2]))
+    assert s["final_position_error_m"] > 0.5 * walked
+
+
+def test_expert_succeeds_and_its_final_errors_are_small(default_walk_results):
+    s = default_walk_results["expert"]["summary"]
+    assert s["success_rate"] == 1.0 and s["completion_rate"] == 1.0
+    assert s["final_position_error_m"] < 0.02 and s["final_heading_error_deg"] < 2.0
+    assert default_walk_results["expert"]["families"] == {"straight": s}
+
+
+def test_open_loop_pd_is_evaluated_in_pd_mode(default_walk_results):
+    r = default_walk_results["open_loop_pd"]
+    ep = r["walks"][0]["episodes"][0]
+    # its result is a measurement, whatever it is: consistent fields
+    assert ep["success"] <= ep["completed"] and ep["completed"] != ep["fell"]
+    assert r["summary"]["success_ci95"][0] <= r["summary"]["success_rate"] <= r["summary"]["success_ci95"][1]
+
+
+def test_a_policy_that_falls_is_neither_completed_nor_successful():
+    limp = Controller("limp", "torque", lambda env, obs: (lambda o: np.zeros(12, np.float32)))
+    r = evaluate(limp, [default_reference_path()], episodes=2, seed=0)
+    s = r["summary"]
+    assert s["falls"] == 2 and s["completion_rate"] == 0.0 and s["success_rate"] == 0.0
+    assert all(e["fell"] and not e["completed"] for e in r["walks"][0]["episodes"])
+    assert s["duration_s"] < load_default_reference().duration / 2
+
+
+def test_controller_and_env_modes_must_agree():
+    from envs.hrp2_walk import HRP2WalkEnv
+    from policies.evaluation import load_policy, run_episode
+    with pytest.raises(ValueError, match="pd"):
+        run_episode(HRP2WalkEnv(), load_policy("open_loop_pd"), seed=0)
+    with pytest.raises(ValueError, match="unknown condition"):
+        evaluate("expert", [default_reference_path()], condition="windy")
+
+
+def test_table_lists_baselines_first_with_counts_and_intervals(default_walk_results):
+    table = markdown_table(list(default_walk_results.values())[::-1])
+    rows = table.splitlines()[2:]
+    assert [row.split("|")[1].strip() for row in rows] == list(BASELINES)
+    assert "(1/1; " in rows[0] and "0 % (0/1; " in rows[2]
+
+
+def test_evaluate_script_runs_baselines_under_pushes(tmp_path):
+    sys.path.insert(0, str(REPO / "scripts"))
+    import evaluate as evaluate_script
+    out = tmp_path / "eval"
+    evaluate_script.main(["--policy", "stand_still", "--references", str(default_reference_path()),
+                          "--episodes", "1", "--seed", "0", "--out", str(out), "--baselines",
+                          "--domain-randomization", "--push"])
+    results = json.loads((out / "results.json").read_text())
+    assert results["condition"] == "randomized_push" and results["summary"]["success_rate"] == 0.0
+    assert sorted(p.stem for p in (out / "baselines").glob("*.json")) == ["expert", "open_loop_pd"]
+    assert len((out / "results.md").read_text().splitlines()) == 2 + 3
+    with pytest.raises(SystemExit):
+        evaluate_script.main(["--policy", "expert", "--references", str(default_reference_path()),
+                              "--out", str(out), "--push"])
