@@ -15,7 +15,8 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
-                        build_mujoco_model, pin_to_mj, robot_sha256, torque_limits)
+                        SOLE_HALF_SIZE, build_mujoco_model, pin_to_mj, robot_sha256,
+                        torque_limits)
 from envs.reference_checks import check_reference
 from envs.robustness import DomainRandomization, ModelRandomizer, PushSettings, as_settings
 from planner.errors import ReferenceFileError
@@ -34,6 +35,18 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
+CAMERA_DISTANCE = 2.2
+"""[m] rendering camera's distance from the base (a tracking camera)."""
+CAMERA_AZIMUTH = -135.0
+"""[°] camera azimuth (MuJoCo's: the heading of the viewing direction; 0 looks along +x):
+looking along (−1, −1), i.e. a three-quarter view from the robot's front left."""
+CAMERA_LOOKAT_DROP = 0.25
+"""[m] the camera looks at this far below the base, near the robot's mid-height."""
+CAMERA_ELEVATION = -20.0
+"""[°] camera elevation (looking down)."""
+_FOOTSTEP_RGBA = (np.array([0.2, 0.4, 1.0, 0.45], dtype=np.float32),
+                  np.array([1.0, 0.3, 0.2, 0.45], dtype=np.float32))
+"""Colours of the drawn footsteps: [left, right]."""
 _SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40])
 """Starts of the CoM, left sole, right sole, quaternion, joints, rates, base position and
 sole quaternions parts of the env's packed reward vector (``_Track.packed``)."""
@@ -376,6 +389,14 @@ class HRP2WalkEnv(gym.Env):
     | ``render_mode``         | None         | ``"human"`` (needs a display: else ``RuntimeError`` |
     |                         |              | at construction) or ``"rgb_array"``                 |
     | ``width, height``       | 640, 480     | rgb_array image size [pixels], at most 1280 × 720   |
+
+    ## Rendering
+
+    ``"rgb_array"`` frames (``width`` × ``height``, default 640 × 480) come from a camera that
+    follows the base from a three-quarter front-left view (``CAMERA_AZIMUTH`` −135°,
+    ``CAMERA_ELEVATION`` −20°, ``CAMERA_DISTANCE`` 2.2 m: the robot fills about 60 % of the
+    frame height), with the reference's footsteps drawn on the floor as translucent soles
+    (blue left, red right; drawn only, never simulated).
 
     ## Conventions
 
@@ -811,15 +832,40 @@ class HRP2WalkEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def _tracking_camera(self) -> mujoco.MjvCamera:
+        """A three-quarter view from the front left that follows the base: at
+        ``CAMERA_DISTANCE`` the robot (~1.1 m tall) fills about 60 % of the frame height with
+        MuJoCo's default 45° vertical field of view."""
         if self._camera is None:
             cam = mujoco.MjvCamera()
-            cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            cam.trackbodyid = self._base_id
-            cam.distance = 3.0
-            cam.elevation = -15.0
-            cam.azimuth = 120.0
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.distance = CAMERA_DISTANCE
+            cam.elevation = CAMERA_ELEVATION
+            cam.azimuth = CAMERA_AZIMUTH
             self._camera = cam
+        self._camera.lookat[:] = self.data.xpos[self._base_id]
+        self._camera.lookat[2] -= CAMERA_LOOKAT_DROP
         return self._camera
+
+    def _draw_footsteps(self, scene: mujoco.MjvScene) -> None:
+        """The reference's footsteps as translucent sole rectangles on the floor (blue left,
+        red right), added to ``scene`` as user geoms (drawn only, never simulated)."""
+        reference = self.reference
+        half = np.array([SOLE_HALF_SIZE[0], SOLE_HALF_SIZE[1], 0.0008])
+        yaws = np.asarray(reference.footstep_yaws, dtype=float)
+        mat = np.zeros(9)
+        seen = set()
+        for j, stance in enumerate(np.asarray(reference.footsteps, dtype=float)):
+            for side in range(2):
+                key = tuple(np.round(stance[side, :2], 4)) + (side,)
+                if key in seen or scene.ngeom >= scene.maxgeom:
+                    continue
+                seen.add(key)
+                c, s_ = math.cos(yaws[j, side]), math.sin(yaws[j, side])
+                mat[:] = (c, -s_, 0.0, s_, c, 0.0, 0.0, 0.0, 1.0)
+                pos = np.array([stance[side, 0], stance[side, 1], 0.001])
+                mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_BOX, half,
+                                    pos, mat, _FOOTSTEP_RGBA[side])
+                scene.ngeom += 1
 
     def render(self):
         if self.render_mode is None:
@@ -829,13 +875,14 @@ class HRP2WalkEnv(gym.Env):
             if self._renderer is None:
                 self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
             self._renderer.update_scene(self.data, camera=self._tracking_camera())
+            self._draw_footsteps(self._renderer.scene)
             return self._renderer.render()
         if self._viewer is None:
             from mujoco import viewer as mj_viewer
             self._viewer = mj_viewer.launch_passive(self.model, self.data)
             self._viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
             self._viewer.cam.trackbodyid = self._base_id
-            self._viewer.cam.distance = 3.0
+            self._viewer.cam.distance = CAMERA_DISTANCE
         self._viewer.sync()
         return None
 

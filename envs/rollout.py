@@ -127,6 +127,27 @@ def write_video(frames: list, path: str | Path, fps: float) -> Path:
     return path
 
 
+def side_by_side(left: list, right: list, labels: tuple[str, str] = ("", "")) -> list:
+    """Frames of two rollouts next to each other (left | right), each labelled in its top-left
+    corner; the shorter one (a fall) holds its last frame to the longer one's end."""
+    if not left or not right:
+        raise ValueError("side_by_side needs frames on both sides")
+    if left[0].shape != right[0].shape:
+        raise ValueError(f"frame shapes differ: {left[0].shape} and {right[0].shape}")
+    from PIL import Image, ImageDraw
+    n = max(len(left), len(right))
+    out = []
+    for k in range(n):
+        panels = []
+        for frames, label in ((left, labels[0]), (right, labels[1])):
+            image = Image.fromarray(np.ascontiguousarray(frames[min(k, len(frames) - 1)]))
+            if label:
+                ImageDraw.Draw(image).text((10, 8), label, fill=(255, 255, 255))
+            panels.append(np.asarray(image))
+        out.append(np.concatenate(panels, axis=1))
+    return out
+
+
 def survives_push(env, force, start_time: float, duration: float, seed: int = 0) -> bool:
     """Whether the expert walks ``env``'s reference to its end when the base is pushed with
     ``force`` (3,) [N, world] from ``start_time`` [s] for ``duration`` [s] (reset with ``seed``)."""

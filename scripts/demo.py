@@ -4,8 +4,9 @@
 Writes under --out: the reference (walk.npz), the paper's Figs. 2-4 and the method comparison
 (PNG), the expert's rollout video (expert.mp4) and its tracking plot (expert_tracking.png);
 then plans evaluation walk 0 (``policies.walks.sample_gaits(1, seed=1)``, never trained on) and
-rolls the shipped policy ``policies/pretrained/hrp2walk.zip`` out on it (policy.mp4,
-policy_tracking.png).
+rolls the shipped policy ``policies/pretrained/hrp2walk.zip`` and the expert out on it
+(policy.mp4, policy_tracking.png, and expert_vs_policy.mp4: the two side by side). Videos are
+640 × 480 a panel, from a camera that follows the robot, with the footsteps on the floor.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ from planner.plots import write_figures  # noqa: E402
 def _policy_rollout(args, outputs: list) -> dict:
     """Roll the shipped policy out on evaluation walk 0 (planned here); its summary."""
     from envs.hrp2_walk import HRP2WalkEnv
-    from envs.rollout import plot_trajectory, rollout, sb3_policy, write_video
+    from envs.rollout import (expert_policy, plot_trajectory, rollout, sb3_policy, side_by_side,
+                              write_video)
     from planner.admm import plan_walk
     from policies.walks import sample_gaits
     shipped = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip"
@@ -40,6 +42,7 @@ def _policy_rollout(args, outputs: list) -> dict:
                       width=args.width, height=args.height)
     try:
         trajectory = rollout(env, sb3_policy(shipped), seed=0, render=not args.no_video)
+        expert = rollout(env, expert_policy(env), seed=0, render=not args.no_video)
         fps = env.metadata["render_fps"]
     finally:
         env.close()
@@ -47,6 +50,9 @@ def _policy_rollout(args, outputs: list) -> dict:
                                    title="shipped policy on evaluation walk 0"))
     if not args.no_video:
         outputs.append(write_video(trajectory.frames, args.out / "policy.mp4", fps=fps))
+        outputs.append(write_video(side_by_side(expert.frames, trajectory.frames,
+                                                ("ID expert", "shipped policy")),
+                                   args.out / "expert_vs_policy.mp4", fps=fps))
     summary = trajectory.summary()
     print(f"policy: {'fell' if summary['terminated'] else 'walked to the end'}, "
           f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm", flush=True)
@@ -57,8 +63,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("out/demo"))
     parser.add_argument("--no-video", action="store_true", help="skip rendering the rollout")
-    parser.add_argument("--width", type=int, default=480)
-    parser.add_argument("--height", type=int, default=360)
+    parser.add_argument("--width", type=int, default=640, help="video panel width [pixels]")
+    parser.add_argument("--height", type=int, default=480, help="video panel height [pixels]")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     from plan import print_iteration  # the same progress line as scripts/plan.py
