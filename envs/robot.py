@@ -151,3 +151,12 @@ def pin_to_mj(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     qvel = v.copy()
     qvel[0:3] = rotation @ v[0:3]
     return qpos, qvel
+
+
+def planner_arguments() -> dict:
+    """Keyword arguments of ``planner.admm.ConsensusPlanner`` / ``plan_walk`` for these legs
+    standing in half-sitting (add ``gait``, ``settings`` and, for ``plan_walk``, ``method``):
+    the one place where the planner, which knows nothing of the simulator, is given the robot."""
+    return dict(model=load_pinocchio_model(), left_sole=LEFT_SOLE, right_sole=RIGHT_SOLE,
+                q0=half_sitting_configuration(), sole_half_size=SOLE_HALF_SIZE,
+                robot_meta={"file": ROBOT_XML.name, "sha256": robot_sha256()})

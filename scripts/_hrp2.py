@@ -1,18 +1,8 @@
-"""The planner's arguments for the HRP-2 legs: the one place the scripts and tests get them.
-
-The planner takes a Pinocchio model and sole-frame names and knows nothing of ``envs``; the
-scripts join the two here.
-"""
+"""The planner's arguments for the HRP-2 legs (``envs.robot.planner_arguments``), under the
+name the scripts and tests import."""
 
 from __future__ import annotations
 
-from envs import robot
+from envs.robot import planner_arguments as hrp2_planner_arguments
 
-
-def hrp2_planner_arguments() -> dict:
-    """Keyword arguments of ``ConsensusPlanner`` / ``plan_walk`` for the HRP-2 legs standing in
-    half-sitting (add ``gait``, ``settings`` and, for ``plan_walk``, ``method``)."""
-    return dict(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
-                right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
-                sole_half_size=robot.SOLE_HALF_SIZE,
-                robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+__all__ = ["hrp2_planner_arguments"]

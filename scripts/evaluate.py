@@ -6,8 +6,10 @@
     python scripts/evaluate.py --policy runs/bc/model.zip --references walks/eval --baselines \
         --domain-randomization --push --out out/eval/bc_push
 
-``--policy`` is a PPO zip or a baseline (``expert``, ``open_loop_pd``, ``stand_still``);
-``--baselines`` evaluates the three baselines too, in the same run and on the same seeds.
+``--suite NAME`` (straight, turning, sideways, out_of_distribution, or all) evaluates on the
+shipped suites instead of ``--references`` (``policies.suites``: fixed walks, never trained
+on, planned once and cached). ``--policy`` is a PPO zip or a baseline (``expert``,
+``open_loop_pd``, ``stand_still``); ``--baselines`` evaluates the three baselines too, in the same run and on the same seeds.
 Success = no fall, the walk's end reached, the final base within 5 cm and the final heading
 within 10° of the reference's final ones (``policies.evaluation``). Writes
 ``OUT/results.json`` (the policy's: ``summary``, ``families``, ``walks``),
@@ -27,14 +29,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from policies.evaluation import (BASELINES, evaluate, markdown_table,  # noqa: E402
                                  plot_results)
+from policies.suites import SUITES, suite_references  # noqa: E402
 
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", required=True,
                         help=f"a PPO .zip, or a baseline: {', '.join(BASELINES)}")
-    parser.add_argument("--references", required=True, type=Path,
+    parser.add_argument("--references", type=Path, default=None,
                         help="a folder of walking references (.npz) or one .npz")
+    parser.add_argument("--suite", action="append", default=[],
+                        help=f"a shipped evaluation suite ({', '.join(SUITES)}, or 'all'; "
+                             "repeatable): planned once, cached (policies.suites)")
     parser.add_argument("--episodes", type=int, default=1, help="episodes per walk")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", required=True, type=Path)
@@ -60,7 +66,20 @@ def main(argv=None) -> dict:
     import torch
     torch.set_num_threads(args.threads)
 
-    if args.references.is_dir():
+    if (args.references is None) == (not args.suite):
+        parser.error("give --references or --suite (one of them)")
+    families = args.family
+    if args.suite:
+        names = list(SUITES) if "all" in args.suite else args.suite
+        unknown = sorted(set(names) - set(SUITES))
+        if unknown:
+            parser.error(f"unknown suite(s) {unknown}; the suites are {sorted(SUITES)} or 'all'")
+        references, families = [], {}
+        for name in names:
+            paths = suite_references(name, progress=True)
+            references += paths
+            families.update({str(p): name for p in paths})
+    elif args.references.is_dir():
         references = sorted(args.references.glob("*.npz"))
         if not references:
             raise SystemExit(f"--references {args.references} holds no .npz file")
@@ -70,7 +89,7 @@ def main(argv=None) -> dict:
         raise SystemExit(f"--references {args.references} does not exist")
     args.out.mkdir(parents=True, exist_ok=True)
     common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
-                  families=args.family, progress=True)
+                  families=families, progress=True)
     results = evaluate(args.policy, references, video_dir=args.out if args.video else None,
                        **common)
     (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")

@@ -233,11 +233,13 @@ def test_shipped_policy_completes_evaluation_walks(tmp_path):
 
 
 def test_walk_samples_are_seeded_and_in_range():
-    from policies.walks import TRAINING_RANGES, sample_gaits
+    """policies.walks draws from the one walk sampler, demos.WalkDistribution."""
+    from policies.walks import TRAINING_DISTRIBUTION, sample_gaits
     a, b = sample_gaits(5, seed=0), sample_gaits(5, seed=0)
     assert a == b and a != sample_gaits(5, seed=1)
+    assert a == [TRAINING_DISTRIBUTION.sample(0, i) for i in range(5)]
     for g in a:
-        for name, (low, high) in TRAINING_RANGES.items():
+        for name, (low, high) in TRAINING_DISTRIBUTION.ranges().items():
             assert low - 1e-9 <= getattr(g, name) <= high + 1e-9, (name, getattr(g, name))
 
 
