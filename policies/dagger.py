@@ -9,6 +9,13 @@ Each round is written as it finishes, atomically (a folder ``round_XXX.tmp`` ren
 ``round_XXX``): the round's new states (``data.npz``, with the simulator states they were
 labelled at), the policy after the round (``model.zip``) and ``round.json``. A killed run
 resumes from the last complete round with the same arguments.
+
+**The best round, not the last.** The aggregate's validation MSE can keep falling while the
+policy walks worse (a round's refit fits states the next rounds' policy never visits). Given
+``validation_references`` (walks of the *training* distribution held out from collection,
+never evaluation walks), each round's policy is evaluated on them
+(:func:`policies.evaluation.evaluate`: success, then survival, then CoM RMS), and the run
+returns the best round's policy.
 """
 
 from __future__ import annotations
@@ -124,10 +131,28 @@ def collect_round(env, model, beta: float, n_episodes: int, seed: int,
 
 class DAggerResult(NamedTuple):
     model: object
+    """The best round's policy (the last round's without validation walks)."""
     rounds: list[dict]
     """Per round: β, states added, aggregate size, episodes completed during collection,
-    validation MSE, wall time."""
+    validation MSE, wall time and, with validation walks, ``validation`` (success rate,
+    completion rate, CoM RMS)."""
     dataset: Demonstrations
+    best_round: int
+    """The round whose policy :attr:`model` is."""
+
+
+def _validation_score(entry: dict) -> tuple:
+    v = entry.get("validation")
+    if v is None:
+        return (entry["round"],)  # no validation: the last round
+    return (v["success_rate"], v["completion_rate"], -v["com_rms_m"], entry["round"])
+
+
+def _validate(model, references, episodes: int, seed: int, condition: str) -> dict:
+    from policies.evaluation import evaluate
+    summary = evaluate(model, references, episodes=episodes, seed=seed, condition=condition)["summary"]
+    return {key: summary[key] for key in ("success_rate", "completion_rate", "com_rms_m",
+                                          "episodes")}
 
 
 def _same_but_rounds(a: dict, b: dict) -> bool:
@@ -142,7 +167,9 @@ def _round_dir(out: Path, i: int) -> Path:
 
 def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAggerConfig,
                bc_config: BCConfig = BCConfig(), initial: Demonstrations | None = None,
-               progress: bool = False, extra_config: dict | None = None) -> DAggerResult:
+               progress: bool = False, extra_config: dict | None = None,
+               validation_references=None, validation_episodes: int = 1,
+               validation_condition: str = "nominal") -> DAggerResult:
     """Run (or resume) DAgger from the SB3 PPO zip ``init_model_path`` (e.g. a BC clone).
 
     Args:
@@ -150,6 +177,10 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         out: the run folder; complete rounds found there are loaded, not re-run.
         initial: demonstrations the aggregate starts from (e.g. the BC dataset; None: none).
         bc_config: the refit's settings (the normalisation stays the initial policy's).
+        validation_references: held-out walks of the training distribution (``.npz`` paths);
+            each round's policy is evaluated on them and the best round's is returned.
+        validation_episodes, validation_condition: episodes per walk (reset seeds from
+            ``config.seed + 900_000``) and condition (``policies.evaluation.CONDITIONS``).
     """
     from stable_baselines3 import PPO
     out = Path(out)
@@ -160,6 +191,9 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         env.observation_space.shape[0], env.action_space.shape[0])
     model = PPO.load(str(init_model_path), device="cpu")
     n_initial = len(dataset)
+    validation_walks = (None if validation_references is None else
+                        {"walks": [Path(r).name for r in validation_references],
+                         "episodes": int(validation_episodes), "condition": validation_condition})
     history: list[dict] = []
     iterator = range(config.rounds)
     if progress:
@@ -170,7 +204,7 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         if (folder / "round.json").exists():  # resume
             saved = json.loads((folder / "round.json").read_text())
             run = {"dagger": _jsonable(asdict(config)), "initial_states": n_initial,
-                   "init": str(init_model_path)}
+                   "init": str(init_model_path), "validation_walks": validation_walks}
             for key, value in run.items():
                 if key in saved and saved[key] != value and not (key == "dagger" and _same_but_rounds(
                         saved[key], value)):
@@ -196,7 +230,10 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
                  "episodes": config.episodes_per_round, "completed": rd.completed,
                  "val_mse": float(min([initial_val] + val)), "wall_s": time.perf_counter() - start,
                  "dagger": _jsonable(asdict(config)), "initial_states": n_initial,
-                 "init": str(init_model_path)}
+                 "init": str(init_model_path), "validation_walks": validation_walks}
+        if validation_references is not None:
+            entry["validation"] = _validate(model, validation_references, validation_episodes,
+                                            config.seed + 900_000, validation_condition)
         history.append(entry)
         model.training_config = {**getattr(model, "training_config", {}), "algo": "dagger",
                                  "dagger": _jsonable(asdict(config)),
@@ -210,7 +247,10 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         model.save(str(tmp / "model.zip"))
         (tmp / "round.json").write_text(json.dumps(entry, indent=2) + "\n")
         os.replace(tmp, folder)
-    return DAggerResult(model, history, dataset)
+    best = max(history, key=_validation_score)
+    if best["round"] != history[-1]["round"]:
+        model = PPO.load(str(_round_dir(out, best["round"]) / "model.zip"), device="cpu")
+    return DAggerResult(model, history, dataset, int(best["round"]))
 
 
 __all__ = ["DAggerConfig", "DAggerResult", "RoundData", "collect_round", "run_dagger"]

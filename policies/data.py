@@ -91,21 +91,60 @@ def from_episodes(episodes: Iterable) -> Demonstrations:
     return Demonstrations(np.concatenate(obs), np.concatenate(labels), np.concatenate(ids))
 
 
-def load_minari(dataset_id: str) -> Demonstrations:
-    """All episodes of the Minari dataset ``dataset_id`` (``minari.load_dataset``; a local
-    dataset under ``MINARI_DATASETS_PATH``), as :class:`Demonstrations`."""
-    import minari
-    dataset = minari.load_dataset(dataset_id)
+def minari_dataset_folder(source: str | Path, root: str | Path | None = None) -> Path:
+    """The folder of a Minari dataset (the one that holds ``data/``), from
+
+    - a path to that folder, or
+    - a dataset id (``namespace/name-vN``) under ``root`` (default: ``MINARI_DATASETS_PATH``,
+      else Minari's own default root), as ``scripts/generate_dataset.py --out ROOT`` writes it.
+
+    Raises ``FileNotFoundError`` naming what was looked for.
+    """
+    path = Path(source)
+    if (path / "data").is_dir():
+        return path.resolve()
+    if root is None:
+        from minari.storage.datasets_root_dir import get_dataset_path
+        folder = Path(get_dataset_path(str(source)))
+    else:
+        folder = Path(root) / str(source)
+    if not (folder / "data").is_dir():
+        raise FileNotFoundError(
+            f"no Minari dataset {source!r}: neither a folder holding data/ nor an id under "
+            f"{root if root is not None else 'MINARI_DATASETS_PATH'} ({folder})")
+    return folder.resolve()
+
+
+def dataset_sha256(folder: str | Path) -> str:
+    """SHA-256 of a Minari dataset's ``data/`` files (names and contents, in name order): what
+    ``training_config`` records so that a policy names the exact data it was trained on."""
+    import hashlib
+    digest = hashlib.sha256()
+    for f in sorted((Path(folder) / "data").rglob("*")):
+        if f.is_file():
+            digest.update(f.relative_to(folder).as_posix().encode() + b"\0")
+            with open(f, "rb") as fh:
+                for chunk in iter(lambda: fh.read(1 << 20), b""):
+                    digest.update(chunk)
+    return digest.hexdigest()
+
+
+def load_minari(source: str | Path, root: str | Path | None = None) -> Demonstrations:
+    """All episodes of a Minari dataset (a folder or an id under ``root``, see
+    :func:`minari_dataset_folder`) as :class:`Demonstrations`."""
+    from minari.dataset.minari_dataset import MinariDataset
+    dataset = MinariDataset(minari_dataset_folder(source, root) / "data")
     return from_episodes(dataset.iterate_episodes())
 
 
-def load_demonstrations(source: str | Path) -> Demonstrations:
-    """An ``.npz`` path (:meth:`Demonstrations.save`) or a Minari dataset id."""
+def load_demonstrations(source: str | Path, root: str | Path | None = None) -> Demonstrations:
+    """An ``.npz`` path (:meth:`Demonstrations.save`), or a Minari dataset: a folder or an id
+    under ``root`` (:func:`minari_dataset_folder`)."""
     if str(source).endswith(".npz"):
         if not Path(source).exists():
             raise FileNotFoundError(f"demonstrations file {source} does not exist")
         return Demonstrations.load(source)
-    return load_minari(str(source))
+    return load_minari(source, root)
 
 
 def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: int = 0,
@@ -135,5 +174,5 @@ def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: 
     return Demonstrations(np.asarray(obs_all), np.asarray(labels, np.float32), np.asarray(ids))
 
 
-__all__ = ["Demonstrations", "collect_demonstrations", "from_episodes", "load_demonstrations",
-           "load_minari"]
+__all__ = ["Demonstrations", "collect_demonstrations", "dataset_sha256", "from_episodes",
+           "load_demonstrations", "load_minari", "minari_dataset_folder"]

@@ -2,9 +2,13 @@
 
     # BC on DART demonstrations collected here on the training walks (or --dataset ID|.npz)
     python scripts/train.py --algo bc --references walks/train --demo-episodes 96 --out runs/bc --seed 0
-    # DAgger from the clone, the BC data as the initial aggregate
+    # BC on a Minari dataset of scripts/generate_dataset.py (a folder, or an id with its root);
+    # the training walks default to the dataset's own references/
+    python scripts/train.py --algo bc --dataset out/datasets/hrp2walk/admm-expert-v0 --out runs/bc
+    # DAgger from the clone, the BC data as the initial aggregate; the round kept is the best on
+    # validation walks of the training distribution (never evaluation walks)
     python scripts/train.py --algo dagger --init runs/bc/model.zip --dataset runs/bc/dataset.npz \
-        --references walks/train --rounds 4 --out runs/dagger --seed 0
+        --references walks/train --validation-references walks/val --rounds 4 --out runs/dagger --seed 0
     # PPO fine-tuning from the DAgger policy (SubprocVecEnv, random starts)
     python scripts/train.py --algo ppo --init runs/dagger/model.zip --references walks/train \
         --timesteps 100000 --out runs/ppo --seed 0
@@ -61,9 +65,21 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", required=True, choices=["bc", "dagger", "ppo"])
     parser.add_argument("--dataset", default=None,
-                        help="demonstrations: a Minari dataset id or a .npz (policies.data)")
+                        help="demonstrations: a Minari dataset folder, a Minari dataset id (under "
+                             "--dataset-root) or a .npz (policies.data)")
+    parser.add_argument("--dataset-root", type=Path, default=None,
+                        help="root of Minari dataset ids (generate_dataset.py's --out; default "
+                             "MINARI_DATASETS_PATH)")
     parser.add_argument("--references", type=Path, default=None,
-                        help="training walks: a folder of .npz or one .npz (default: the shipped walk)")
+                        help="training walks: a folder of .npz or one .npz (default: a Minari "
+                             "--dataset's references/, else the shipped walk)")
+    parser.add_argument("--validation-references", type=Path, default=None,
+                        help="held-out walks of the training distribution: DAgger keeps the round "
+                             "that does best on them")
+    parser.add_argument("--validation-episodes", type=int, default=1)
+    parser.add_argument("--domain-randomization", action="store_true",
+                        help="domain randomisation in DAgger's and PPO's rollouts")
+    parser.add_argument("--push", action="store_true", help="random pushes in DAgger's and PPO's rollouts")
     parser.add_argument("--init", type=Path, default=None, help="PPO zip to start from (dagger, ppo)")
     parser.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/NAME")
     parser.add_argument("--seed", type=int, default=0)
@@ -94,32 +110,58 @@ def main(argv=None) -> dict:
                    help="extra critic regression during the warm-up (0: PPO's updates only)")
     g.add_argument("--warmup-critic-epochs", type=int, default=10)
     g.add_argument("--random-start", type=float, default=0.5)
-    g.add_argument("--domain-randomization", action="store_true")
-    g.add_argument("--push", action="store_true")
     args = parser.parse_args(argv)
 
     import torch
     from envs.hrp2_walk import HRP2WalkEnv
     from policies.bc import BCConfig, train_bc
-    from policies.data import collect_demonstrations, load_demonstrations
+    from policies.data import (collect_demonstrations, dataset_sha256, load_demonstrations,
+                               minari_dataset_folder)
 
     torch.set_num_threads(args.threads)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    dataset_record = None
+    if args.dataset is not None:
+        if str(args.dataset).endswith(".npz"):
+            import hashlib
+            path = Path(args.dataset)
+            if not path.exists():
+                raise SystemExit(f"--dataset {path} does not exist")
+            dataset_record = {"source": str(args.dataset), "file": str(path.resolve()),
+                              "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+        else:
+            try:
+                folder = minari_dataset_folder(args.dataset, args.dataset_root)
+            except FileNotFoundError as exc:
+                raise SystemExit(f"--dataset: {exc}") from None
+            dataset_record = {"source": str(args.dataset), "folder": str(folder),
+                              "sha256": dataset_sha256(folder)}
+            if args.references is None and (folder / "references").is_dir():
+                args.references = folder / "references"
     reference = None if args.references is None else str(args.references)
+    validation = (None if args.validation_references is None else
+                  sorted(args.validation_references.glob("*.npz")) if args.validation_references.is_dir()
+                  else [args.validation_references])
+    if validation is not None and not validation:
+        raise SystemExit(f"--validation-references {args.validation_references} holds no .npz file")
+    robustness = {"domain_randomization": args.domain_randomization or None,
+                  "push": args.push or None}
     if args.algo in ("dagger", "ppo") and args.init is None:
         raise SystemExit(f"--algo {args.algo} needs --init (a BC or DAgger model.zip)")
     bc_config = BCConfig(net_arch=tuple(args.net_arch), max_epochs=args.max_epochs,
                          patience=args.patience, learning_rate=args.lr,
                          batch_size=args.batch_size, seed=args.seed)
     extra = {"command": " ".join(["scripts/train.py"] + (argv if argv is not None else sys.argv[1:])),
-             "seed": args.seed, "references": reference, "dataset": args.dataset}
+             "seed": args.seed, "references": reference, "dataset": dataset_record,
+             "validation_references": None if validation is None else [str(v) for v in validation],
+             "domain_randomization": args.domain_randomization, "push": args.push}
     start = time.perf_counter()
     metrics: dict = {"algo": args.algo, **extra}
 
     if args.algo == "bc":
         if args.dataset is not None:
-            demos = load_demonstrations(args.dataset)
+            demos = load_demonstrations(args.dataset, args.dataset_root)
         elif args.demo_episodes > 0:
             env = HRP2WalkEnv(reference=reference, random_start=args.demo_random_start,
                               expert_solver={"time_limit": 1e6})
@@ -147,13 +189,14 @@ def main(argv=None) -> dict:
     elif args.algo == "dagger":
         from policies.dagger import DAggerConfig, run_dagger
         from torch.utils.tensorboard import SummaryWriter
-        initial = load_demonstrations(args.dataset) if args.dataset else None
+        initial = load_demonstrations(args.dataset, args.dataset_root) if args.dataset else None
         config = DAggerConfig(rounds=args.rounds, episodes_per_round=args.episodes_per_round,
                               beta0=args.beta0, beta_decay=args.beta_decay, seed=args.seed)
         refit = BCConfig(**{**asdict(bc_config), "max_epochs": args.refit_epochs})
-        env = HRP2WalkEnv(reference=reference, expert_solver={"time_limit": 1e6})
+        env = HRP2WalkEnv(reference=reference, expert_solver={"time_limit": 1e6}, **robustness)
         result = run_dagger(env, args.init, out / "rounds", config, refit, initial=initial,
-                            progress=True, extra_config=extra)
+                            progress=True, extra_config=extra, validation_references=validation,
+                            validation_episodes=args.validation_episodes)
         result.model.save(str(out / "model.zip"))
         writer = SummaryWriter(str(out / "tb" / "dagger"))
         for r in result.rounds:
@@ -164,9 +207,13 @@ def main(argv=None) -> dict:
         _plot(out / "learning_curve.png",
               {"episodes completed during collection / episodes":
                (rounds, [r["completed"] / r["episodes"] for r in result.rounds]),
-               "refit validation MSE × 100": (rounds, [100 * r["val_mse"] for r in result.rounds])},
-              "round", "", "DAgger")
-        metrics.update(rounds=result.rounds, aggregate_states=len(result.dataset))
+               "refit validation MSE × 100": (rounds, [100 * r["val_mse"] for r in result.rounds]),
+               **({"success on the validation walks": (
+                   rounds, [r["validation"]["success_rate"] for r in result.rounds])}
+                  if validation is not None else {})},
+              "round", "", f"DAgger (kept: round {result.best_round})")
+        metrics.update(rounds=result.rounds, aggregate_states=len(result.dataset),
+                       best_round=result.best_round)
     else:
         from policies.finetune import PPOConfig, finetune
         config = PPOConfig(total_timesteps=args.timesteps, n_envs=args.n_envs,

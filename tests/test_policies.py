@@ -132,6 +132,39 @@ def test_dagger_round_labels_equal_expert_action_and_resumes(bc_zip, tmp_path):
                    initial=initial)
 
 
+def test_dagger_keeps_the_round_best_on_the_validation_walks(bc_zip, tmp_path, monkeypatch):
+    """DAgger returns the round whose policy did best on held-out training-distribution walks,
+    not the last one; each round's validation result is saved in its round.json."""
+    import policies.dagger as dagger
+    from envs.default_reference import default_reference_path
+    from stable_baselines3 import PPO
+    path, _ = bc_zip
+    env = HRP2WalkEnv(expert_solver=EXPERT_SOLVER)
+    cfg = dagger.DAggerConfig(rounds=3, episodes_per_round=1, beta0=0.5, seed=0)
+    refit = BCConfig(net_arch=(32, 32), max_epochs=3, seed=0)
+    scores = iter([0.5, 1.0, 0.0])  # round 1 best
+
+    def fake_validate(model, references, episodes, seed, condition):
+        assert [Path(r).name for r in references] == ["default_walk.npz"] and episodes == 2
+        return {"success_rate": next(scores), "completion_rate": 1.0, "com_rms_m": 0.01,
+                "episodes": 2}
+    monkeypatch.setattr(dagger, "_validate", fake_validate)
+    result = dagger.run_dagger(env, path, tmp_path / "dagger", cfg, refit,
+                               validation_references=[default_reference_path()],
+                               validation_episodes=2)
+    assert result.best_round == 1
+    assert [r["validation"]["success_rate"] for r in result.rounds] == [0.5, 1.0, 0.0]
+    kept = PPO.load(str(tmp_path / "dagger" / "round_001" / "model.zip"), device="cpu")
+    for a, b in zip(result.model.policy.parameters(), kept.policy.parameters()):
+        assert torch.equal(a, b)
+    last = PPO.load(str(tmp_path / "dagger" / "round_002" / "model.zip"), device="cpu")
+    assert any(not torch.equal(a, b) for a, b in zip(result.model.policy.parameters(),
+                                                       last.policy.parameters()))
+    # ties are broken by survival, then by CoM tracking
+    assert dagger._validation_score({"round": 0, "validation": {
+        "success_rate": 0.5, "completion_rate": 1.0, "com_rms_m": 0.01}}) == (0.5, 1.0, -0.01, 0)
+
+
 def test_ppo_starts_from_clone_and_warmup_freezes_actor(demos, bc_zip):
     from policies.finetune import PPOConfig, ValueWarmup, actor_parameters, build_finetune_model
     from policies.finetune import make_vec_env
@@ -284,3 +317,14 @@ def test_load_minari_reads_the_datasets_format(tmp_path, monkeypatch):
     np.testing.assert_allclose(d.observations, np.concatenate(expected_obs))
     np.testing.assert_allclose(d.labels, np.concatenate(expected_labels))
     assert d.n_episodes == 2
+    # the same dataset by its folder, and by its id under an explicit root
+    from policies.data import dataset_sha256, load_demonstrations, minari_dataset_folder
+    monkeypatch.delenv("MINARI_DATASETS_PATH")
+    folder = minari_dataset_folder("hrp2walk/toy-v0", root=tmp_path)
+    assert folder == (tmp_path / "hrp2walk" / "toy-v0").resolve()
+    for source, root in ((folder, None), ("hrp2walk/toy-v0", tmp_path)):
+        np.testing.assert_array_equal(load_demonstrations(source, root).labels, d.labels)
+    with pytest.raises(FileNotFoundError, match="no Minari dataset 'hrp2walk/other-v0'"):
+        load_demonstrations("hrp2walk/other-v0", tmp_path)
+    digest = dataset_sha256(folder)
+    assert len(digest) == 64 and digest == dataset_sha256(folder)
