@@ -121,3 +121,14 @@ def test_evaluate_script_runs_baselines_under_pushes(tmp_path):
     with pytest.raises(SystemExit):
         evaluate_script.main(["--policy", "expert", "--references", str(default_reference_path()),
                               "--out", str(out), "--push"])
+
+
+def test_bench_policy_times_policy_and_expert_on_the_same_states(tmp_path):
+    sys.path.insert(0, str(REPO / "scripts"))
+    import bench_policy
+    result = bench_policy.main(["--episodes", "1", "--out", str(tmp_path / "b.json")])
+    saved = json.loads((tmp_path / "b.json").read_text())
+    steps = round(load_default_reference().duration / 0.02)
+    for key in ("expert_qp", "policy_predict", "policy_forward"):
+        assert saved[key]["calls"] == result["states"] == steps
+        assert 0 < saved[key]["median_us"] <= saved[key]["p99_us"] <= saved[key]["max_us"]
