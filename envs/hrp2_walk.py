@@ -47,9 +47,10 @@ CAMERA_ELEVATION = -20.0
 _FOOTSTEP_RGBA = (np.array([0.2, 0.4, 1.0, 0.45], dtype=np.float32),
                   np.array([1.0, 0.3, 0.2, 0.45], dtype=np.float32))
 """Colours of the drawn footsteps: [left, right]."""
-_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40])
-"""Starts of the CoM, left sole, right sole, quaternion, joints, rates, base position and
-sole quaternions parts of the env's packed reward vector (``_Track.packed``)."""
+_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40, 44])
+"""Starts of the CoM, left sole, right sole, base quaternion, joints, rates, base position,
+left and right sole quaternion parts of the env's packed reward vector (``_Track.packed``)."""
+_N_PACKED = 48
 
 OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
     ("base_height", 1, "m", "base height above the floor"),
@@ -81,6 +82,34 @@ OBS_SLICES: dict[str, slice] = _layout_slices()
 OBS_DIM = OBS_SLICES["preview_sole_headings"].stop
 _HEADINGS = OBS_SLICES["preview_sole_headings"]
 _PREVIEW = OBS_SLICES["preview"]
+
+
+def _gather_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays of the observation step (see ``HRP2WalkEnv._observe``).
+
+    The state is read as one vector ``src`` = [qpos (19), qvel (18), CoM (3), left sole (3),
+    right sole (3), sole quaternions (8)]; returns (where the packed reward layout reads ``src``,
+    where the observation reads it (its other entries are overwritten), where the first
+    2 + 3 N_PREVIEW rows of ``Y @ R`` go in the observation, where the (N_PREVIEW, 12) preview
+    joint errors go)."""
+    qpos, qvel, com, soles, squat = 0, 19, 37, 40, 46
+    cur = np.r_[com:com + 3, soles:soles + 6, qpos + 3:qpos + 19, qvel + 6:qvel + 18,
+                qpos:qpos + 3, squat:squat + 8]
+    assert len(cur) == _N_PACKED
+    obs = np.zeros(OBS_DIM, dtype=np.intp)  # entries not read from the state: computed
+    obs[OBS_SLICES["base_height"]] = qpos + 2
+    obs[OBS_SLICES["base_angular_velocity"]] = np.arange(qvel + 3, qvel + 6)
+    obs[OBS_SLICES["joint_angles"]] = np.arange(qpos + 7, qpos + 19)
+    obs[OBS_SLICES["joint_velocities"]] = np.arange(qvel + 6, qvel + 18)
+    per_knot = np.arange(_PREVIEW.start, _PREVIEW.stop).reshape(N_PREVIEW, NJ + 9)
+    rotated = np.concatenate([np.arange(OBS_SLICES["gravity"].start, OBS_SLICES["gravity"].stop),
+                              np.arange(OBS_SLICES["base_linear_velocity"].start,
+                                        OBS_SLICES["base_linear_velocity"].stop),
+                              per_knot[:, NJ:].ravel()])
+    return cur, obs, rotated.reshape(-1, 3), np.ascontiguousarray(per_knot[:, :NJ])
+
+
+_CUR_INDEX, _OBS_INDEX, _ROTATED_INDEX, _PREVIEW_JOINT_INDEX = _gather_indices()
 
 
 @dataclass(frozen=True)
@@ -167,6 +196,13 @@ class _Track:
         axes = rotations[:, :, :, 0]
         self.preview_sole_axes = np.ascontiguousarray(
             np.vstack([axes, np.repeat(axes[-1:], N_PREVIEW, axis=0)]))
+        # per knot k, the rows the observation rotates into the base frame: knots k+1..k+3's
+        # CoM, left and right sole (9 rows, minus the base position there), then their soles'
+        # x axes (6 rows)
+        self.preview_rows = np.stack(
+            [np.concatenate([self.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3),
+                             self.preview_sole_axes[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3)])
+             for k in range(self.n)])
         self.packed = np.concatenate([self.com, self.soles.reshape(-1, 6), self.quat, self.joints,
                                       self.joint_vel, self.base_pos, sole_quat.reshape(-1, 8)], axis=1)
         self.packed_diff = np.diff(self.packed, axis=0)
@@ -227,6 +263,14 @@ def _has_display() -> tuple[bool, str]:
                                                  or os.environ.get("WAYLAND_DISPLAY")):
         return False, "neither DISPLAY nor WAYLAND_DISPLAY is set"
     return True, ""
+
+
+_VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_pos", "_sole_xmat",
+              "_sole_quat_rows", "_src_parts", "_src", "_y", "_y_vel", "_y_preview", "_offset",
+              "_offset_points", "_rotated", "_rotated_obs", "_heading_x", "_heading_y",
+              "_headings", "_qvel_lin", "_base_pos", "_joints", "_w", "_w_rows", "_e")
+"""HRP2WalkEnv attributes that are views of its MjData or scratch buffers (not pickled: rebuilt
+by ``_views``)."""
 
 
 class HRP2WalkEnv(gym.Env):
@@ -614,14 +658,15 @@ class HRP2WalkEnv(gym.Env):
             mujoco.mj_setConst(m, d)
         qpos, qvel = self.track.start_state(start)
         noise = self.reset_noise_scale
-        qpos[7:] += rng.uniform(-noise, noise, NJ)
-        qvel += rng.uniform(-noise, noise, qvel.shape)
+        draw = rng.uniform(-noise, noise, NJ + len(qvel))  # joint angles, then velocities
+        qpos[7:] += draw[:NJ]
+        qvel += draw[NJ:]
         mujoco.mj_resetData(m, d)
-        d.qpos[:] = qpos
-        d.qvel[:] = qvel
+        self._qpos[:] = qpos
+        self._qvel[:] = qvel
         mujoco.mj_kinematics(m, d)
-        lowest = min(d.site_xpos[s][2] for s in self._sole_sites)
-        d.qpos[2] -= lowest  # put the lowest sole on the floor
+        left, right = self._sole_pos
+        self._qpos[2] -= min(left[2], right[2])  # put the lowest sole on the floor
         mujoco.mj_forward(m, d)
         self.start_time = self.time = start
         self._steps = 0
@@ -641,7 +686,7 @@ class HRP2WalkEnv(gym.Env):
         action = np.array(action, dtype=np.float64)  # a copy: clipped in place below
         if action.shape != (NJ,):
             raise ValueError(f"action must have shape ({NJ},), got shape {action.shape}")
-        if not math.isfinite(action.sum()):  # a NaN or an infinity anywhere makes the sum non-finite
+        if not math.isfinite(np.add.reduce(action)):  # a NaN or an infinity makes the sum non-finite
             raise ValueError(f"action must be finite, got {action}")
         return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
 
@@ -691,7 +736,7 @@ class HRP2WalkEnv(gym.Env):
             if self.action_mode == "residual":
                 action = np.clip(self.expert_action() + self.residual_scale * action, -1.0, 1.0)
                 status = self._expert_cache[2]
-            d.ctrl[:] = action * self.tau_max
+            np.multiply(action, self.tau_max, out=self._ctrl)
             mujoco.mj_step(m, d, nstep=self.frame_skip)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -734,49 +779,87 @@ class HRP2WalkEnv(gym.Env):
     # ------------------------------------------------------------------ observation
     def _views(self) -> None:
         """Numpy views of the MjData buffers read every step (each attribute access of MjData
-        builds a new array object: ~0.2 µs apiece, ~20 of them a step)."""
+        builds a new array object: ~0.2 µs apiece, ~20 of them a step), and the buffers the
+        observation step fills in place."""
         d = self.data
-        self._qpos, self._qvel = d.qpos, d.qvel
+        self._qpos, self._qvel, self._ctrl = d.qpos, d.qvel, d.ctrl
         self._rot = d.xmat[self._base_id].reshape(3, 3)
         self._com_row = d.subtree_com[self._base_id]
-        left, right = self._sole_sites  # rows [left, right] of site_xpos, as a view
-        step = right - left
-        stop = right + (1 if step > 0 else -1)
-        self._soles = d.site_xpos[left:stop if stop >= 0 else None:step]
-        assert np.array_equal(self._soles, d.site_xpos[self._sole_sites])
+        left, right = self._sole_sites
+        m = self.model
+        # a sole site turned with its body (MuJoCo's "same frame" flag, as in the shipped
+        # model) has its body's orientation: its quaternion is then the body's xquat, computed
+        # by mj_kinematics; otherwise it is recovered from the site's rotation matrix
+        same = (int(mujoco.mjtSameFrame.mjSAMEFRAME_BODY), int(mujoco.mjtSameFrame.mjSAMEFRAME_BODYROT))
+        if all(int(m.site_sameframe[site]) in same for site in self._sole_sites):
+            self._sole_xmat = ()
+            quats = (d.xquat[m.site_bodyid[left]], d.xquat[m.site_bodyid[right]])
+        else:
+            self._sole_xmat = (d.site_xmat[left], d.site_xmat[right])
+            quats = (self._sole_quat[0], self._sole_quat[1])
+        self._sole_quat_rows = (self._sole_quat[0], self._sole_quat[1])
+        self._sole_pos = (d.site_xpos[left], d.site_xpos[right])
+        self._src_parts = (d.qpos, d.qvel, self._com_row, *self._sole_pos, *quats)
+        self._src = np.empty(19 + 18 + 3 + 6 + 8)
+        # rows of Y (rotated into the base frame as Y @ R): −e_z (gravity), the base's linear
+        # velocity (world), then the preview knots' CoM and soles minus the base position, then
+        # their sole x axes (_Track.preview_rows minus _offset)
+        n_rows = 2 + 3 * N_PREVIEW + 2 * N_PREVIEW
+        self._y = np.zeros((n_rows, 3))
+        self._y[0, 2] = -1.0
+        self._y_vel = self._y[1]
+        self._y_preview = self._y[2:]
+        self._offset = np.zeros((n_rows - 2, 3))
+        self._offset_points = self._offset[:3 * N_PREVIEW]
+        self._rotated = np.zeros((n_rows, 3))
+        self._rotated_obs = self._rotated[:2 + 3 * N_PREVIEW]
+        self._heading_x = self._rotated[2 + 3 * N_PREVIEW:, 0]
+        self._heading_y = self._rotated[2 + 3 * N_PREVIEW:, 1]
+        self._headings = np.zeros(2 * N_PREVIEW)
+        self._qvel_lin = d.qvel[:3]
+        self._base_pos = d.qpos[:3]
+        self._joints = d.qpos[7:]
+        # e², cur · ref and ref · ref of the packed reward vector (one reduceat for all sums)
+        self._w = np.empty((3, _N_PACKED))
+        self._w_rows = (self._w[0], self._w[1], self._w[2])
+        self._e = np.empty(_N_PACKED)
 
     def _observe(self) -> tuple[np.ndarray, float, dict[str, Any]]:
-        """Observation, reward and info of the current state (one reference lookup, the
-        errors of all reward terms from one vector difference)."""
-        tr, t, d = self.track, self.time, self.data
-        qpos, qvel, rot = self._qpos, self._qvel, self._rot
-        k = min(max(int(t * tr.inv_dt + 1e-9), 0), tr.n - 1)
+        """Observation, reward and info of the current state (one reference lookup, one read
+        of the state, the errors of all reward terms from one vector difference, every
+        base-frame quantity from one product with the base rotation)."""
+        tr, t = self.track, self.time
+        k = kc = int(t * tr.inv_dt + 1e-9)  # (t >= 0)
+        if k > tr.n - 1:
+            k = tr.n - 1
+            kc = min(kc, tr.n)
         s = min(max((t - tr.t[k]) * tr.inv_dt, 0.0), 1.0)
         ref = tr.packed[k] + s * tr.packed_diff[k]
-        soles = self._soles
-        # current values in the layout of tr.packed: CoM, soles, quaternion + joints, rates, base
-        sole_quat = self._sole_quat
-        for i, site in enumerate(self._sole_sites):
-            mujoco.mju_mat2Quat(sole_quat[i], d.site_xmat[site])
-        cur = np.concatenate((self._com_row, soles.ravel(), qpos[3:], qvel[6:], qpos[:3], sole_quat.ravel()))
-        e = cur - ref
-        com2, left2, right2, _, joint2, vel2, base2, _ = np.add.reduceat(e * e, _SEGMENTS).tolist()
-        quat_ref = ref[9:13]
-        dot = abs(float(quat_ref @ qpos[3:7])) / math.sqrt(float(quat_ref @ quat_ref))
-        angle = 2.0 * math.acos(min(dot, 1.0))
-        sole_angles = []
-        for i in range(2):
-            qr = ref[40 + 4 * i:44 + 4 * i]
-            dot = abs(float(qr @ sole_quat[i])) / math.sqrt(float(qr @ qr))
-            sole_angles.append(2.0 * math.acos(min(dot, 1.0)))
-        sole_angle2 = sole_angles[0] ** 2 + sole_angles[1] ** 2
+        rot = self._rot
+        # the state, read once: src (see _gather_indices), then the packed reward layout
+        for quat, xmat in zip(self._sole_quat_rows, self._sole_xmat):
+            mujoco.mju_mat2Quat(quat, xmat)
+        src = np.concatenate(self._src_parts, out=self._src)
+        cur = src.take(_CUR_INDEX)
+        # reward errors: squared differences, and the quaternions' products, summed per part
+        sq_row, dot_row, norm_row = self._w_rows
+        e = np.subtract(cur, ref, out=self._e)
+        np.multiply(e, e, out=sq_row)
+        np.multiply(cur, ref, out=dot_row)
+        np.multiply(ref, ref, out=norm_row)
+        sq, dots, norms = np.add.reduceat(self._w, _SEGMENTS, axis=1).tolist()
+        com2, left2, right2, _, joint2, vel2, base2, _, _ = sq
+        angle = 2.0 * math.acos(min(abs(dots[3]) / math.sqrt(norms[3]), 1.0))
+        left_angle = 2.0 * math.acos(min(abs(dots[7]) / math.sqrt(norms[7]), 1.0))
+        right_angle = 2.0 * math.acos(min(abs(dots[8]) / math.sqrt(norms[8]), 1.0))
         (w0, k0), (w1, k1), (w2, k2), (w3, k3), (w4, k4) = self._terms
         r0 = w0 * math.exp(-k0 * joint2)
         r1 = w1 * math.exp(-k1 * vel2)
         r2 = w2 * math.exp(-k2 * com2)
-        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation * sole_angle2)
+        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation
+                           * (left_angle ** 2 + right_angle ** 2))
         r4 = w4 * math.exp(-k4 * angle * angle)
-        z = float(qpos[2])
+        z = float(src[2])
         tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
         info: dict[str, Any] = {
             "time": t, "start_time": self.start_time,
@@ -784,7 +867,7 @@ class HRP2WalkEnv(gym.Env):
             "reward_base_orientation": r4,
             "com_error_m": math.sqrt(com2),
             "sole_error_m": 0.5 * (math.sqrt(left2) + math.sqrt(right2)),
-            "sole_orientation_error_rad": 0.5 * (sole_angles[0] + sole_angles[1]),
+            "sole_orientation_error_rad": 0.5 * (left_angle + right_angle),
             "joint_error_rad": math.sqrt(joint2 / NJ), "base_orientation_error_rad": angle,
             "base_position_error_m": math.sqrt(base2),
             "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
@@ -797,20 +880,21 @@ class HRP2WalkEnv(gym.Env):
         if self._dr_info:  # (copies: infos must not share objects)
             info.update({key: (value.copy() if isinstance(value, np.ndarray) else value)
                          for key, value in self._dr_info.items()})
-        # observation (see OBS_LAYOUT)
-        phase = 2.0 * math.pi * t / tr.duration
-        kc = min(int(t * tr.inv_dt + 1e-9), tr.n)
-        obs = np.empty(OBS_DIM)
-        obs[:10] = np.concatenate((qpos[2:3], -rot[2], rot.T @ qvel[:3], qvel[3:6]))
-        obs[10:34] = np.concatenate((qpos[7:], qvel[6:]))
-        obs[34:39] = (math.sin(phase), math.cos(phase), tr.duration - t, *tr.contacts_list[kc])
-        preview = obs[_PREVIEW].reshape(N_PREVIEW, NJ + 9)  # a view: written in place
-        np.subtract(tr.preview_joints[k + 1:k + 1 + N_PREVIEW], qpos[7:], out=preview[:, :NJ])
-        points = (tr.preview_points[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) - qpos[:3]) @ rot
-        preview[:, NJ:] = points.reshape(N_PREVIEW, 9)
+        # observation (see OBS_LAYOUT): the state's entries, then the base-frame vectors
+        obs = src.take(_OBS_INDEX)
+        np.copyto(self._y_vel, self._qvel_lin)
+        np.copyto(self._offset_points, self._base_pos)
+        np.subtract(tr.preview_rows[k], self._offset, out=self._y_preview)
+        np.matmul(self._y, rot, out=self._rotated)
+        obs[_ROTATED_INDEX] = self._rotated_obs
         # reference sole headings in the base frame: the heading of each sole's x axis there
-        axes = tr.preview_sole_axes[k + 1:k + 1 + N_PREVIEW].reshape(-1, 3) @ rot
-        obs[_HEADINGS] = np.arctan2(axes[:, 1], axes[:, 0])
+        obs[_HEADINGS] = np.arctan2(self._heading_y, self._heading_x, out=self._headings)
+        obs[_PREVIEW_JOINT_INDEX] = tr.preview_joints[k + 1:k + 1 + N_PREVIEW] - self._joints
+        phase = 2.0 * math.pi * t / tr.duration
+        obs[34] = math.sin(phase)
+        obs[35] = math.cos(phase)
+        obs[36] = tr.duration - t
+        obs[37], obs[38] = tr.contacts_list[kc]
         return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _contacts(self) -> tuple[bool, bool]:
@@ -835,7 +919,7 @@ class HRP2WalkEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = state["_viewer"] = state["_camera"] = None  # rebuilt on demand
-        for key in ("_qpos", "_qvel", "_rot", "_com_row", "_soles"):  # views of self.data
+        for key in _VIEW_KEYS:  # views of self.data and of buffers: rebuilt
             del state[key]
         return state
 
