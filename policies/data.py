@@ -151,27 +151,18 @@ def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: 
                            progress: bool = False) -> Demonstrations:
     """Roll the env's expert out ``n_episodes`` times with DART noise ``noise_std``
     (:class:`envs.wrappers.ExpertNoiseInjection`), labelling each observation (the terminal
-    one included) with ``expert_action()``; episode ``e`` is reset with seed ``seed + e``."""
+    one included) with ``expert_action()``; episode ``e`` is reset with seed ``seed + e``.
+
+    The episodes are :func:`demos.walk.rollout`'s, the one rollout of the datasets: a
+    demonstration collected here equals the same episode of a generated dataset."""
+    from demos.walk import rollout
     from envs.wrappers import ExpertNoiseInjection
     wrapped = ExpertNoiseInjection(env, noise_std)
-    obs_all, labels, ids = [], [], []
     episodes = range(n_episodes)
     if progress:
         from tqdm import tqdm
         episodes = tqdm(episodes, desc="demonstrations")
-    for e in episodes:
-        obs, _ = wrapped.reset(seed=seed + e)
-        done = False
-        while not done:
-            obs_all.append(obs)
-            obs, _, terminated, truncated, info = wrapped.step(None)
-            labels.append(info["expert_action"])
-            ids.append(e)
-            done = terminated or truncated
-        obs_all.append(obs)
-        labels.append(env.unwrapped.expert_action())
-        ids.append(e)
-    return Demonstrations(np.asarray(obs_all), np.asarray(labels, np.float32), np.asarray(ids))
+    return from_episodes(rollout(wrapped, seed + e) for e in episodes)
 
 
 __all__ = ["Demonstrations", "collect_demonstrations", "dataset_sha256", "from_episodes",
