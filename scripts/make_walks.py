@@ -1,11 +1,14 @@
 """Plan the training, evaluation and out-of-distribution walks of the learning pipeline.
 
     python scripts/make_walks.py --train 12 --val 4 --eval 20 --out walks
+    python scripts/make_walks.py --train 0 --val 4 --eval 20 --out walks   # training walks from a dataset
 
-writes ``OUT/train/walk_XXX.npz`` (walks 0..train-1 of seed ``--train-seed``),
-``OUT/val/walk_XXX.npz`` (the next ``--val`` walks of the same seed: held out from training
-rollouts, for model selection), ``OUT/eval/walk_XXX.npz`` (seed ``--eval-seed``, checked
-disjoint from the training and validation gaits; never used for training or selection) and
+writes ``OUT/train/walk_XXX.npz`` (walks 0..train-1 of seed ``--train-seed``, the seed a
+dataset of ``scripts/generate_dataset.py --seed`` draws its walks with),
+``OUT/val/walk_XXX.npz`` (seed ``--val-seed``: walks of the training distribution held out
+from training, for model selection), ``OUT/eval/walk_XXX.npz`` (seed ``--eval-seed``; never
+used for training or selection); the three seeds must differ, and the gaits are checked
+disjoint; and
 ``OUT/ood/*.npz`` (``policies.walks.OUT_OF_DISTRIBUTION``), plus ``OUT/gaits.json``. Walks are
 drawn from ``demos.WalkDistribution`` (``policies.walks.sample_gaits``).
 """
@@ -31,25 +34,31 @@ def main(argv=None) -> dict:
     parser.add_argument("--eval", type=int, default=20)
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--eval-seed", type=int, default=1)
+    parser.add_argument("--val-seed", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("walks"))
     args = parser.parse_args(argv)
-    if args.train_seed == args.eval_seed:
-        raise SystemExit("--train-seed and --eval-seed must differ (evaluation walks are held out)")
-    drawn = sample_gaits(args.train + args.val, args.train_seed)
-    train = {f"walk_{i:03d}": g for i, g in enumerate(drawn[:args.train])}
-    val = {f"walk_{i:03d}": g for i, g in enumerate(drawn[args.train:], start=args.train)}
+    if len({args.train_seed, args.eval_seed, args.val_seed}) < 3:
+        raise SystemExit("--train-seed, --val-seed and --eval-seed must differ (validation and "
+                         "evaluation walks are held out)")
+    train = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.train, args.train_seed))}
+    val = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.val, args.val_seed))}
     evaluation = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.eval, args.eval_seed))}
-    overlap = {asdict(g).__repr__() for g in [*train.values(), *val.values()]} & {
-        asdict(g).__repr__() for g in evaluation.values()}
-    if overlap:
-        raise SystemExit(f"evaluation gaits overlap the training gaits: {overlap}")
+    # a dataset of seed --train-seed may hold more walks than --train: check against 1000
+    reserved = {repr(asdict(g)) for g in sample_gaits(max(args.train, 1000), args.train_seed)}
+    for name, held_out in (("validation", val), ("evaluation", evaluation)):
+        overlap = reserved & {repr(asdict(g)) for g in held_out.values()}
+        if overlap:
+            raise SystemExit(f"{name} gaits overlap the training gaits: {overlap}")
+    if {repr(asdict(g)) for g in val.values()} & {repr(asdict(g)) for g in evaluation.values()}:
+        raise SystemExit("validation gaits overlap the evaluation gaits")
     gaits = {"train": {k: asdict(g) for k, g in train.items()},
              "val": {k: asdict(g) for k, g in val.items()},
              "eval": {k: asdict(g) for k, g in evaluation.items()},
              "ood": {k: asdict(g) for k, g in OUT_OF_DISTRIBUTION.items()}}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "gaits.json").write_text(json.dumps(gaits, indent=2) + "\n")
-    plan_walks(train, args.out / "train", progress=True)
+    if train:
+        plan_walks(train, args.out / "train", progress=True)
     if val:
         plan_walks(val, args.out / "val", progress=True)
     plan_walks(evaluation, args.out / "eval", progress=True)
