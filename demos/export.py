@@ -56,7 +56,7 @@ ALGORITHM_NAME = "ADMM consensus plan (Budhiraja et al. 2019) + inverse-dynamics
 def _datasets_path(root: Path):
     """Point Minari at ``root`` (``MINARI_DATASETS_PATH``) for the duration of the block."""
     old = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(root)
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(root).resolve())
     try:
         yield
     finally:
@@ -195,7 +195,7 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
     from envs.hrp2_walk import OBS_DIM
     from envs.robot import NJ
 
-    out = Path(out)
+    out = Path(out).resolve()  # Minari joins paths under MINARI_DATASETS_PATH: keep it absolute
     check_dataset_id(out, dataset_id)
     done = finished_walks(work_dir(out, dataset_id) / "walks")
     missing = [i for i in range(config.n_walks) if i not in done]

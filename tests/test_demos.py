@@ -476,6 +476,18 @@ def test_a_damaged_walk_is_named_and_rerun_on_resume(tmp_path, two_workers,
     assert _fingerprint(tmp_path) == reference_fingerprint
 
 
+def test_a_relative_out_folder_assembles_the_same_dataset(tmp_path, monkeypatch, two_workers,
+                                                         reference_fingerprint):
+    """``--out out/datasets`` as a user types it (relative to the working folder): Minari
+    joins its files under ``MINARI_DATASETS_PATH``, so the assembly must not hand it a
+    relative root."""
+    from demos.export import assemble_dataset
+    shutil.copytree(work_dir(two_workers, DATASET_ID), work_dir(tmp_path / "out", DATASET_ID))
+    monkeypatch.chdir(tmp_path)
+    assemble_dataset(Path("out"), DATASET_ID, CONFIG)
+    assert _fingerprint(tmp_path / "out") == reference_fingerprint
+
+
 # ---------------------------------------------------------------------- assembly memory
 def test_assembly_memory_is_flat_in_the_number_of_walks(tmp_path):
     """Peak RSS of the assembly (a fresh process each) at 8 and 32 synthetic walks of 4 x 500
