@@ -1,0 +1,674 @@
+"""Contracts that users and learners rely on, each checked against an independent computation.
+
+Every test here would catch a plausible single bug that the rest of the suite misses (issue 17):
+the reward recomputed from the state and the reference with Pinocchio, episode ends by a shin
+on the floor or a tilt alone, observations matched to the state that produced them and labels
+to an expert queried anew at that state, falls counted in evaluation and datasets, DAgger's
+resume, BC's normalisation, the reference checks, the audit shown walks that break its rules
+and the expert's QP solutions checked against the cones and torque limits. They are fast
+(short episodes, the shipped walk or the standing reference, no planning).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from envs.default_reference import load_default_reference, standing_reference
+from envs.expert import InverseDynamicsController, SolverSettings
+from envs.hrp2_walk import OBS_SLICES, HRP2WalkEnv, RewardWeights
+from envs.robot import (SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, mj_to_pin,
+                        torque_limits)
+
+SOLVER = {"time_limit": 1e6}  # iteration caps only: the expert's answer does not depend on load
+DOCUMENTED_REWARD = {  # HRP2WalkEnv's docstring / RewardWeights: (weight, sharpness)
+    "joint_pos": (0.35, 2.0), "joint_vel": (0.10, 0.1), "com": (0.20, 100.0),
+    "soles": (0.20, 40.0), "base_orientation": (0.15, 10.0)}
+K_SOLE_ORIENTATION = 10.0
+
+
+@pytest.fixture(scope="module")
+def pin_model():
+    return load_pinocchio_model()
+
+
+def _fresh_expert(reference) -> InverseDynamicsController:
+    return InverseDynamicsController(reference, solver=SolverSettings(**SOLVER))
+
+
+def _rotation_angle(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    return float(np.linalg.norm(pin.log3(Ra.T @ Rb)))
+
+
+# ---------------------------------------------------------------------- reward
+def _recompute_errors(model, reference, qpos, qvel, time):
+    """Squared errors of the reward terms at a knot time, from Pinocchio and the reference."""
+    k = int(round(time / reference.dt))
+    assert abs(time - k * reference.dt) < 1e-9, "recomputation is at knot times only"
+    data = model.createData()
+    q, v = mj_to_pin(qpos, qvel)
+    pin.framesForwardKinematics(model, data, q)
+    com = pin.centerOfMass(model, data, q)
+    q_ref = np.asarray(reference.q[k])
+    sole_pos = [data.oMf[model.getFrameId(f)].translation.copy() for f in SOLE_FRAMES]
+    sole_rot = [data.oMf[model.getFrameId(f)].rotation.copy() for f in SOLE_FRAMES]
+    base_R = pin.Quaternion(q[3:7]).matrix()
+    base_R_ref = pin.Quaternion(q_ref[3:7] / np.linalg.norm(q_ref[3:7])).matrix()
+    sole_sq = [float(np.sum((sole_pos[i] - reference.sole_positions[k][i]) ** 2)) for i in (0, 1)]
+    sole_ang = [_rotation_angle(reference.sole_rotations[k][i], sole_rot[i]) for i in (0, 1)]
+    return {
+        "joint_pos": float(np.sum((q[7:] - q_ref[7:]) ** 2)),
+        "joint_vel": float(np.sum((v[6:] - reference.v[k][6:]) ** 2)),
+        "com": float(np.sum((com - reference.com[k]) ** 2)),
+        "soles": sole_sq, "sole_angles": sole_ang,
+        "base_orientation": _rotation_angle(base_R_ref, base_R) ** 2,
+        "com_value": com, "base_position": float(np.linalg.norm(q[:3] - q_ref[:3])),
+    }
+
+
+def _expected_terms(errors: dict) -> dict:
+    out = {}
+    for term, (w, k) in DOCUMENTED_REWARD.items():
+        if term == "soles":
+            out[term] = w * math.exp(-k * sum(errors["soles"])
+                                     - K_SOLE_ORIENTATION * sum(a * a for a in errors["sole_angles"]))
+        else:
+            out[term] = w * math.exp(-k * errors[term])
+    return out
+
+
+def test_documented_reward_weights_are_the_defaults():
+    w = RewardWeights()
+    for term, (weight, k) in DOCUMENTED_REWARD.items():
+        assert getattr(w, term) == weight and getattr(w, f"k_{term}") == k, term
+    assert w.k_sole_orientation == K_SOLE_ORIENTATION
+
+
+def test_each_reward_term_recomputed_from_the_state_and_the_reference(pin_model):
+    """Off the plan (reset noise and noisy actions), each ``info["reward_<term>"]``, the reward
+    and the reported errors equal ``w exp(−k err²)`` with the documented weights and scales and
+    the errors recomputed with Pinocchio from MuJoCo's state and the reference's knot."""
+    env = HRP2WalkEnv(reset_noise_scale=0.05, expert_solver=SOLVER)
+    reference = env.reference
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    sizes = {term: [] for term in DOCUMENTED_REWARD}
+    for step in range(25):
+        action = np.clip(env.expert_action() + rng.normal(0.0, 0.3, 12), -1, 1)
+        _, reward, terminated, truncated, info = env.step(action)
+        errors = _recompute_errors(pin_model, reference, env.data.qpos, env.data.qvel, env.time)
+        expected = _expected_terms(errors)
+        for term, value in expected.items():
+            assert info[f"reward_{term}"] == pytest.approx(value, rel=1e-6, abs=1e-9), (step, term)
+            sizes[term].append(1.0 - value / DOCUMENTED_REWARD[term][0])
+        assert reward == pytest.approx(sum(expected.values()), rel=1e-6)
+        assert info["com_error_m"] == pytest.approx(math.sqrt(errors["com"]), rel=1e-6, abs=1e-9)
+        np.testing.assert_allclose(info["com"], errors["com_value"], atol=1e-9)
+        np.testing.assert_allclose(info["com_ref"], reference.com[int(round(env.time / reference.dt))],
+                                   atol=1e-12)
+        assert info["joint_error_rad"] == pytest.approx(math.sqrt(errors["joint_pos"] / 12), rel=1e-6)
+        assert info["sole_error_m"] == pytest.approx(
+            0.5 * sum(math.sqrt(e) for e in errors["soles"]), rel=1e-6, abs=1e-9)
+        assert info["sole_orientation_error_rad"] == pytest.approx(
+            0.5 * sum(errors["sole_angles"]), rel=1e-5, abs=1e-7)
+        assert info["base_orientation_error_rad"] == pytest.approx(
+            math.sqrt(errors["base_orientation"]), rel=1e-5, abs=1e-7)
+        assert info["base_position_error_m"] == pytest.approx(errors["base_position"], rel=1e-6,
+                                                              abs=1e-9)
+        if terminated or truncated:
+            break
+    # the errors were large enough for each scale to matter (a wrong k changes the term)
+    for term, lost in sizes.items():
+        assert max(lost) > 1e-3, (term, max(lost))
+
+
+def test_reward_is_one_on_the_reference_state(pin_model):
+    """Without noise an episode starts on the reference state: the joint, rate, CoM and base
+    terms are at their weights at every knot, and the reward is 1, its maximum, at every knot
+    of double support. (In single support the ``soles`` term stays below its weight: the
+    reference's swing ``sole_rotations`` and ``sole_positions`` are not the forward kinematics
+    of its ``q``, up to ~0.06 rad and ~1 mm on the shipped walk; the recomputation test above
+    checks that term against those arrays.)"""
+    env = HRP2WalkEnv(reset_noise_scale=0.0)
+    contacts = np.asarray(env.reference.contacts, dtype=bool)
+    double = 0
+    for k in range(0, env.reference.n_knots, 3):
+        _, info = env.reset(seed=0, options={"start_time": k * env.reference.dt})
+        for term in ("joint_pos", "joint_vel", "com", "base_orientation"):
+            assert info[f"reward_{term}"] == pytest.approx(DOCUMENTED_REWARD[term][0], rel=1e-4), (
+                k, term)
+        if contacts[k].all():
+            double += 1
+            total = sum(info[f"reward_{term}"] for term in DOCUMENTED_REWARD)
+            assert total == pytest.approx(1.0, abs=1e-4), k
+            errors = _recompute_errors(pin_model, env.reference, env.data.qpos, env.data.qvel,
+                                       env.time)
+            assert math.sqrt(errors["com"]) < 1e-3 and errors["joint_pos"] < 1e-12
+        assert not info["fell"]
+    assert double >= 10
+
+
+# ---------------------------------------------------------------------- episode ends
+def _geom_name(model, g: int) -> str:
+    return mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+
+
+def _floor_contacts(model, data) -> set[str]:
+    names = set()
+    for c in data.contact[:data.ncon]:
+        names.update({_geom_name(model, int(c.geom1)), _geom_name(model, int(c.geom2))})
+    return names - {"floor"}
+
+
+def test_a_shin_on_the_floor_alone_terminates_with_fell():
+    """Kneeling: both knees folded 2 rad, the ankles pitched 0.8 rad so that the feet stay off
+    the floor, the robot lowered until its shank capsules touch it; the height and tilt tests
+    are switched off, so only the contact can end the episode."""
+    env = HRP2WalkEnv(reset_noise_scale=0.0, min_base_height=0.0, max_tilt=math.pi)
+    _, info = env.reset(seed=0)
+    assert not info["fell"]  # soles only on the reference state
+    m, d = env.model, env.data
+    shank = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "RLEG_shank")
+    assert shank >= 0
+    for leg in (0, 6):  # JOINT3 knee, JOINT4 ankle pitch (envs.robot.JOINT_NAMES)
+        d.qpos[7 + leg + 3] = 2.0
+        d.qpos[7 + leg + 4] = 0.8
+    mujoco.mj_kinematics(m, d)
+    axis = d.geom_xmat[shank].reshape(3, 3)[:, 2]
+    radius, half = m.geom_size[shank][:2]
+    lowest = min(d.geom_xpos[shank][2] + half * axis[2], d.geom_xpos[shank][2] - half * axis[2]) - radius
+    d.qpos[2] -= lowest + 0.001
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    assert _floor_contacts(m, d) == {"RLEG_shank", "LLEG_shank"}
+    _, _, terminated, truncated, info = env.step(np.zeros(12))
+    assert _floor_contacts(m, d) == {"RLEG_shank", "LLEG_shank"}
+    assert info["tilt_rad"] < 0.1
+    assert terminated and info["fell"] and not truncated
+
+
+def test_a_tilt_alone_terminates_with_fell():
+    """The robot held in the air (no contact at all) with its base tilted 0.8 rad about x:
+    above the height threshold, touching nothing, it still ends the episode."""
+    env = HRP2WalkEnv(reset_noise_scale=0.0)
+    env.reset(seed=0)
+    m, d = env.model, env.data
+    tilt = 0.8
+    d.qpos[3:7] = (math.cos(tilt / 2), math.sin(tilt / 2), 0.0, 0.0)
+    d.qpos[2] = 1.5
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    _, _, terminated, _, info = env.step(np.zeros(12))
+    assert d.ncon == 0 and d.qpos[2] > env.min_base_height
+    assert info["tilt_rad"] == pytest.approx(tilt, abs=0.02)
+    assert terminated and info["fell"]
+    # the same pose upright is not a fall
+    env.reset(seed=0)
+    d.qpos[2] = 1.5
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+    _, _, terminated, _, info = env.step(np.zeros(12))
+    assert not terminated and not info["fell"]
+
+
+# ---------------------------------------------------------------------- label alignment
+class _StateRecorder:
+    """Wraps an env; remembers the MuJoCo state and reference time behind every observation it
+    returns (keyed by the observation's bytes)."""
+
+    def __new__(cls, env):
+        import gymnasium as gym
+
+        class Recorder(gym.Wrapper):
+            def __init__(self, inner):
+                super().__init__(inner)
+                self.states = {}
+
+            def _remember(self, obs):
+                u = self.env.unwrapped
+                self.states[np.asarray(obs, dtype=np.float64).tobytes()] = (
+                    u.data.qpos.copy(), u.data.qvel.copy(), float(u.time))
+
+            def reset(self, **kwargs):
+                obs, info = self.env.reset(**kwargs)
+                self._remember(obs)
+                return obs, info
+
+            def step(self, action):
+                out = self.env.step(action)
+                self._remember(out[0])
+                return out
+
+        return Recorder(env)
+
+
+def _assert_observation_is_of_state(obs, qpos, qvel):
+    """The parts of an observation that are the state itself (OBS_LAYOUT)."""
+    np.testing.assert_array_equal(obs[OBS_SLICES["joint_angles"]], qpos[7:])
+    np.testing.assert_array_equal(obs[OBS_SLICES["joint_velocities"]], qvel[6:])
+    assert obs[OBS_SLICES["base_height"]][0] == qpos[2]
+
+
+def _assert_labels_are_the_experts(reference, rows, atol=1e-4):
+    """rows: (observation, label, qpos, qvel, time); the label equals a fresh expert's action
+    at that state, the observation is that state's."""
+    expert = _fresh_expert(reference)
+    for i, (obs, label, qpos, qvel, t) in enumerate(rows):
+        _assert_observation_is_of_state(obs, qpos, qvel)
+        np.testing.assert_allclose(label, expert.action(qpos, qvel, t), atol=atol,
+                                   err_msg=f"row {i}")
+
+
+def test_bc_demonstration_labels_belong_to_their_observations():
+    from policies.data import collect_demonstrations
+    env = _StateRecorder(HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=12,
+                                     random_start=1.0))
+    demos = collect_demonstrations(env, n_episodes=2, noise_std=0.2, seed=0)
+    assert len(demos) == 2 * 13
+    rows = []
+    for obs, label in zip(demos.observations, demos.labels):
+        qpos, qvel, t = env.states[np.asarray(obs, dtype=np.float64).tobytes()]
+        rows.append((obs, label, qpos, qvel, t))
+    _assert_labels_are_the_experts(env.unwrapped.reference, rows)
+    # consecutive observations of an episode differ (a label shifted by one would not match)
+    assert np.abs(np.diff(demos.labels[:13], axis=0)).max() > 1e-3
+
+
+def test_dagger_round_observations_and_labels_belong_to_their_saved_states():
+    from policies.dagger import collect_round
+
+    class Shaky:  # a learner that pushes the robot off the plan
+        def predict(self, obs, deterministic=True):
+            return np.full(12, 0.05, np.float32), None
+
+    env = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=12, random_start=1.0)
+    rd = collect_round(env, Shaky(), beta=0.5, n_episodes=2, seed=4, exploration_std=0.2)
+    assert len(rd.demos) >= 2 * 5
+    rows = list(zip(rd.demos.observations, rd.demos.labels, rd.qpos, rd.qvel, rd.time))
+    _assert_labels_are_the_experts(env.reference, rows)
+    # the saved times are the episode's: t0, t0 + dt, ... (one row per observation)
+    for e in (0, 1):
+        t = rd.time[rd.demos.episode_ids == e]
+        np.testing.assert_allclose(np.diff(t), env.dt, atol=1e-9)
+
+
+def test_dataset_episode_observations_and_labels_replay_in_the_env():
+    """``demos.walk.rollout``: replaying an episode's executed actions from its seed in the
+    bare env gives its observations, and at each of those states a fresh expert gives its
+    label; executed actions are the labels plus noise."""
+    from demos.walk import GenerationConfig, make_env, rollout
+    config = GenerationConfig(n_walks=1, noise_std=0.1, random_start=1.0)
+    reference = load_default_reference()
+    env = make_env(reference, config)
+    env.unwrapped.max_episode_steps = 12
+    record = rollout(env, seed=11)
+    T = record.n_steps
+    assert T == 12 and record.truncations[-1] and not record.terminations.any()
+    bare = make_env(reference, config, noise=False)
+    bare.max_episode_steps = 12
+    obs, _ = bare.reset(seed=11)
+    rows = []
+    for k in range(T + 1):
+        np.testing.assert_array_equal(obs, record.observations[k])
+        assert record.infos["time"][k] == pytest.approx(bare.time)
+        rows.append((obs, record.infos["expert_action"][k], bare.data.qpos.copy(),
+                     bare.data.qvel.copy(), bare.time))
+        if k < T:
+            obs, reward, *_ = bare.step(record.actions[k])
+            assert reward == record.rewards[k]
+    _assert_labels_are_the_experts(reference, rows)
+    gap = record.actions - record.infos["expert_action"][:-1]
+    assert 0.03 < np.std(gap) < 0.2
+
+
+# ---------------------------------------------------------------------- falls
+class _Flail:
+    """A policy that saturates every joint: the robot falls within a few steps."""
+
+    def predict(self, obs, deterministic=True):
+        return np.ones(12, np.float32), None
+
+
+def test_a_falling_policy_is_counted_as_fallen_not_completed():
+    from envs.default_reference import default_reference_path
+    from policies.evaluation import evaluate, run_episode
+    env = HRP2WalkEnv(expert_solver=SOLVER)
+    result, _ = run_episode(env, _Flail(), seed=0)
+    assert result["fell"] and not result["completed"]
+    assert result["duration_s"] < env.reference.duration - env.dt
+    results = evaluate(_Flail(), [default_reference_path()], episodes=2, seed=0)
+    summary = results["summary"]
+    assert summary["falls"] == 2 and summary["completion_rate"] == 0.0
+    assert all(not e["completed"] and e["fell"] for e in results["walks"][0]["episodes"])
+    # and the expert on the same walk completes (the flags are not constant)
+    result, _ = run_episode(HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=10), None, seed=0)
+    assert result["completed"] and not result["fell"]
+
+
+def test_dataset_with_a_fall_flags_it_in_arrays_metadata_and_summary(tmp_path, monkeypatch):
+    minari = pytest.importorskip("minari")
+    from demos.export import assemble_dataset
+    from demos.generate import work_dir
+    from demos.walk import WALK_OK, GenerationConfig, WalkRecord, make_env, rollout, write_walk
+    from planner.gait import GaitParameters
+    reference = standing_reference(0.3)
+    calm = GenerationConfig(n_walks=1, episodes_per_walk=2, noise_std=0.0, random_start=0.0)
+    wild = dataclasses.replace(calm, noise_std=3.0)
+    walked = rollout(make_env(reference, calm), seed=1)
+    fallen = rollout(make_env(reference, wild), seed=2)
+    assert walked.truncations[-1] and not walked.terminations.any() and not walked.fell
+    assert fallen.terminations[-1] and fallen.fell and fallen.infos["fell"][-1]
+    assert not fallen.terminations[:-1].any() and not fallen.infos["fell"][:-1].any()
+    record = WalkRecord(0, GaitParameters(), WALK_OK, "", reference, [walked, fallen])
+    dataset_id = "hrp2walk/falls-v0"
+    write_walk(work_dir(tmp_path, dataset_id) / "walks", record)
+    summary = assemble_dataset(tmp_path, dataset_id, calm)
+    assert summary["episodes"] == 2 and summary["episodes_fallen"] == 1
+    assert summary["episode_success_rate"] == pytest.approx(0.5)
+    assert summary["walks_all_episodes_walked"] == 0
+    on_disk = json.loads((tmp_path / dataset_id / "summary.json").read_text())
+    assert on_disk["episodes_fallen"] == 1
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset = minari.load_dataset(dataset_id)
+    metas = list(dataset.storage.get_episode_metadata([0, 1]))
+    episodes = list(dataset.iterate_episodes([0, 1]))
+    assert [bool(m["fell"]) for m in metas] == [False, True]
+    assert [bool(ep.terminations[-1]) for ep in episodes] == [False, True]
+    assert [bool(ep.truncations[-1]) for ep in episodes] == [True, False]
+
+
+# ---------------------------------------------------------------------- DAgger and BC
+def _toy_demos(n_episodes: int, steps: int, obs_dim: int, offset: float, seed: int):
+    """Episode e's observations are N(offset · e², 1) per entry."""
+    from policies.data import Demonstrations
+    rng = np.random.default_rng(seed)
+    ids = np.repeat(np.arange(n_episodes), steps)
+    obs = rng.normal(0.0, 1.0, (len(ids), obs_dim)) + offset * ids[:, None] ** 2
+    labels = rng.uniform(-0.5, 0.5, (len(ids), 12)).astype(np.float32)
+    return Demonstrations(obs, labels, ids)
+
+
+def test_bc_normalisation_is_the_training_splits_statistics_alone():
+    """Episodes far apart in observation space: the held-out episodes shift the mean and the
+    spread, so statistics over all samples would differ from the training split's."""
+    from policies.bc import BCConfig, split_episodes, train_bc
+    env = HRP2WalkEnv()
+    demos = _toy_demos(5, 20, env.observation_space.shape[0], offset=10.0, seed=0)
+    config = BCConfig(net_arch=(8,), max_epochs=1, seed=2, validation_fraction=0.4)
+    result = train_bc(demos.observations, demos.labels, demos.episode_ids, config, env=env)
+    extractor = result.model.policy.features_extractor
+    train, val = split_episodes(demos.episode_ids, config.validation_fraction, config.seed)
+    assert val.any() and train.any() and not (train & val).any() and (train | val).all()
+    # the split holds out whole episodes
+    assert not set(demos.episode_ids[train]) & set(demos.episode_ids[val])
+    x = demos.observations
+    np.testing.assert_allclose(extractor.obs_mean.numpy(), x[train].mean(axis=0), rtol=1e-5,
+                               atol=1e-4)
+    np.testing.assert_allclose(extractor.obs_std.numpy(), x[train].std(axis=0), rtol=1e-5)
+    # (no two held-out episodes have the mean of all five: the statistics over all differ)
+    assert np.abs(extractor.obs_mean.numpy() - x.mean(axis=0)).min() > 1.0
+    assert np.abs(extractor.obs_std.numpy() - x.std(axis=0)).min() > 1.0
+
+
+def test_dagger_resume_keeps_the_initial_demonstrations(tmp_path):
+    from policies.bc import BCConfig, train_bc
+    from policies.dagger import DAggerConfig, run_dagger
+    env = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=5)
+    obs_dim = env.observation_space.shape[0]
+    initial = _toy_demos(2, 7, obs_dim, offset=0.0, seed=1)
+    tiny = BCConfig(net_arch=(8,), max_epochs=1, seed=0)
+    init = tmp_path / "init.zip"
+    train_bc(initial.observations, initial.labels, initial.episode_ids, tiny, env=env).model.save(
+        str(init))
+    out = tmp_path / "dagger"
+    first = run_dagger(env, init, out, DAggerConfig(rounds=1, episodes_per_round=1), tiny,
+                       initial=initial)
+    n0 = first.rounds[0]["states_added"]
+    assert len(first.dataset) == len(initial) + n0
+    resumed = run_dagger(env, init, out, DAggerConfig(rounds=2, episodes_per_round=1), tiny,
+                         initial=initial)
+    n1 = resumed.rounds[1]["states_added"]
+    assert len(resumed.dataset) == len(initial) + n0 + n1
+    assert resumed.rounds[1]["aggregate_states"] == len(initial) + n0 + n1
+    np.testing.assert_array_equal(resumed.dataset.observations[:len(initial)], initial.observations)
+    np.testing.assert_array_equal(resumed.dataset.labels[:len(initial)], initial.labels)
+    np.testing.assert_array_equal(resumed.dataset.observations[len(initial):len(initial) + n0],
+                                  first.dataset.observations[len(initial):])
+    # every round's episodes are new episodes, after the initial ones
+    assert resumed.dataset.n_episodes == initial.n_episodes + 2
+
+
+# ---------------------------------------------------------------------- reference checks
+def _reference_with(reference, key, value):
+    return dataclasses.replace(reference, **{key: value})
+
+
+@pytest.fixture(scope="module")
+def short_reference():
+    return standing_reference(0.2)
+
+
+def test_nan_in_every_numeric_reference_array_is_refused_naming_the_key(short_reference):
+    from envs.reference_checks import check_reference
+    from planner.errors import ReferenceFileError
+    from planner.reference import ARRAY_KEYS
+    check_reference(short_reference)  # the unbroken reference passes
+    checked = []
+    for key in ARRAY_KEYS:
+        arr = np.array(getattr(short_reference, key), dtype=float if key != "contacts" else bool)
+        if arr.dtype == bool:
+            continue
+        bad = arr.copy()
+        bad.reshape(-1)[bad.size // 2] = np.nan
+        with pytest.raises(ReferenceFileError, match=f"key '{key}'.*non-finite"):
+            check_reference(_reference_with(short_reference, key, bad))
+        inf = arr.copy()
+        inf.reshape(-1)[-1] = np.inf
+        with pytest.raises(ReferenceFileError, match=f"key '{key}'"):
+            check_reference(_reference_with(short_reference, key, inf))
+        checked.append(key)
+    assert {"sole_rotations", "footsteps", "footstep_yaws", "sole_positions", "momentum",
+            "centroidal_com", "centroidal_momentum", "centroidal_wrenches"} <= set(checked)
+
+
+@pytest.mark.parametrize("how", ["scaled", "reflected", "sheared"])
+def test_a_sole_rotation_that_is_not_a_rotation_is_refused(short_reference, how):
+    from envs.reference_checks import check_reference
+    from planner.errors import ReferenceFileError
+    R = np.array(short_reference.sole_rotations, dtype=float)
+    if how == "scaled":
+        R[3, 1] *= 1.001
+    elif how == "reflected":
+        R[3, 1] = R[3, 1] @ np.diag([1.0, 1.0, -1.0])
+    else:
+        R[3, 1, 0, 1] += 1e-3
+    with pytest.raises(ReferenceFileError, match="key 'sole_rotations'.*knot 3, sole 1"):
+        check_reference(_reference_with(short_reference, "sole_rotations", R))
+    # a true rotation (a yaw) passes
+    yaw = pin.rpy.rpyToMatrix(0.0, 0.0, 0.7)
+    R_ok = np.array(short_reference.sole_rotations, dtype=float)
+    R_ok[3, 1] = yaw
+    check_reference(_reference_with(short_reference, "sole_rotations", R_ok))
+
+
+# ---------------------------------------------------------------------- audit
+def _audit(model, reference):
+    from planner.audit import audit
+    return audit(model, reference, SOLE_FRAMES, ("RLEG_JOINT3", "LLEG_JOINT3"),
+                 sole_half_size=SOLE_HALF_SIZE)
+
+
+def _yawed(reference, yaw: float):
+    """The whole walk turned by ``yaw`` about the world z axis through the origin."""
+    Rz = pin.rpy.rpyToMatrix(0.0, 0.0, yaw)
+    q = np.array(reference.q, dtype=float)
+    q[:, :3] = q[:, :3] @ Rz.T
+    for k in range(len(q)):
+        quat = pin.Quaternion(Rz @ pin.Quaternion(q[k, 3:7]).matrix())
+        q[k, 3:7] = quat.coeffs()
+    w = np.array(reference.wrenches, dtype=float)
+    w[..., :3] = w[..., :3] @ Rz.T
+    w[..., 3:] = w[..., 3:] @ Rz.T
+    rot = np.einsum("ij,...jk->...ik", Rz, np.asarray(reference.sole_rotations))
+    return dataclasses.replace(reference, q=q, wrenches=w, sole_rotations=rot,
+                               sole_positions=np.asarray(reference.sole_positions) @ Rz.T)
+
+
+def _inside_pyramid(f, mu_inner, tol=0.0):
+    return abs(f[0]) <= mu_inner * f[2] + tol and abs(f[1]) <= mu_inner * f[2] + tol
+
+
+def test_audit_flags_a_cone_violation_seen_only_in_the_rotated_soles_frame(pin_model):
+    """The shipped walk turned by 20°; one stance wrench replaced by a pure force that lies
+    outside the friction pyramid of its sole's own frame by 5 % of the pyramid's half-width,
+    yet inside the world-aligned pyramid: only a check in the sole's frame sees it."""
+    reference = _yawed(load_default_reference(), math.radians(20.0))
+    baseline = _audit(pin_model, reference)
+    mu_inner = 0.7 / math.sqrt(2.0)
+    contacts = np.asarray(reference.contacts, dtype=bool)
+    k = int(np.argmax(contacts[:-1, 1] & ~contacts[:-1, 0]))  # right sole alone in stance
+    assert contacts[k, 1] and not contacts[k, 0]
+    data = pin_model.createData()
+    pin.framesForwardKinematics(pin_model, data, reference.q[k])
+    R = data.oMf[pin_model.getFrameId(SOLE_FRAMES[1])].rotation
+    assert _rotation_angle(np.eye(3), R) > math.radians(15.0)
+    fz = float(reference.wrenches[k, 1, 2])
+    found = None
+    for y in np.linspace(-1.0, 1.0, 41):
+        f_sole = np.array([1.05 * mu_inner * fz, y * mu_inner * fz, fz])
+        f_world = R @ f_sole
+        if _inside_pyramid(f_world, mu_inner, tol=-0.02 * mu_inner * fz):
+            found = f_world
+            break
+    assert found is not None
+    wrenches = np.array(reference.wrenches, dtype=float)
+    wrenches[k, 1] = np.concatenate([found, np.zeros(3)])
+    corrupted = _audit(pin_model, dataclasses.replace(reference, wrenches=wrenches))
+    violation = 0.05 * mu_inner * fz  # |f_x| − μ/√2 f_z in the sole frame
+    assert corrupted.cone_violation == pytest.approx(violation, rel=0.05)
+    assert baseline.cone_violation < 0.1 * violation
+    assert corrupted.centroidal_cone_violation == baseline.centroidal_cone_violation
+
+
+def _sole_speeds_before_touchdowns(model, reference):
+    data = model.createData()
+    ids = [model.getFrameId(f) for f in SOLE_FRAMES]
+    pos = np.zeros((len(reference.t), 2, 3))
+    for k, q in enumerate(reference.q):
+        pin.framesForwardKinematics(model, data, q)
+        for i in (0, 1):
+            pos[k, i] = data.oMf[ids[i]].translation
+    c = np.asarray(reference.contacts, dtype=bool)
+    speeds = [np.linalg.norm(pos[k - 1, i] - pos[k - 2, i]) / reference.dt
+              for k in range(2, len(c)) for i in (0, 1) if c[k, i] and not c[k - 1, i]]
+    return speeds
+
+
+def test_audit_flags_a_hard_touchdown(pin_model):
+    """The right hip pitched 0.15 rad further one knot before a touch-down: the swing sole's
+    recomputed speed before touch-down jumps, and the audit reports it."""
+    reference = load_default_reference()
+    baseline = _audit(pin_model, reference)
+    c = np.asarray(reference.contacts, dtype=bool)
+    k = next(k for k in range(2, len(c)) if c[k, 1] and not c[k - 1, 1])
+    q = np.array(reference.q, dtype=float)
+    q[k - 2, 7 + 2] += 0.15  # RLEG_JOINT2, hip pitch
+    hard = dataclasses.replace(reference, q=q)
+    speeds = _sole_speeds_before_touchdowns(pin_model, hard)
+    result = _audit(pin_model, hard)
+    assert result.touchdown_speed == pytest.approx(max(speeds), rel=1e-6)
+    assert result.touchdown_speed > 1.0 > 3 * baseline.touchdown_speed
+    assert baseline.touchdown_speed == pytest.approx(
+        max(_sole_speeds_before_touchdowns(pin_model, reference)), rel=1e-6)
+
+
+def test_audit_flags_a_walk_that_does_not_end_at_rest(pin_model):
+    reference = load_default_reference()
+    baseline = _audit(pin_model, reference)
+    v = np.array(reference.v, dtype=float)
+    v[-1, 6 + 3] = 0.5  # the right knee still moving at the end [rad/s]
+    moving = _audit(pin_model, dataclasses.replace(reference, v=v))
+    data = pin_model.createData()
+    L = pin.computeCentroidalMomentum(pin_model, data, reference.q[-1], v[-1]).angular
+    assert moving.final_rest == pytest.approx(max(0.5, np.abs(v[-1]).max(), np.linalg.norm(L)))
+    assert baseline.final_rest < 0.05
+    v = np.array(reference.v, dtype=float)
+    v[-1, 0] = 0.3  # the base drifting forward: linear momentum only
+    drifting = _audit(pin_model, dataclasses.replace(reference, v=v))
+    assert drifting.final_rest == pytest.approx(0.3, abs=baseline.final_rest + 1e-9)
+
+
+# ---------------------------------------------------------------------- expert QP
+def _check_expert_solution(model, expert, qpos, qvel, t, tol_force=1e-3):
+    """Recompute, from the QP solution (accelerations, sole wrenches at the sole origins in
+    world-aligned axes), the sole-frame friction pyramid, CoP and unilateral inequalities and
+    the joint torques by inverse dynamics; returns the status."""
+    tau = expert.torques(qpos, qvel, t)
+    status = expert.last_status.status
+    if status == "failed":
+        return status
+    x = expert.last_solution
+    nv = model.nv
+    q, v = mj_to_pin(qpos, qvel)
+    data = model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.framesForwardKinematics(model, data, q)
+    a = x[:nv]
+    tau_id = pin.rnea(model, data, q, v, a).copy()
+    mu_inner = expert.gains.friction / math.sqrt(2.0)
+    hx, hy = SOLE_HALF_SIZE
+    for i, frame in enumerate(SOLE_FRAMES):
+        fid = model.getFrameId(frame)
+        w = x[nv + 6 * i:nv + 6 * i + 6]
+        J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        tau_id -= J.T @ w
+        R = data.oMf[fid].rotation
+        f, m = R.T @ w[:3], R.T @ w[3:]
+        tol = tol_force * max(1.0, abs(f[2]))
+        assert f[2] >= -tol, ("unilateral", i, f)
+        assert abs(f[0]) <= mu_inner * f[2] + tol and abs(f[1]) <= mu_inner * f[2] + tol, (
+            "friction", i, f)
+        assert abs(m[0]) <= hy * f[2] + tol and abs(m[1]) <= hx * f[2] + tol, ("CoP", i, f, m)
+    limit = torque_limits()
+    scale = np.max(limit)
+    assert np.abs(tau_id[:6]).max() < 1e-3 * scale, "floating-base rows"
+    assert np.all(np.abs(tau_id[6:]) <= limit + 1e-3 * scale), ("torque limits", tau_id[6:], limit)
+    np.testing.assert_allclose(tau, tau_id[6:], atol=1e-3 * scale)
+    return status
+
+
+def test_expert_qp_solutions_satisfy_the_cones_and_torque_limits(pin_model):
+    """On the plan (no noise, the expert's own actions) and off it (the expert's action plus
+    noise of std 1): the solution's sole wrenches lie in their cones in the sole frame and its
+    torques, recomputed by inverse dynamics, within the limits and equal to those returned."""
+    env = HRP2WalkEnv(reset_noise_scale=0.0, expert_solver=SOLVER)
+    reference = env.reference
+    expert = _fresh_expert(reference)
+    env.reset(seed=0)
+    on_plan = []
+    for step in range(60):
+        on_plan.append(_check_expert_solution(pin_model, expert, env.data.qpos, env.data.qvel,
+                                              env.time))
+        env.step(env.expert_action())
+    assert on_plan.count("optimal") == len(on_plan)
+    env = HRP2WalkEnv(expert_solver=SOLVER)
+    rng = np.random.default_rng(0)
+    statuses = []
+    for episode in range(4):
+        env.reset(seed=episode, options={"start_time": 0.4 * episode})
+        for _ in range(25):
+            statuses.append(_check_expert_solution(pin_model, expert, env.data.qpos,
+                                                   env.data.qvel, env.time))
+            _, _, terminated, truncated, _ = env.step(
+                np.clip(env.expert_action() + rng.normal(0.0, 1.0, 12), -1, 1))
+            if terminated or truncated:
+                break
+    checked = [s for s in statuses if s != "failed"]
+    assert len(checked) >= 0.9 * len(statuses)
+    assert "relaxed" in checked  # off the plan the stance rows' slack is in use
