@@ -1,0 +1,169 @@
+"""Smoke tests of ``envs/rollout.py`` and the scripts ``demo.py``, ``audit.py`` and ``rollout.py``:
+each runs on a short walk at a low resolution, and its outputs are checked for content (files
+present, frame counts equal to the episode's length, JSON fields with plausible physical
+values), not only for existence.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from envs.default_reference import default_reference_path, standing_reference
+from envs.hrp2_walk import HRP2WalkEnv
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = {"width": 64, "height": 48}
+
+
+def _scripts():
+    if str(REPO / "scripts") not in sys.path:
+        sys.path.insert(0, str(REPO / "scripts"))
+
+
+def _video_frames(path: Path) -> tuple[int, tuple]:
+    import imageio.v2 as imageio
+    reader = imageio.get_reader(str(path))
+    try:
+        frames = [frame for frame in reader]
+    finally:
+        reader.close()
+    return len(frames), frames[0].shape
+
+
+def _png(path: Path) -> bool:
+    return Path(path).is_file() and Path(path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def standing_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("stand") / "stand.npz"
+    standing_reference(0.3).save(path)
+    return path
+
+
+def test_rollout_records_films_and_plots_an_episode(tmp_path):
+    from envs.rollout import expert_policy, plot_trajectory, rollout, write_video
+    reference = standing_reference(0.3)
+    env = HRP2WalkEnv(reference=reference, render_mode="rgb_array", **SMALL)
+    traj = rollout(env, expert_policy(env), seed=0, render=True)
+    n = round(reference.duration / env.dt)
+    assert len(traj.time) == len(traj.rewards) == n and traj.truncated and not traj.terminated
+    np.testing.assert_allclose(traj.time, env.dt * np.arange(1, n + 1), atol=1e-9)
+    assert len(traj.frames) == n + 1 and traj.frames[0].shape == (48, 64, 3)
+    assert traj.frames[0].std() > 0  # a picture, not a blank
+    # the summary against the arrays: standing still, the CoM stays within a few mm
+    s = traj.summary()
+    assert s["steps"] == n and s["duration_s"] == pytest.approx(reference.duration)
+    com_rms = math.sqrt(np.mean(np.sum((traj.com - traj.com_ref) ** 2, axis=1)))
+    assert s["com_rms_m"] == pytest.approx(com_rms) and com_rms < 0.005
+    assert s["final_base_error_m"] == pytest.approx(np.linalg.norm(traj.base[-1] - traj.base_ref[-1]))
+    assert 0.5 * n < s["return"] <= n
+    np.testing.assert_allclose(traj.com_ref, np.tile(reference.com[0], (n, 1)), atol=1e-9)
+    video = write_video(traj.frames, tmp_path / "v" / "stand.mp4", fps=env.metadata["render_fps"])
+    count, shape = _video_frames(video)
+    assert count == n + 1 and shape == (48, 64, 3)
+    assert _png(plot_trajectory(traj, tmp_path / "track.png", title="standing"))
+    # max_steps cuts the episode short
+    short = rollout(HRP2WalkEnv(reference=reference), lambda obs: np.zeros(12), seed=0, max_steps=3)
+    assert len(short.time) <= 3
+
+
+def test_push_recovery_bisection_brackets_the_largest_survived_push():
+    from envs.rollout import max_survived_push, survives_push
+    env = HRP2WalkEnv(reference=standing_reference(0.6))
+    assert survives_push(env, (20.0, 0.0, 0.0), start_time=0.1, duration=0.1)
+    assert not survives_push(env, (3000.0, 0.0, 0.0), start_time=0.1, duration=0.1)
+    force = max_survived_push(env, (1.0, 0.0, 0.0), start_time=0.1, duration=0.1, high=3000.0,
+                              resolution=200.0)
+    assert 20.0 <= force < 3000.0
+    assert survives_push(env, (force, 0.0, 0.0), start_time=0.1, duration=0.1)
+    assert not survives_push(env, (force + 200.0, 0.0, 0.0), start_time=0.1, duration=0.1)
+
+
+def test_rollout_script_writes_video_plot_and_summary(standing_file, tmp_path, capsys):
+    _scripts()
+    import rollout as rollout_script
+    out = tmp_path / "out"
+    summary = rollout_script.main(["--reference", str(standing_file), "--out-dir", str(out),
+                                   "--width", "64", "--height", "48"])
+    printed = json.loads(capsys.readouterr().out)
+    assert printed == summary
+    n = round(0.3 / 0.02)
+    assert summary["steps"] == n and summary["truncated"] and not summary["terminated"]
+    assert summary["duration_s"] == pytest.approx(0.3)
+    assert 0.0 <= summary["com_rms_m"] < 0.005 and summary["final_base_error_m"] < 0.01
+    assert Path(summary["video"]) == out / "expert.mp4"
+    count, shape = _video_frames(out / "expert.mp4")
+    assert count == n + 1 and shape == (48, 64, 3)
+    assert _png(summary["plot"]) and Path(summary["plot"]) == out / "expert_tracking.png"
+    # without video: no MP4
+    summary = rollout_script.main(["--reference", str(standing_file), "--out-dir",
+                                   str(tmp_path / "nv"), "--no-video"])
+    capsys.readouterr()
+    assert "video" not in summary and not (tmp_path / "nv" / "expert.mp4").exists()
+
+
+def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_path, capsys):
+    _scripts()
+    import audit as audit_script
+    from planner.audit import WalkAudit
+    path = default_reference_path()
+    out = tmp_path / "audit.json"
+    assert audit_script.main([str(path), "--json", str(out)]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    report = json.loads(out.read_text())[str(path)]
+    assert line == {"reference": str(path), **report}
+    assert set(report) == {f for f in WalkAudit.__dataclass_fields__}
+    # plausible values of a planned walk (units as planner/audit.py documents them)
+    assert 0.05 < report["min_knee_flexion"] < 2.0  # [rad] bent, not folded
+    assert 0.0 <= report["com_height_peak_to_peak"] < 0.05  # [m]
+    assert 0.0 <= report["stance_sole_drift"] < 0.01  # [m]
+    assert 0.0 < report["touchdown_speed"] < 1.0  # [m/s]
+    assert 0.0 <= report["final_rest"] < 0.05
+    assert 0.0 <= report["cone_violation"] < 1.0  # [N]
+    assert report["stored_com_error"] < 1e-6 and report["stored_momentum_error"] < 1e-4
+    broken = tmp_path / "broken.npz"
+    broken.write_bytes(path.read_bytes()[:1000])
+    assert audit_script.main([str(broken)]) == 2
+    assert "error:" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_demo_script_plans_walks_films_and_summarises(tmp_path, monkeypatch, capsys):
+    """``make demo`` on a one-step walk (for the default walk and the evaluation walk alike) at
+    64 × 48 pixels: the reference, the figures, both videos (one frame per step plus the first)
+    and a summary whose values match the rollout. Slow: it plans with ADMM and both baselines
+    (~70 s on a loaded 2-core machine)."""
+    _scripts()
+    import demo as demo_script
+    import policies.walks
+    from planner.gait import GaitParameters
+    from planner.reference import WalkingReference
+    short = GaitParameters(n_steps=1, step_length=0.2)
+    monkeypatch.setattr(demo_script, "GaitParameters", lambda: short)
+    monkeypatch.setattr(policies.walks, "sample_gaits", lambda n, seed: [short] * n)
+    out = tmp_path / "demo"
+    code = demo_script.main(["--out", str(out), "--width", "64", "--height", "48"])
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0 and not summary["terminated"] and summary["truncated"]
+    walk = WalkingReference.load(out / "walk.npz")
+    n = round(walk.duration / 0.02)
+    assert summary["steps"] == n and summary["duration_s"] == pytest.approx(walk.duration)
+    assert summary["com_rms_m"] < 0.02 and summary["final_base_error_m"] < 0.05
+    assert summary["planning_wall_s"] > 0 and 0 <= summary["final_primal_residual"] < 1.0
+    count, shape = _video_frames(out / "expert.mp4")
+    assert count == n + 1 and shape == (48, 64, 3)
+    policy = summary["policy"]
+    count, _ = _video_frames(out / "policy.mp4")
+    assert count == policy["steps"] + 1
+    assert WalkingReference.load(out / "eval_walk.npz").duration == pytest.approx(walk.duration)
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert {"expert_tracking.png", "policy_tracking.png"} <= set(pngs) and len(pngs) >= 5
+    assert all(_png(out / p) for p in pngs)
