@@ -1,10 +1,11 @@
 """The inverse-dynamics expert walks ADMM plans in HRP2Walk-v0.
 
 Acceptance: 20/20 episodes with reset noise (seeds 0-19) reach the end of the walk without
-falling, with a CoM tracking error RMS < 2 cm and a final base position within 5 cm of the plan,
-for the default walk and two other planned walks, at control steps of 10 ms, the env's default
-20 ms and 40 ms (the longest that works), all with 2 ms physics; and at 20 ms with domain
-randomisation at its default ranges.
+falling, for the default walk and the other planned walks, at control steps of 10 ms, the env's
+default 20 ms and 40 ms (the longest that works), all with 2 ms physics; and at 20 ms with
+domain randomisation at its default ranges. The tracking bounds (CoM error RMS, final base
+position error, final sole orientation error) are about 3× the values measured (seeds 0-4, the
+worst episode, :data:`TRACKING_BOUNDS`), so that a regression of the expert's tracking shows.
 
 Off the plan (issue 9), driven by the expert's action plus noise of std 1 or by uniform random
 actions, every call stays under the iteration cap, returns finite torques within the limits and
@@ -36,6 +37,19 @@ OTHER_WALKS = {
 TURNING_WALKS = {name: params.to_dict() for name, params in _TURNING.items()}
 """Issue 8's turning and sideways walks (tests/test_walk_physics.py), walked at the default
 20 ms control step."""
+TRACKING_BOUNDS = {  # (CoM error RMS [m], final base position error [m]), about 3× measured
+    "stand": (0.003, None),  # measured 0.97 mm
+    "one_episode": (0.004, 0.004),  # default walk, seed 0, 10 and 40 ms: 1.34-1.38 mm, 0.82-1.07 mm
+    "walks": (0.006, 0.006),  # default, 4x0.30m, ss0.6_ds0.1 at 10-40 ms: <= 1.92 mm, 1.71 mm
+    "step0.8": (0.009, 0.007),  # at 10 and 20 ms: 2.93 mm, 2.07 mm
+    "step0.8@40ms": (0.024, 0.017),  # 7.99 mm, 5.67 mm: the 0.8 m steps at 40 ms are the hardest
+    "turning": (0.006, 0.005),  # turning and sideways walks: <= 1.80 mm, 1.47 mm
+    "domain_randomization": (0.016, None),  # <= 5.34 mm
+}
+"""Bounds on the expert's tracking; the comments give the worst value measured (2 ms physics,
+reset noise 0.01, seeds 0-4; the robot model of this commit)."""
+TURNING_SOLE_ORIENTATION_BOUND = 0.015
+"""[rad] the final sole orientation error on the turning walks; measured <= 4.5 mrad."""
 
 
 def run_episode(env, seed):
@@ -70,7 +84,7 @@ def test_wrench_cone_matches_crocoddyl():
 def test_expert_stands():
     env = HRP2WalkEnv(reference=standing_reference(1.0))
     terminated, com_rms, info = run_episode(env, 0)
-    assert not terminated and com_rms < 0.01
+    assert not terminated and com_rms < TRACKING_BOUNDS["stand"][0]
     assert np.all(np.abs(env.expert_action()) <= 1.0)
 
 
@@ -80,8 +94,9 @@ def test_expert_walks_one_episode(control):
     env = HRP2WalkEnv(timestep=timestep, frame_skip=frame_skip)
     terminated, com_rms, info = run_episode(env, 0)
     assert not terminated and info["time"] == pytest.approx(env.reference.duration)
-    assert com_rms < 0.01
-    assert info["base_position_error_m"] < 0.05
+    com_bound, base_bound = TRACKING_BOUNDS["one_episode"]
+    assert com_rms < com_bound
+    assert info["base_position_error_m"] < base_bound
 
 
 def test_kkt_shortcut_equals_full_qp():
@@ -189,22 +204,26 @@ def test_expert_walks_twenty_noisy_episodes(planned_walks, walk, control):
     results = [run_episode(env, seed) for seed in range(20)]
     assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
     assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
-    assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
-    assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
+    key = "walks" if walk != "step0.8" else ("step0.8@40ms" if control == "40ms" else "step0.8")
+    com_bound, base_bound = TRACKING_BOUNDS[key]
+    assert max(r[1] for r in results) < com_bound, "CoM tracking error RMS"
+    assert max(r[2]["base_position_error_m"] for r in results) < base_bound, "final base position"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("walk", list(TURNING_WALKS))
 def test_expert_walks_twenty_noisy_episodes_of_turning_walks(planned_walks, walk):
     """Issue 8: 20/20 with reset noise (seeds 0-19) on each turning or sideways walk, with the
-    same CoM and final-position bounds, and the soles' orientation tracked (< 0.05 rad at the end)."""
+    CoM and final-position bounds of TRACKING_BOUNDS["turning"], and the soles' orientation tracked."""
     env = HRP2WalkEnv(reference=planned_walks[walk], reset_noise_scale=0.01)
     results = [run_episode(env, seed) for seed in range(20)]
     assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
     assert all(r[2]["time"] == pytest.approx(env.reference.duration) for r in results)
-    assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
-    assert max(r[2]["base_position_error_m"] for r in results) < 0.05, "final base position"
-    assert max(r[2]["sole_orientation_error_rad"] for r in results) < 0.05, "final sole orientation"
+    com_bound, base_bound = TRACKING_BOUNDS["turning"]
+    assert max(r[1] for r in results) < com_bound, "CoM tracking error RMS"
+    assert max(r[2]["base_position_error_m"] for r in results) < base_bound, "final base position"
+    assert max(r[2]["sole_orientation_error_rad"] for r in results) < TURNING_SOLE_ORIENTATION_BOUND, (
+        "final sole orientation")
 
 
 @pytest.mark.slow
@@ -214,5 +233,6 @@ def test_expert_walks_twenty_noisy_episodes_with_domain_randomization(planned_wa
                       domain_randomization=True)
     results = [run_episode(env, seed) for seed in range(20)]
     assert sum(not r[0] for r in results) == 20, "episodes that did not fall"
-    assert max(r[1] for r in results) < 0.02, "CoM tracking error RMS"
+    assert max(r[1] for r in results) < TRACKING_BOUNDS["domain_randomization"][0], (
+        "CoM tracking error RMS")
     assert len({r[2]["floor_friction"] for r in results}) == 20  # each episode randomised anew
