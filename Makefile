@@ -11,7 +11,7 @@ OUT ?= out/demo
 export MUJOCO_GL ?= osmesa
 export PYOPENGL_PLATFORM ?= osmesa
 
-.PHONY: demo test install clean
+.PHONY: demo test install clean mutate
 
 install: $(STAMP)
 
@@ -38,3 +38,11 @@ test: $(STAMP)
 
 clean:
 	rm -rf $(VENV) out .pytest_cache
+
+# Mutation testing of the contract modules with their fast tests (mutmut; not in CI, not in
+# `make test`; hours on two cores): MODULES="reference_checks audit" picks some (default: all
+# of scripts/mutate.py's MODULES), results in out/mutate/ and README "Mutation testing".
+MODULES ?=
+mutate: $(STAMP)
+	@$(BIN)/python -c "import mutmut" 2>/dev/null || $(BIN)/python -m pip install -q -c constraints.txt -e ".[mutate]"
+	$(BIN)/python scripts/mutate.py $(MODULES)
