@@ -9,8 +9,9 @@ For each module, the tracked and untracked (not ignored) files of the repository
 ``out/mutate/<module>/`` with a ``[tool.mutmut]`` table that mutates that module only (the
 functions matching its pattern) and selects its tests; mutmut then copies that tree into
 ``mutants/`` there, runs the tests once to learn which test calls which function, and runs,
-for each mutant, the tests that call the mutated function (``pytest -x``, fork server). Runs
-resume: mutants already tested keep their result. String-literal mutants (error messages'
+for each mutant, the tests that call the mutated function (``pytest -x``, fork server). A
+second run copies the tree again and resumes: mutmut re-tests the mutants whose function or
+tests changed. String-literal mutants (error messages'
 wording, docstrings) are not generated. ``out/mutate/summary.json`` and the table printed hold
 each module's counts: killed (a test failed), timeout, survived, and the score
 killed / (killed + timeout + survived); the README's "Mutation testing" section lists the
@@ -121,10 +122,9 @@ def _results(folder: Path) -> dict:
 def run_module(name: str, max_children: int) -> dict:
     file, pattern, tests = MODULES[name]
     folder = OUT / name
-    if not (folder / "pyproject.toml").exists():
-        _copy_repository(folder)
-        with open(folder / "pyproject.toml", "a") as f:
-            f.write(_config(file, tests))
+    _copy_repository(folder)  # this commit's code and tests (mutants/ keeps earlier results)
+    with open(folder / "pyproject.toml", "a") as f:
+        f.write(_config(file, tests))
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
            "OPENBLAS_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa"),
            "PYOPENGL_PLATFORM": os.environ.get("PYOPENGL_PLATFORM", "osmesa")}

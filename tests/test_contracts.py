@@ -465,8 +465,12 @@ def test_nan_in_every_numeric_reference_array_is_refused_naming_the_key(short_re
         if arr.dtype == bool:
             continue
         bad = arr.copy()
-        bad.reshape(-1)[bad.size // 2] = np.nan
-        with pytest.raises(ReferenceFileError, match=f"key '{key}'.*non-finite"):
+        flat = sorted({bad.size // 2, bad.size - 1})
+        bad.reshape(-1)[flat] = np.nan
+        first = tuple(int(i) for i in np.unravel_index(flat[0], bad.shape))
+        with pytest.raises(ReferenceFileError, match=re_escape(
+                f"walking reference (in memory): key '{key}' holds {len(flat)} non-finite values "
+                f"(first at index {first})")):
             check_reference(_reference_with(short_reference, key, bad))
         inf = arr.copy()
         inf.reshape(-1)[-1] = np.inf
@@ -672,3 +676,85 @@ def test_expert_qp_solutions_satisfy_the_cones_and_torque_limits(pin_model):
     checked = [s for s in statuses if s != "failed"]
     assert len(checked) >= 0.9 * len(statuses)
     assert "relaxed" in checked  # off the plan the stance rows' slack is in use
+
+
+def _loose(reference, **changes):
+    """The reference's fields as a plain object (no shape checks of its own), with changes:
+    what ``check_reference`` sees of a file that another tool wrote."""
+    from types import SimpleNamespace
+    fields = {f.name: getattr(reference, f.name) for f in dataclasses.fields(reference)}
+    return SimpleNamespace(**{**fields, **changes})
+
+
+def _malformed_cases(ref):
+    t, n = np.asarray(ref.t), len(ref.t) - 1
+    shifted = t.copy()
+    shifted[3] = shifted[2]
+    uneven = t.copy()
+    uneven[4] += 1e-6
+    q = np.array(ref.q)
+    q[2, 3:7] *= 1.01
+    contacts = np.asarray(ref.contacts).astype(int)
+    contacts[5, 0] = 2
+    cases = [
+        ("t", {"t": t[:, None]}, r"must be 1-D, has shape \(11, 1\)"),
+        ("t", {"t": t[:1]}, r"must hold at least two knots, holds 1"),
+        ("t", {"t": t + 2e-9}, r"must start at 0, starts at (np\.float64\()?2e-09"),
+        ("t", {"t": shifted}, r"must be strictly increasing, t\[3\] = (np\.float64\()?0.04\)? <= t\[2\] = "
+                            r"(np\.float64\()?0.04"),
+        ("t", {"t": uneven}, r"must be a uniform grid, t\[4\] = (np\.float64\()?0.080001\)? is 1e-06 s off 4 · "
+                             r"dt \(dt = (np\.float64\()?0.02\)? s\)"),
+        ("q", {"q": q}, r"base quaternion \(columns 3-6\) at knot 2 has norm (np\.float64\()?1.01"),
+        ("contacts", {"contacts": contacts}, r"must hold booleans \(0 or 1\)"),
+        ("footsteps", {"footsteps": np.zeros((1, 2, 2))}, r"has shape \(1, 2, 2\), expected \(S\+1, 2, 3\)"),
+        ("footsteps", {"footsteps": np.zeros((0, 2, 3)), "footstep_yaws": np.zeros((0, 2))},
+         r"has shape \(0, 2, 3\), expected \(S\+1, 2, 3\)"),
+        ("footsteps", {"footsteps": np.zeros((2, 3))}, r"has shape \(2, 3\), expected \(S\+1, 2, 3\)"),
+        ("footstep_yaws", {"footstep_yaws": np.zeros((1, 3))},
+         r"has shape \(1, 3\), expected \(1, 2\) \(one heading per footstep\)"),
+        ("tau", {"tau": np.full((n, 12), "a")}, r"must be numeric, has dtype <U1"),
+    ]
+    from planner.reference import field_shapes
+    for key, shape in field_shapes(n, 19, 18, 12).items():
+        arr = np.asarray(getattr(ref, key))
+        wrong = arr[..., :-1] if key not in ("contacts",) else arr[:-1]
+        expected = tuple(shape)
+        cases.append((key, {key: wrong}, rf"has shape {re_escape(str(wrong.shape))}, expected "
+                                         rf"{re_escape(str(expected))} for this robot \(nq = 19, "
+                                         rf"nv = 18, 12 actuated joints\) and N = {n} intervals"))
+    return cases
+
+
+def re_escape(text: str) -> str:
+    import re
+    return re.escape(text)
+
+
+def test_each_malformed_reference_is_refused_naming_the_source_the_key_and_the_fault(
+        short_reference):
+    """Every check of ``envs.reference_checks`` on a reference the dataclass did not build:
+    the message names the source, the key and what is wrong, with the offending numbers."""
+    from envs.reference_checks import check_reference
+    from planner.errors import ReferenceFileError
+    check_reference(_loose(short_reference), source="walk.npz")
+    for key, change, message in _malformed_cases(short_reference):
+        with pytest.raises(ReferenceFileError,
+                           match=rf"^walking reference walk\.npz: key '{key}' {message}"):
+            check_reference(_loose(short_reference, **change), source="walk.npz")
+
+
+def test_references_at_the_edge_of_the_checks_pass(short_reference):
+    """What the checks must accept: integer 0/1 contacts, a time grid within the tolerance of
+    k·dt, quaternions of norm 1 to 10⁻⁷, rotation matrices to 10⁻⁸."""
+    from envs.reference_checks import GRID_TOLERANCE, check_reference
+    ref = short_reference
+    t = np.asarray(ref.t, dtype=float)
+    q = np.array(ref.q)
+    q[2, 3:7] *= 1 + 1e-7
+    R = np.array(ref.sole_rotations)
+    R[3, 1] *= 1 + 1e-8
+    ok = [{"contacts": np.asarray(ref.contacts).astype(int)},
+          {"contacts": np.tile([0, 1], (len(t), 1))},
+          {"t": t + 0.5 * GRID_TOLERANCE}, {"q": q}, {"sole_rotations": R}]
+    for change in ok:
+        check_reference(_loose(ref, **change))
