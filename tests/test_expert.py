@@ -4,8 +4,8 @@ Acceptance: 20/20 episodes with reset noise (seeds 0-19) reach the end of the wa
 falling, for the default walk and the other planned walks, at control steps of 10 ms, the env's
 default 20 ms and 40 ms (the longest that works), all with 2 ms physics; and at 20 ms with
 domain randomisation at its default ranges. The tracking bounds (CoM error RMS, final base
-position error, final sole orientation error) are about 3× the values measured (seeds 0-4, the
-worst episode, :data:`TRACKING_BOUNDS`), so that a regression of the expert's tracking shows.
+position error, final sole orientation error) are about 3× the values measured (the worst of
+seeds 0-19, :data:`TRACKING_BOUNDS`), so that a regression of the expert's tracking shows.
 
 Off the plan (issue 9), driven by the expert's action plus noise of std 1 or by uniform random
 actions, every call stays under the iteration cap, returns finite torques within the limits and
@@ -37,19 +37,20 @@ OTHER_WALKS = {
 TURNING_WALKS = {name: params.to_dict() for name, params in _TURNING.items()}
 """Issue 8's turning and sideways walks (tests/test_walk_physics.py), walked at the default
 20 ms control step."""
-TRACKING_BOUNDS = {  # (CoM error RMS [m], final base position error [m]), about 3× measured
-    "stand": (0.003, None),  # measured 0.97 mm
+TRACKING_BOUNDS = {  # (CoM error RMS [m], final base position error [m]); measured worst
+    "stand": (0.003, None),  # 0.97 mm
     "one_episode": (0.004, 0.004),  # default walk, seed 0, 10 and 40 ms: 1.34-1.38 mm, 0.82-1.07 mm
-    "walks": (0.006, 0.006),  # default, 4x0.30m, ss0.6_ds0.1 at 10-40 ms: <= 1.92 mm, 1.71 mm
-    "step0.8": (0.009, 0.007),  # at 10 and 20 ms: 2.93 mm, 2.07 mm
-    "step0.8@40ms": (0.024, 0.017),  # 7.99 mm, 5.67 mm: the 0.8 m steps at 40 ms are the hardest
-    "turning": (0.006, 0.005),  # turning and sideways walks: <= 1.80 mm, 1.47 mm
-    "domain_randomization": (0.016, None),  # <= 5.34 mm
+    "walks": (0.006, 0.006),  # default, 4x0.30m, ss0.6_ds0.1 at 10-40 ms: 1.93 mm, 1.72 mm
+    "step0.8": (0.009, 0.007),  # at 10 and 20 ms: 3.08 mm, 2.07 mm
+    "step0.8@40ms": (0.02, 0.017),  # 12.9 mm, 5.67 mm: the hardest case (1.6x, 3x)
+    "turning": (0.006, 0.005),  # turning and sideways walks: 1.85 mm, 1.47 mm
+    "domain_randomization": (0.02, None),  # 7.83 mm (2.6x)
 }
-"""Bounds on the expert's tracking; the comments give the worst value measured (2 ms physics,
-reset noise 0.01, seeds 0-4; the robot model of this commit)."""
+"""Bounds on the expert's tracking, about 3× the worst episode measured (seeds 0-19 of each
+test, 2 ms physics, reset noise 0.01, the robot model of this commit); where 3× would loosen
+the bound these tests had before (0.02 m), that bound is kept."""
 TURNING_SOLE_ORIENTATION_BOUND = 0.015
-"""[rad] the final sole orientation error on the turning walks; measured <= 4.5 mrad."""
+"""[rad] the final sole orientation error on the turning walks; measured 4.5 mrad at worst."""
 
 
 def run_episode(env, seed):
