@@ -758,3 +758,100 @@ def test_references_at_the_edge_of_the_checks_pass(short_reference):
           {"t": t + 0.5 * GRID_TOLERANCE}, {"q": q}, {"sole_rotations": R}]
     for change in ok:
         check_reference(_loose(ref, **change))
+
+
+def _independent_audit(model, reference, mu=0.7, half_size=SOLE_HALF_SIZE):
+    """Every field of ``planner.audit.WalkAudit`` from its definition (planner/audit.py's
+    docstring), the cones with crocoddyl's ``WrenchCone`` rotated into each sole."""
+    crocoddyl = pytest.importorskip("crocoddyl")
+    data = model.createData()
+    q, v = np.asarray(reference.q), np.asarray(reference.v)
+    c = np.asarray(reference.contacts, dtype=bool)
+    n, dt = len(q) - 1, reference.dt
+    ids = [model.getFrameId(f) for f in SOLE_FRAMES]
+    pos, rot = np.zeros((n + 1, 2, 3)), np.zeros((n + 1, 2, 3, 3))
+    com, h = np.zeros((n + 1, 3)), np.zeros((n + 1, 6))
+    for k in range(n + 1):
+        pin.framesForwardKinematics(model, data, q[k])
+        for i in (0, 1):
+            pos[k, i], rot[k, i] = data.oMf[ids[i]].translation, data.oMf[ids[i]].rotation
+        com[k] = pin.centerOfMass(model, data, q[k])
+        h[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
+    drift = 0.0
+    for i in (0, 1):
+        start = None
+        for k in range(n + 2):
+            if k <= n and c[k, i]:
+                start = k if start is None else start
+                drift = max(drift, float(np.linalg.norm(pos[k, i] - pos[start, i])))
+            else:
+                start = None
+    touch = [(k, i) for k in range(2, n + 1) for i in (0, 1) if c[k, i] and not c[k - 1, i]]
+    speed_before = max([np.linalg.norm(pos[k - 1, i] - pos[k - 2, i]) / dt for k, i in touch],
+                       default=0.0)
+    speed_at = max([np.linalg.norm(pos[k, i] - pos[k - 1, i]) / dt for k, i in touch], default=0.0)
+
+    def cone(wrenches):
+        worst = 0.0
+        for k in range(len(wrenches)):
+            for i in (0, 1):
+                w = wrenches[k, i]
+                if not c[k, i]:
+                    worst = max(worst, float(np.abs(w).max()))
+                    continue
+                wc = crocoddyl.WrenchCone(rot[k, i], mu, np.array([2 * half_size[0], 2 * half_size[1]]),
+                                          4, True)
+                aw = wc.A @ w
+                worst = max(worst, float(np.max(aw - wc.ub)), float(np.max(wc.lb - aw)))
+        return worst
+
+    c_com, c_h = np.asarray(reference.centroidal_com), np.asarray(reference.centroidal_momentum)
+    knees = [model.joints[model.getJointId(j)].idx_q for j in ("RLEG_JOINT3", "LLEG_JOINT3")]
+    return {
+        "min_knee_flexion": float(q[:, knees].min()),
+        "com_height_peak_to_peak": float(com[:, 2].max() - com[:, 2].min()),
+        "stance_sole_drift": drift, "touchdown_speed": speed_before,
+        "touchdown_speed_at_contact": speed_at,
+        "final_rest": max(float(np.abs(v[-1]).max()), float(np.linalg.norm(h[-1, 3:]))),
+        "com_gap": float(np.linalg.norm(c_com - com, axis=1).max()),
+        "linear_momentum_gap": float(np.linalg.norm(c_h[:, :3] - h[:, :3], axis=1).max()
+                                     / np.linalg.norm(h[:, :3], axis=1).max()),
+        "angular_momentum_gap": float(np.linalg.norm(c_h[:, 3:] - h[:, 3:], axis=1).max()
+                                      / np.linalg.norm(h[:, 3:], axis=1).max()),
+        "cone_violation": cone(np.asarray(reference.wrenches)),
+        "centroidal_cone_violation": cone(np.asarray(reference.centroidal_wrenches)),
+        "stored_com_error": float(np.abs(com - np.asarray(reference.com)).max()),
+        "stored_momentum_error": float(np.abs(h - np.asarray(reference.momentum)).max()),
+    }
+
+
+def _shaken(reference, seed: int):
+    """The walk turned by 20° with noise on every array the audit reads and a few contact flags
+    flipped: a walk that breaks every rule a little, differently on each sole and knot."""
+    rng = np.random.default_rng(seed)
+    ref = _yawed(reference, math.radians(20.0))
+    q = np.array(ref.q)
+    q[:, :3] += rng.normal(0, 0.005, q[:, :3].shape)
+    q[:, 7:] += rng.normal(0, 0.02, q[:, 7:].shape)
+    c = np.array(ref.contacts, dtype=bool)
+    flips = rng.choice(len(c), 6, replace=False)
+    c[flips, rng.integers(0, 2, 6)] ^= True
+    noisy = {key: np.asarray(getattr(ref, key)) + rng.normal(0, scale, np.shape(getattr(ref, key)))
+             for key, scale in (("v", 0.05), ("wrenches", 15.0), ("centroidal_wrenches", 15.0),
+                                ("centroidal_com", 0.002), ("centroidal_momentum", 0.5),
+                                ("com", 1e-4), ("momentum", 0.01))}
+    return dataclasses.replace(ref, q=q, contacts=c, **noisy)
+
+
+@pytest.mark.parametrize("seed", [None, 0, 1])
+def test_audit_equals_its_definition_on_shaken_walks(pin_model, seed):
+    """The shipped walk (seed None) and two shaken copies: every audit field equals the
+    independent recomputation."""
+    reference = load_default_reference() if seed is None else _shaken(load_default_reference(), seed)
+    got = _audit(pin_model, reference).to_dict()
+    expected = _independent_audit(pin_model, reference)
+    assert set(got) == set(expected)
+    for key, value in expected.items():
+        assert got[key] == pytest.approx(value, rel=1e-7, abs=1e-9), key
+    if seed is not None:  # the shaken walk does break the rules the audit checks
+        assert got["cone_violation"] > 1.0 and got["stance_sole_drift"] > 0.005
