@@ -41,11 +41,10 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "tests/test_env.py", "tests/test_reference.py")),
     "consensus": ("planner/consensus.py", "planner.consensus.*", ("tests/test_admm.py",)),
     "audit": ("planner/audit.py", "planner.audit.*", (
-        "tests/test_contracts.py", "tests/test_scripts_smoke.py", "-k",
-        "audit", "tests/test_walk_physics.py::test_audit_sees_a_sinking_sole")),
+        "tests/test_contracts.py", "tests/test_scripts_smoke.py", "tests/test_walk_physics.py", "-k",
+        "audit")),
     "evaluation": ("policies/evaluation.py", "policies.evaluation.*", (
-        "tests/test_contracts.py::test_a_falling_policy_is_counted_as_fallen_not_completed",
-        "tests/test_policies.py::test_evaluate_script_on_expert_completes_two_walks")),
+        "tests/test_contracts.py", "-k", "falling_policy or evaluation_metrics or load_policy")),
     "data": ("policies/data.py", "policies.data.*", (
         "tests/test_contracts.py", "tests/test_policies.py", "-k",
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "

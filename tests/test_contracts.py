@@ -25,6 +25,7 @@ from envs.expert import InverseDynamicsController, SolverSettings
 from envs.hrp2_walk import OBS_SLICES, HRP2WalkEnv, RewardWeights
 from envs.robot import (SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, mj_to_pin,
                         torque_limits)
+from tests.test_scripts_smoke import _video_frames
 
 SOLVER = {"time_limit": 1e6}  # iteration caps only: the expert's answer does not depend on load
 DOCUMENTED_REWARD = {  # HRP2WalkEnv's docstring / RewardWeights: (weight, sharpness)
@@ -855,3 +856,100 @@ def test_audit_equals_its_definition_on_shaken_walks(pin_model, seed):
         assert got[key] == pytest.approx(value, rel=1e-7, abs=1e-9), key
     if seed is not None:  # the shaken walk does break the rules the audit checks
         assert got["cone_violation"] > 1.0 and got["stance_sole_drift"] > 0.005
+
+
+# ---------------------------------------------------------------------- evaluation
+def _my_episode(reference, seed, policy, steps):
+    """An episode walked here, its metrics from the infos as policies/evaluation.py defines them."""
+    env = HRP2WalkEnv(reference=reference, action_mode="torque", expert_solver=SOLVER,
+                      max_episode_steps=steps)
+    obs, info = env.reset(seed=seed)
+    infos, ret, done = [], 0.0, False
+    while not done:
+        action = env.expert_action() if policy is None else policy.predict(obs)[0]
+        obs, reward, terminated, truncated, info = env.step(action)
+        infos.append(info)
+        ret += reward
+        done = terminated or truncated
+    return {"seed": seed, "completed": bool(truncated and not terminated), "fell": bool(terminated),
+            "steps": len(infos), "duration_s": info["time"] - info["start_time"],
+            "com_rms_m": math.sqrt(np.mean([i["com_error_m"] ** 2 for i in infos])),
+            "final_position_error_m": info["base_position_error_m"], "return": ret,
+            "joint_error_rad": np.mean([i["joint_error_rad"] for i in infos]),
+            "sole_error_m": np.mean([i["sole_error_m"] for i in infos]),
+            "base_orientation_error_rad": np.mean([i["base_orientation_error_rad"] for i in infos])}
+
+
+def test_evaluation_metrics_equal_their_definitions(tmp_path):
+    """Two walks (the shipped one and the standing reference), two episodes each, of a policy
+    that falls: every per-episode metric, per-walk and overall summary recomputed from
+    episodes walked here; the video has one frame per step plus the first."""
+    from envs.default_reference import default_reference_path
+    from policies.evaluation import METRICS, evaluate, markdown_table, plot_results
+
+    stand = tmp_path / "stand.npz"
+    standing_reference(0.6).save(stand)
+    walks = [default_reference_path(), stand]
+    steps = 15
+    results = evaluate(_Flail(), walks, episodes=2, seed=5,
+                       env_kwargs={"max_episode_steps": steps, "width": 64, "height": 48},
+                       video_dir=tmp_path / "video")
+    assert results["policy"] == "_Flail" and results["seed"] == 5 and results["episodes_per_walk"] == 2
+    everything = []
+    for w, (walk, path) in enumerate(zip(results["walks"], walks)):
+        assert walk["reference"] == str(path)
+        for e, got in enumerate(walk["episodes"]):
+            mine = _my_episode(str(path), 5 + 1000 * w + e, _Flail(), steps)
+            for key, value in mine.items():
+                assert got[key] == pytest.approx(value, rel=1e-9, abs=1e-12), (w, e, key)
+            everything.append(mine)
+        frames, _ = _video_frames(walk["episodes"][0]["video"])
+        assert frames == walk["episodes"][0]["steps"] + 1 and "video" not in walk["episodes"][1]
+        _check_summary(walk["summary"], walk["episodes"])
+    _check_summary(results["summary"], everything)
+    assert set(METRICS) <= set(results["summary"])
+    # the expert walks where the flailing policy falls; the table lists the expert first
+    expert = evaluate("expert", walks[:1], episodes=1, env_kwargs={"max_episode_steps": 5})
+    assert expert["summary"]["completion_rate"] == 1.0 and expert["summary"]["falls"] == 0
+    table = markdown_table([results, expert]).splitlines()
+    assert table[2].startswith("| expert | 100 % (1) | 0 |")
+    s = results["summary"]
+    assert table[3] == (f"| _Flail | {100 * s['completion_rate']:.0f} % (4) | {s['falls']} | "
+                        f"{100 * s['com_rms_m']:.2f} | {100 * s['final_position_error_m']:.2f} | "
+                        f"{s['mean_return']:.1f} | {s['joint_error_rad']:.3f} | "
+                        f"{100 * s['sole_error_m']:.2f} |")
+    png = plot_results([results, expert], tmp_path / "per_walk.png")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def _check_summary(summary, episodes):
+    assert summary["episodes"] == len(episodes)
+    assert summary["completion_rate"] == pytest.approx(np.mean([e["completed"] for e in episodes]))
+    assert summary["falls"] == sum(e["fell"] for e in episodes)
+    assert summary["mean_return"] == pytest.approx(np.mean([e["return"] for e in episodes]))
+    for key in ("com_rms_m", "final_position_error_m", "joint_error_rad", "sole_error_m",
+                "base_orientation_error_rad", "duration_s"):
+        assert summary[key] == pytest.approx(np.mean([e[key] for e in episodes])), key
+
+
+def test_load_policy_names_and_loads(tmp_path):
+    from policies.bc import BCConfig, train_bc
+    from policies.evaluation import load_policy
+    assert load_policy("expert") == ("expert", None)
+    with pytest.raises(FileNotFoundError, match="missing.zip does not exist"):
+        load_policy(str(tmp_path / "missing.zip"))
+    flail = _Flail()
+    assert load_policy(flail) == ("_Flail", flail)
+    env = HRP2WalkEnv()
+    demos = _toy_demos(2, 5, env.observation_space.shape[0], offset=0.0, seed=0)
+    model = train_bc(demos.observations, demos.labels, demos.episode_ids,
+                     BCConfig(net_arch=(4,), max_epochs=1), env=env).model
+    (tmp_path / "run7").mkdir()
+    model.save(str(tmp_path / "run7" / "model.zip"))
+    model.save(str(tmp_path / "clone.zip"))
+    obs = demos.observations[:3]
+    for path, name in ((tmp_path / "run7" / "model.zip", "run7"), (tmp_path / "clone.zip", "clone")):
+        got_name, loaded = load_policy(path)
+        assert got_name == name
+        np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                      model.predict(obs, deterministic=True)[0])
