@@ -48,9 +48,9 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "data": ("policies/data.py", "policies.data.*", (
         "tests/test_contracts.py", "tests/test_policies.py", "-k",
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "
-        "demonstrations_label")),
+        "demonstrations_label or concatenate_save")),
     "dagger": ("policies/dagger.py", "policies.dagger.*", (
-        "tests/test_contracts.py", "tests/test_policies.py", "-k", "dagger")),
+        "tests/test_contracts.py", "-k", "dagger")),
     "walk": ("demos/walk.py", "demos.walk.*", (
         "tests/test_contracts.py", "tests/test_demos.py", "-k",
         "dataset or distribution or invalid_gait")),

@@ -953,3 +953,59 @@ def test_load_policy_names_and_loads(tmp_path):
         assert got_name == name
         np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
                                       model.predict(obs, deterministic=True)[0])
+
+
+# ---------------------------------------------------------------------- demonstrations, DAgger
+def test_demonstrations_concatenate_save_and_load(tmp_path):
+    from policies.data import Demonstrations, load_demonstrations
+    a = _toy_demos(2, 3, 5, offset=1.0, seed=0)
+    b = _toy_demos(3, 2, 5, offset=2.0, seed=1)
+    both = a.concatenate(b)
+    assert len(both) == 12 and both.n_episodes == 5 and a.n_episodes == 2
+    np.testing.assert_array_equal(both.episode_ids, np.concatenate([a.episode_ids, b.episode_ids + 2]))
+    np.testing.assert_array_equal(both.observations[6:], b.observations)
+    np.testing.assert_array_equal(both.labels[:6], a.labels)
+    empty = Demonstrations.empty(5)
+    assert empty.observations.shape == (0, 5) and empty.labels.shape == (0, 12) and len(empty) == 0
+    assert empty.labels.dtype == np.float32
+    np.testing.assert_array_equal(empty.concatenate(b).episode_ids, b.episode_ids)
+    path = both.save(tmp_path / "sub" / "demos.npz")
+    assert path == tmp_path / "sub" / "demos.npz" and not list((tmp_path / "sub").glob("*.tmp"))
+    for loaded in (Demonstrations.load(path), load_demonstrations(str(path))):
+        for field in ("observations", "labels", "episode_ids"):
+            np.testing.assert_array_equal(getattr(loaded, field), getattr(both, field))
+            assert getattr(loaded, field).dtype == getattr(both, field).dtype
+    np.savez(tmp_path / "other.npz", observations=both.observations)
+    with pytest.raises(ValueError, match=r"is not a Demonstrations file: it lacks \['episode_ids', 'labels'\]"):
+        Demonstrations.load(tmp_path / "other.npz")
+    with pytest.raises(FileNotFoundError, match="demonstrations file .*missing.npz does not exist"):
+        load_demonstrations(str(tmp_path / "missing.npz"))
+
+
+def test_dagger_settings_and_the_mixture():
+    from policies.dagger import DAggerConfig, collect_round
+    cfg = DAggerConfig(beta0=0.8, beta_decay=0.5)
+    assert [cfg.beta(i) for i in range(3)] == pytest.approx([0.8, 0.4, 0.2])
+    for bad in ({"rounds": 0}, {"episodes_per_round": 0}, {"beta0": 1.5}, {"beta_decay": -0.1},
+                {"exploration_std": -1.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            DAggerConfig(**bad)
+    with pytest.raises(ValueError, match="needs action_mode='torque'.*'pd'"):
+        collect_round(HRP2WalkEnv(action_mode="pd"), None, 1.0, 1, 0)
+
+    class Zero:
+        def predict(self, obs, deterministic=True):
+            return np.zeros(12, np.float32), None
+
+    env = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=6)
+    expert_only = collect_round(env, Zero(), beta=1.0, n_episodes=1, seed=3)
+    plain = collect_round(env, None, beta=0.0, n_episodes=1, seed=3)
+    learner = collect_round(env, Zero(), beta=0.0, n_episodes=1, seed=3, episode_offset=4)
+    # β = 1 (or no model) executes the expert: the same states; β = 0 the learner's zeros
+    np.testing.assert_array_equal(expert_only.qpos, plain.qpos)
+    assert np.abs(learner.qpos[-1] - plain.qpos[-1]).max() > 1e-3
+    assert expert_only.completed == plain.completed == 1 and len(plain.demos) == 7
+    assert set(learner.demos.episode_ids) == {4}
+    assert np.all(plain.reference_index == 0) and plain.time[0] == 0.0
+    noisy = collect_round(env, None, beta=1.0, n_episodes=1, seed=3, exploration_std=0.3)
+    assert np.abs(noisy.qpos[-1] - plain.qpos[-1]).max() > 1e-3
