@@ -1009,3 +1009,35 @@ def test_dagger_settings_and_the_mixture():
     assert np.all(plain.reference_index == 0) and plain.time[0] == 0.0
     noisy = collect_round(env, None, beta=1.0, n_episodes=1, seed=3, exploration_std=0.3)
     assert np.abs(noisy.qpos[-1] - plain.qpos[-1]).max() > 1e-3
+
+
+def test_audit_cone_violation_of_single_wrenches_equals_crocoddyls_rotated_cone(pin_model):
+    """One nonzero wrench at a time on a short standing walk turned by 20° (every other wrench
+    zero, which violates nothing): the audit's cone violation is that wrench's, each row of the
+    polytope (friction, CoP, yaw torque, unilaterality) the binding one in some draws."""
+    crocoddyl = pytest.importorskip("crocoddyl")
+    ref = _yawed(standing_reference(0.1), math.radians(20.0))
+    data = pin_model.createData()
+    pin.framesForwardKinematics(pin_model, data, ref.q[2])
+    rng = np.random.default_rng(7)
+    hx, hy = SOLE_HALF_SIZE
+    binding = set()
+    for draw in range(40):
+        side = draw % 2
+        R = data.oMf[pin_model.getFrameId(SOLE_FRAMES[side])].rotation
+        fz = rng.uniform(-20.0, 500.0)
+        local = np.array([rng.uniform(-0.6, 0.6) * abs(fz), rng.uniform(-0.6, 0.6) * abs(fz), fz,
+                          rng.uniform(-1.3, 1.3) * hy * abs(fz), rng.uniform(-1.3, 1.3) * hx * abs(fz),
+                          rng.uniform(-0.15, 0.15) * abs(fz)])
+        w = np.concatenate([R @ local[:3], R @ local[3:]])
+        wrenches = np.zeros_like(np.asarray(ref.wrenches))
+        wrenches[2, side] = w
+        wc = crocoddyl.WrenchCone(R, 0.7, np.array([2 * hx, 2 * hy]), 4, True)
+        rows = np.concatenate([wc.A @ w - wc.ub, wc.lb - wc.A @ w])
+        expected = max(0.0, float(rows.max()))
+        binding.add(int(np.argmax(rows)) % len(wc.ub))
+        result = _audit(pin_model, dataclasses.replace(ref, wrenches=wrenches,
+                                                       centroidal_wrenches=wrenches))
+        assert result.cone_violation == pytest.approx(expected, rel=1e-9, abs=1e-9), draw
+        assert result.centroidal_cone_violation == pytest.approx(expected, rel=1e-9, abs=1e-9)
+    assert len(binding) >= 6  # friction, CoP and yaw rows, and f_z >= 0, each binding somewhere
