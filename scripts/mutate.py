@@ -37,7 +37,8 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     # name: (file, mutant-name pattern (fnmatch), pytest arguments selecting its tests)
     "reference_checks": ("envs/reference_checks.py", "envs.reference_checks.*", (
         "tests/test_contracts.py", "-k", "nan_in_every or not_a_rotation or malformed or "
-        "fewer_than_two or truncated_reference or hash_mismatch or round_trip or missing_key",
+        "fewer_than_two or truncated_reference or hash_mismatch or round_trip or missing_key or "
+        "edge_of_the_checks",
         "tests/test_env.py", "tests/test_reference.py")),
     "consensus": ("planner/consensus.py", "planner.consensus.*", ("tests/test_admm.py",)),
     "audit": ("planner/audit.py", "planner.audit.*", (

@@ -493,8 +493,9 @@ def test_a_sole_rotation_that_is_not_a_rotation_is_refused(short_reference, how)
         R[3, 1] = R[3, 1] @ np.diag([1.0, 1.0, -1.0])
     else:
         R[3, 1, 0, 1] += 1e-3
-    with pytest.raises(ReferenceFileError, match="key 'sole_rotations'.*knot 3, sole 1"):
-        check_reference(_reference_with(short_reference, "sole_rotations", R))
+    with pytest.raises(ReferenceFileError, match=r"^walking reference walk\.npz: key 'sole_rotations' "
+                                                 r"at knot 3, sole 1 is not a rotation matrix"):
+        check_reference(_reference_with(short_reference, "sole_rotations", R), source="walk.npz")
     # a true rotation (a yaw) passes
     yaw = pin.rpy.rpyToMatrix(0.0, 0.0, 0.7)
     R_ok = np.array(short_reference.sole_rotations, dtype=float)
@@ -695,6 +696,8 @@ def _malformed_cases(ref):
     uneven[4] += 1e-6
     q = np.array(ref.q)
     q[2, 3:7] *= 1.01
+    q_short = np.array(ref.q)
+    q_short[4, 3:7] *= 0.99
     contacts = np.asarray(ref.contacts).astype(int)
     contacts[5, 0] = 2
     cases = [
@@ -706,6 +709,7 @@ def _malformed_cases(ref):
         ("t", {"t": uneven}, r"must be a uniform grid, t\[4\] = (np\.float64\()?0.080001\)? is 1e-06 s off 4 · "
                              r"dt \(dt = (np\.float64\()?0.02\)? s\)"),
         ("q", {"q": q}, r"base quaternion \(columns 3-6\) at knot 2 has norm (np\.float64\()?1.01"),
+        ("q", {"q": q_short}, r"base quaternion \(columns 3-6\) at knot 4 has norm (np\.float64\()?0.99"),
         ("contacts", {"contacts": contacts}, r"must hold booleans \(0 or 1\)"),
         ("footsteps", {"footsteps": np.zeros((1, 2, 2))}, r"has shape \(1, 2, 2\), expected \(S\+1, 2, 3\)"),
         ("footsteps", {"footsteps": np.zeros((0, 2, 3)), "footstep_yaws": np.zeros((0, 2))},
@@ -752,11 +756,14 @@ def test_references_at_the_edge_of_the_checks_pass(short_reference):
     t = np.asarray(ref.t, dtype=float)
     q = np.array(ref.q)
     q[2, 3:7] *= 1 + 1e-7
+    rolled = np.array(ref.q)  # a unit quaternion with every component nonzero, hip yaws turned
+    rolled[:, 3:7] = (0.5, -0.3, 0.1, math.sqrt(1 - 0.35))
+    rolled[:, 7] = rolled[:, 13] = 0.2
     R = np.array(ref.sole_rotations)
     R[3, 1] *= 1 + 1e-8
     ok = [{"contacts": np.asarray(ref.contacts).astype(int)},
           {"contacts": np.tile([0, 1], (len(t), 1))},
-          {"t": t + 0.5 * GRID_TOLERANCE}, {"q": q}, {"sole_rotations": R}]
+          {"t": t + 0.5 * GRID_TOLERANCE}, {"q": q}, {"q": rolled}, {"sole_rotations": R}]
     for change in ok:
         check_reference(_loose(ref, **change))
 
