@@ -844,6 +844,14 @@ def _shaken(reference, seed: int):
     c = np.array(ref.contacts, dtype=bool)
     flips = rng.choice(len(c), 6, replace=False)
     c[flips, rng.integers(0, 2, 6)] ^= True
+    n = len(c) - 1
+    # touch-downs at knots 1 (no knot before the one before: not counted), 2 and n
+    c[0, 0], c[1, 0] = False, True
+    c[0, 1], c[1, 1], c[2, 1] = True, False, True
+    c[n - 1, 0], c[n, 0] = False, True
+    c[n - 4:n - 1, 1] = True
+    q[n - 1, 7 + 6 + 2] += 0.1  # the left hip at the end: the left sole drifts most, last
+    q[0, 7 + 2] += 0.2  # the right sole's touch-down at knot 2 is the fastest
     noisy = {key: np.asarray(getattr(ref, key)) + rng.normal(0, scale, np.shape(getattr(ref, key)))
              for key, scale in (("v", 0.05), ("wrenches", 15.0), ("centroidal_wrenches", 15.0),
                                 ("centroidal_com", 0.002), ("centroidal_momentum", 0.5),
