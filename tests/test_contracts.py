@@ -971,7 +971,8 @@ def test_load_policy_names_and_loads(tmp_path):
 
 
 # ---------------------------------------------------------------------- demonstrations, DAgger
-def test_demonstrations_concatenate_save_and_load(tmp_path):
+def test_demonstrations_concatenate_save_and_load(tmp_path, monkeypatch):
+    from pathlib import Path
     from policies.data import Demonstrations, load_demonstrations
     a = _toy_demos(2, 3, 5, offset=1.0, seed=0)
     b = _toy_demos(3, 2, 5, offset=2.0, seed=1)
@@ -984,8 +985,11 @@ def test_demonstrations_concatenate_save_and_load(tmp_path):
     assert empty.observations.shape == (0, 5) and empty.labels.shape == (0, 12) and len(empty) == 0
     assert empty.labels.dtype == np.float32
     np.testing.assert_array_equal(empty.concatenate(b).episode_ids, b.episode_ids)
-    path = both.save(tmp_path / "sub" / "demos.npz")
-    assert path == tmp_path / "sub" / "demos.npz" and not list((tmp_path / "sub").glob("*.tmp"))
+    assert empty.episode_ids.dtype.kind == "i" and empty.concatenate(b).episode_ids.dtype.kind == "i"
+    path = both.save(tmp_path / "sub" / "deeper" / "demos.npz")
+    assert path == tmp_path / "sub" / "deeper" / "demos.npz"
+    assert both.save(path) == path  # (again, into the existing folder)
+    assert [p.name for p in path.parent.iterdir()] == ["demos.npz"]
     for loaded in (Demonstrations.load(path), load_demonstrations(str(path))):
         for field in ("observations", "labels", "episode_ids"):
             np.testing.assert_array_equal(getattr(loaded, field), getattr(both, field))
@@ -995,6 +999,12 @@ def test_demonstrations_concatenate_save_and_load(tmp_path):
         Demonstrations.load(tmp_path / "other.npz")
     with pytest.raises(FileNotFoundError, match="demonstrations file .*missing.npz does not exist"):
         load_demonstrations(str(tmp_path / "missing.npz"))
+    # anything else is a Minari dataset id
+    import policies.data
+    asked = []
+    monkeypatch.setattr(policies.data, "load_minari", lambda name: asked.append(name) or a)
+    assert load_demonstrations(Path("hrp2walk/admm-expert-v0")) is a
+    assert asked == ["hrp2walk/admm-expert-v0"]
 
 
 def test_dagger_settings_and_the_mixture():
