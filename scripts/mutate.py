@@ -49,7 +49,7 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "data": ("policies/data.py", "policies.data.*", (
         "tests/test_contracts.py", "tests/test_policies.py", "-k",
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "
-        "demonstrations_label or concatenate_save")),
+        "demonstrations_label or concatenate_save or from_episodes")),
     "dagger": ("policies/dagger.py", "policies.dagger.*", (
         "tests/test_contracts.py", "-k", "dagger")),
     "walk": ("demos/walk.py", "demos.walk.*", (

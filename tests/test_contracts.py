@@ -270,8 +270,8 @@ def test_bc_demonstration_labels_belong_to_their_observations():
     from policies.data import collect_demonstrations
     env = _StateRecorder(HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=12,
                                      random_start=1.0))
-    demos = collect_demonstrations(env, n_episodes=2, noise_std=0.2, seed=0)
-    assert len(demos) == 2 * 13
+    demos = collect_demonstrations(env, n_episodes=2, noise_std=0.2, seed=0, progress=True)
+    assert len(demos) == 2 * 13 and demos.labels.dtype == np.float32
     rows = []
     for obs, label in zip(demos.observations, demos.labels):
         qpos, qvel, t = env.states[np.asarray(obs, dtype=np.float64).tobytes()]
@@ -1066,3 +1066,15 @@ def test_audit_cone_violation_of_single_wrenches_equals_crocoddyls_rotated_cone(
         assert result.cone_violation == pytest.approx(expected, rel=1e-9, abs=1e-9), draw
         assert result.centroidal_cone_violation == pytest.approx(expected, rel=1e-9, abs=1e-9)
     assert len(binding) >= 6  # friction, CoP and yaw rows, and f_z >= 0, each binding somewhere
+
+
+def test_from_episodes_casts_and_refuses_nothing():
+    from types import SimpleNamespace
+    from policies.data import from_episodes
+    eps = [SimpleNamespace(observations=np.arange(6).reshape(3, 2),
+                           infos={"expert_action": np.full((3, 12), 0.25)}) for _ in range(2)]
+    d = from_episodes(eps)
+    assert d.observations.dtype == np.float64 and d.labels.dtype == np.float32
+    assert d.episode_ids.dtype.kind == "i" and list(d.episode_ids) == [0, 0, 0, 1, 1, 1]
+    with pytest.raises(ValueError, match="^no episodes$"):
+        from_episodes([])
