@@ -443,6 +443,18 @@ def test_dagger_resume_keeps_the_initial_demonstrations(tmp_path):
                                   first.dataset.observations[len(initial):])
     # every round's episodes are new episodes, after the initial ones
     assert resumed.dataset.n_episodes == initial.n_episodes + 2
+    saved = json.loads((out / "round_001" / "round.json").read_text())
+    assert saved["initial_states"] == len(initial) and saved["states_added"] == n1
+    assert saved["aggregate_states"] == len(initial) + n0 + n1 and saved["init"] == str(init)
+    # without initial demonstrations, in a new nested folder holding a killed run's leftover
+    fresh = tmp_path / "nested" / "run"
+    (fresh / "round_000.tmp").mkdir(parents=True)
+    alone = run_dagger(env, init, fresh, DAggerConfig(rounds=1, episodes_per_round=1), tiny,
+                       progress=True)
+    assert not (fresh / "round_000.tmp").exists() and (fresh / "round_000" / "model.zip").exists()
+    assert len(alone.dataset) == alone.rounds[0]["states_added"] == alone.rounds[0]["aggregate_states"]
+    assert alone.rounds[0]["initial_states"] == 0
+    assert alone.dataset.observations.shape[1] == obs_dim and alone.dataset.labels.shape[1] == 12
 
 
 # ---------------------------------------------------------------------- reference checks
