@@ -45,7 +45,7 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "tests/test_contracts.py", "tests/test_scripts_smoke.py", "tests/test_walk_physics.py", "-k",
         "audit")),
     "evaluation": ("policies/evaluation.py", "policies.evaluation.*", (
-        "tests/test_contracts.py", "-k", "falling_policy or evaluation_metrics or load_policy")),
+        "tests/test_contracts.py", "-k", "falling_policy or evaluation or load_policy")),
     "data": ("policies/data.py", "policies.data.*", (
         "tests/test_contracts.py", "tests/test_policies.py", "-k",
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "

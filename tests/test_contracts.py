@@ -22,7 +22,7 @@ import pytest
 
 from envs.default_reference import load_default_reference, standing_reference
 from envs.expert import InverseDynamicsController, SolverSettings
-from envs.hrp2_walk import OBS_SLICES, HRP2WalkEnv, RewardWeights
+from envs.hrp2_walk import OBS_DIM, OBS_SLICES, HRP2WalkEnv, RewardWeights
 from envs.robot import (SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, mj_to_pin,
                         torque_limits)
 from tests.test_scripts_smoke import _video_frames
@@ -332,7 +332,8 @@ def test_dataset_episode_observations_and_labels_replay_in_the_env():
 class _Flail:
     """A policy that saturates every joint: the robot falls within a few steps."""
 
-    def predict(self, obs, deterministic=True):
+    def predict(self, obs, deterministic=False):
+        assert deterministic is True and np.shape(obs) == (OBS_DIM,)  # asked as documented
         return np.ones(12, np.float32), None
 
 
@@ -893,7 +894,7 @@ def _my_episode(reference, seed, policy, steps):
     obs, info = env.reset(seed=seed)
     infos, ret, done = [], 0.0, False
     while not done:
-        action = env.expert_action() if policy is None else policy.predict(obs)[0]
+        action = env.expert_action() if policy is None else policy.predict(obs, deterministic=True)[0]
         obs, reward, terminated, truncated, info = env.step(action)
         infos.append(info)
         ret += reward
@@ -939,6 +940,7 @@ def test_evaluation_metrics_equal_their_definitions(tmp_path):
     expert = evaluate("expert", walks[:1], episodes=1, env_kwargs={"max_episode_steps": 5})
     assert expert["summary"]["completion_rate"] == 1.0 and expert["summary"]["falls"] == 0
     table = markdown_table([results, expert]).splitlines()
+    assert table[0].count("|") == table[1].count("|") == 9 and set(table[1]) == {"|", "-"}
     assert table[2].startswith("| expert | 100 % (1) | 0 |")
     s = results["summary"]
     assert table[3] == (f"| _Flail | {100 * s['completion_rate']:.0f} % (4) | {s['falls']} | "
@@ -1090,3 +1092,37 @@ def test_from_episodes_casts_and_refuses_nothing():
     assert d.episode_ids.dtype.kind == "i" and list(d.episode_ids) == [0, 0, 0, 1, 1, 1]
     with pytest.raises(ValueError, match="^no episodes$"):
         from_episodes([])
+
+
+def test_evaluation_figure_plots_each_policys_rates_per_walk(tmp_path, monkeypatch):
+    """``plot_results``: one bar group per walk, one bar per policy (centred on the walk, 0.8
+    wide in all), heights the per-walk completion rate and CoM RMS [cm], labelled."""
+    import planner.plots
+    from policies.evaluation import plot_results
+    shown = {}
+
+    def keep(fig, path, dpi=120):
+        shown["fig"], shown["dpi"] = fig, dpi
+        return planner.plots.__dict__["_saved"](fig, path, dpi=dpi)
+
+    monkeypatch.setitem(planner.plots.__dict__, "_saved", planner.plots.save_figure)
+    monkeypatch.setattr(planner.plots, "save_figure", keep)
+    results = [{"policy": name, "walks": [{"summary": {"completion_rate": c, "com_rms_m": r}}
+                                          for c, r in walks]}
+               for name, walks in (("expert", [(1.0, 0.002), (0.5, 0.004), (0.25, 0.001)]),
+                                   ("clone", [(0.75, 0.010), (0.0, 0.020), (1.0, 0.003)]))]
+    path = plot_results(results, tmp_path / "fig" / "per_walk.png")
+    assert path == tmp_path / "fig" / "per_walk.png" and path.read_bytes()[:4] == b"\x89PNG"
+    completion, com = shown["fig"].axes
+    assert completion.get_ylabel() == "completion rate" and com.get_ylabel() == "CoM RMS error [cm]"
+    assert completion.get_xlabel() == com.get_xlabel() == "walk"
+    for ax, key, scale in ((completion, "completion_rate", 1.0), (com, "com_rms_m", 100.0)):
+        bars = ax.patches
+        assert len(bars) == 6
+        for i, r in enumerate(results):
+            for w, walk in enumerate(r["walks"]):
+                bar = bars[3 * i + w]
+                assert bar.get_height() == pytest.approx(scale * walk["summary"][key])
+                assert bar.get_width() == pytest.approx(0.4)
+                assert bar.get_x() + bar.get_width() / 2 == pytest.approx(w + (i - 0.5) * 0.4)
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["expert", "clone"]
