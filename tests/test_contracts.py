@@ -939,6 +939,11 @@ def test_evaluation_metrics_equal_their_definitions(tmp_path):
     # the expert walks where the flailing policy falls; the table lists the expert first
     expert = evaluate("expert", walks[:1], episodes=1, env_kwargs={"max_episode_steps": 5})
     assert expert["summary"]["completion_rate"] == 1.0 and expert["summary"]["falls"] == 0
+    assert expert["walks"][0]["episodes"][0]["steps"] == 5  # the env keywords are passed on
+    with pytest.raises(ValueError, match="episodes must be >= 1, got 0"):
+        evaluate("expert", walks, episodes=0)
+    with pytest.raises(ValueError, match="no references to evaluate on"):
+        evaluate("expert", [])
     table = markdown_table([results, expert]).splitlines()
     assert table[0].count("|") == table[1].count("|") == 9 and set(table[1]) == {"|", "-"}
     assert table[2].startswith("| expert | 100 % (1) | 0 |")
