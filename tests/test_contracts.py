@@ -1013,6 +1013,10 @@ def test_demonstrations_concatenate_save_and_load(tmp_path, monkeypatch):
         for field in ("observations", "labels", "episode_ids"):
             np.testing.assert_array_equal(getattr(loaded, field), getattr(both, field))
             assert getattr(loaded, field).dtype == getattr(both, field).dtype
+    np.savez(tmp_path / "pickled.npz", observations=np.array([{"not": "numbers"}], dtype=object),
+             labels=both.labels, episode_ids=both.episode_ids)
+    with pytest.raises(ValueError, match="allow_pickle"):  # never unpickles what it reads
+        Demonstrations.load(tmp_path / "pickled.npz")
     np.savez(tmp_path / "other.npz", observations=both.observations)
     with pytest.raises(ValueError, match=r"is not a Demonstrations file: it lacks \['episode_ids', 'labels'\]"):
         Demonstrations.load(tmp_path / "other.npz")
