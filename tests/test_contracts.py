@@ -444,12 +444,28 @@ def test_dagger_resume_keeps_the_initial_demonstrations(tmp_path):
                                   first.dataset.observations[len(initial):])
     # every round's episodes are new episodes, after the initial ones
     assert resumed.dataset.n_episodes == initial.n_episodes + 2
+    assert resumed.rounds[0] == first.rounds[0]  # round 0 read back, not re-run
+    assert 0.0 < resumed.rounds[1]["wall_s"] < 600.0
+    config = resumed.model.training_config
+    assert config["algo"] == "dagger" and config["rounds_done"] == 2
+    assert config["dagger"]["rounds"] == 2 and config["dagger_refit"]["net_arch"] == [8]
+    with np.load(out / "round_001" / "data.npz") as data:
+        assert len(data["qpos"]) == len(data["qvel"]) == len(data["time"]) == n1
+        np.testing.assert_array_equal(data["observations"][:, OBS_SLICES["joint_angles"]],
+                                      data["qpos"][:, 7:])
+        np.testing.assert_array_equal(data["observations"][:, OBS_SLICES["joint_velocities"]],
+                                      data["qvel"][:, 6:])
+    with pytest.raises(ValueError, match=r"round_000 was written by a run with dagger=.*use another --out"):
+        run_dagger(env, init, out, DAggerConfig(rounds=2, episodes_per_round=1, beta0=0.9), tiny,
+                   initial=initial)
     saved = json.loads((out / "round_001" / "round.json").read_text())
     assert saved["initial_states"] == len(initial) and saved["states_added"] == n1
     assert saved["aggregate_states"] == len(initial) + n0 + n1 and saved["init"] == str(init)
     # without initial demonstrations, in a new nested folder holding a killed run's leftover
     fresh = tmp_path / "nested" / "run"
     (fresh / "round_000.tmp").mkdir(parents=True)
+    assert run_dagger(env, init, tmp_path / "a" / "b", DAggerConfig(rounds=1, episodes_per_round=1),
+                      tiny).rounds[0]["initial_states"] == 0  # (a folder two levels deep)
     alone = run_dagger(env, init, fresh, DAggerConfig(rounds=1, episodes_per_round=1), tiny,
                        progress=True)
     assert not (fresh / "round_000.tmp").exists() and (fresh / "round_000" / "model.zip").exists()
