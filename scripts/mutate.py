@@ -61,8 +61,10 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     # the env: its reward, observation and termination (HRP2WalkEnv._observe, _bad_contact,
     # step's termination and truncation, RewardWeights)
     "hrp2_walk": ("envs/hrp2_walk.py", "envs.hrp2_walk.x*_observe*", (
-        "tests/test_contracts.py", "tests/test_env.py", "tests/test_env_options.py", "-k",
-        "reward or shin or tilt or falling or observation or start_time or truncat")),
+        "tests/test_contracts.py", "tests/test_env.py", "tests/test_env_options.py",
+        "tests/test_expert.py", "-k", "reward or shin or tilt or falling or observation or "
+        "start_time or truncat or pd_mode or residual or push or expert_status or step_after or "
+        "action")),
     # the expert's QP assembly: the cone, the KKT shortcut's check and the QP's rows
     "expert": ("envs/expert.py", "envs.expert.x*_feasible*", (
         "tests/test_contracts.py", "tests/test_expert.py", "-k",
