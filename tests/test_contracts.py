@@ -339,18 +339,23 @@ class _Flail:
 
 def test_a_falling_policy_is_counted_as_fallen_not_completed():
     from envs.default_reference import default_reference_path
-    from policies.evaluation import evaluate, run_episode
+    from policies.evaluation import evaluate, load_policy, run_episode
     env = HRP2WalkEnv(expert_solver=SOLVER)
-    result, _ = run_episode(env, _Flail(), seed=0)
-    assert result["fell"] and not result["completed"]
+    result, _ = run_episode(env, load_policy(_Flail()), seed=0)
+    assert result["fell"] and not result["completed"] and not result["success"]
     assert result["duration_s"] < env.reference.duration - env.dt
     results = evaluate(_Flail(), [default_reference_path()], episodes=2, seed=0)
     summary = results["summary"]
     assert summary["falls"] == 2 and summary["completion_rate"] == 0.0
+    assert summary["success_rate"] == 0.0
     assert all(not e["completed"] and e["fell"] for e in results["walks"][0]["episodes"])
     # and the expert on the same walk completes (the flags are not constant)
-    result, _ = run_episode(HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=10), None, seed=0)
-    assert result["completed"] and not result["fell"]
+    result, _ = run_episode(HRP2WalkEnv(expert_solver=SOLVER), load_policy("expert"), seed=0)
+    assert result["completed"] and result["success"] and not result["fell"]
+    # an episode cut short by a step limit is not a completed walk
+    result, _ = run_episode(HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=10),
+                            load_policy("expert"), seed=0)
+    assert not result["completed"] and not result["fell"] and not result["success"]
 
 
 def test_dataset_with_a_fall_flags_it_in_arrays_metadata_and_summary(tmp_path, monkeypatch):
@@ -828,7 +833,7 @@ def _independent_audit(model, reference, mu=0.7, half_size=SOLE_HALF_SIZE):
                        default=0.0)
     speed_at = max([np.linalg.norm(pos[k, i] - pos[k - 1, i]) / dt for k, i in touch], default=0.0)
 
-    def cone(wrenches):
+    def cone(wrenches, rotations):
         worst = 0.0
         for k in range(len(wrenches)):
             for i in (0, 1):
@@ -836,13 +841,17 @@ def _independent_audit(model, reference, mu=0.7, half_size=SOLE_HALF_SIZE):
                 if not c[k, i]:
                     worst = max(worst, float(np.abs(w).max()))
                     continue
-                wc = crocoddyl.WrenchCone(rot[k, i], mu, np.array([2 * half_size[0], 2 * half_size[1]]),
-                                          4, True)
+                wc = crocoddyl.WrenchCone(rotations[k, i], mu,
+                                          np.array([2 * half_size[0], 2 * half_size[1]]), 4, True)
                 aw = wc.A @ w
                 worst = max(worst, float(np.max(aw - wc.ub)), float(np.max(wc.lb - aw)))
         return worst
 
     c_com, c_h = np.asarray(reference.centroidal_com), np.asarray(reference.centroidal_momentum)
+    tau = np.asarray(reference.tau)
+    fz = np.asarray(reference.wrenches)[:, :, 2]  # world z: the floor's normal
+    weight = 9.81 * sum(inertia.mass for inertia in model.inertias)
+    jumps = [float(np.abs(tau[k + 1] - tau[k]).max()) for k in range(n - 1)]
     knees = [model.joints[model.getJointId(j)].idx_q for j in ("RLEG_JOINT3", "LLEG_JOINT3")]
     return {
         "min_knee_flexion": float(q[:, knees].min()),
@@ -855,10 +864,23 @@ def _independent_audit(model, reference, mu=0.7, half_size=SOLE_HALF_SIZE):
                                      / np.linalg.norm(h[:, :3], axis=1).max()),
         "angular_momentum_gap": float(np.linalg.norm(c_h[:, 3:] - h[:, 3:], axis=1).max()
                                       / np.linalg.norm(h[:, 3:], axis=1).max()),
-        "cone_violation": cone(np.asarray(reference.wrenches)),
-        "centroidal_cone_violation": cone(np.asarray(reference.centroidal_wrenches)),
+        "cone_violation": cone(np.asarray(reference.wrenches), rot),
+        # the centroidal model's soles are the gait's, stored in the reference
+        "centroidal_cone_violation": cone(np.asarray(reference.centroidal_wrenches),
+                                          np.asarray(reference.sole_rotations)),
         "stored_com_error": float(np.abs(com - np.asarray(reference.com)).max()),
         "stored_momentum_error": float(np.abs(h - np.asarray(reference.momentum)).max()),
+        "joint_range_margin": min(min(float(q[k, j] - model.lowerPositionLimit[j]),
+                                      float(model.upperPositionLimit[j] - q[k, j]))
+                                  for k in range(n + 1) for j in range(7, model.nq)),
+        "torque_limit_margin": min(float(model.effortLimit[6 + j] - abs(tau[k, j]))
+                                   for k in range(n) for j in range(tau.shape[1])),
+        "liftoff_force_fraction": max([fz[k, i] for k in range(n) for i in (0, 1)
+                                       if c[k, i] and not c[k + 1, i]], default=0.0) / weight,
+        "touchdown_force_fraction": max([fz[k, i] for k in range(1, n) for i in (0, 1)
+                                         if c[k, i] and not c[k - 1, i]], default=0.0) / weight,
+        "max_torque_jump": max(jumps),
+        "max_torque_jump_knot": int(np.argmax(jumps)),
     }
 
 
@@ -915,10 +937,22 @@ def _my_episode(reference, seed, policy, steps):
         infos.append(info)
         ret += reward
         done = terminated or truncated
-    return {"seed": seed, "completed": bool(truncated and not terminated), "fell": bool(terminated),
+    ref = env.reference
+    end = np.asarray(ref.q[-1])
+    final_error = float(np.linalg.norm(env.data.qpos[:3] - end[:3]))
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, env.data.qpos[3:7])
+    heading = math.atan2(rotation[3], rotation[0])  # R[1, 0], R[0, 0]: the x axis's heading
+    heading_ref = math.atan2(pin.Quaternion(end[6], *end[3:6]).matrix()[1, 0],
+                             pin.Quaternion(end[6], *end[3:6]).matrix()[0, 0])
+    heading_error = math.degrees(abs(math.remainder(heading - heading_ref, 2 * math.pi)))
+    reached = bool(truncated and not terminated and ref.duration - info["time"] < env.dt)
+    return {"seed": seed, "completed": reached, "fell": bool(terminated),
+            "success": reached and final_error <= 0.05 and heading_error <= 10.0,
             "steps": len(infos), "duration_s": info["time"] - info["start_time"],
             "com_rms_m": math.sqrt(np.mean([i["com_error_m"] ** 2 for i in infos])),
-            "final_position_error_m": info["base_position_error_m"], "return": ret,
+            "final_position_error_m": final_error, "final_heading_error_deg": heading_error,
+            "return": ret,
             "joint_error_rad": np.mean([i["joint_error_rad"] for i in infos]),
             "sole_error_m": np.mean([i["sole_error_m"] for i in infos]),
             "base_orientation_error_rad": np.mean([i["base_orientation_error_rad"] for i in infos])}
@@ -953,21 +987,24 @@ def test_evaluation_metrics_equal_their_definitions(tmp_path):
     _check_summary(results["summary"], everything)
     assert set(METRICS) <= set(results["summary"])
     # the expert walks where the flailing policy falls; the table lists the expert first
-    expert = evaluate("expert", walks[:1], episodes=1, env_kwargs={"max_episode_steps": 5})
-    assert expert["summary"]["completion_rate"] == 1.0 and expert["summary"]["falls"] == 0
-    assert expert["walks"][0]["episodes"][0]["steps"] == 5  # the env keywords are passed on
-    with pytest.raises(ValueError, match="episodes must be >= 1, got 0"):
+    cut = evaluate("expert", walks[:1], episodes=1, env_kwargs={"max_episode_steps": 5})
+    assert cut["walks"][0]["episodes"][0]["steps"] == 5  # the env keywords are passed on
+    assert cut["summary"]["completion_rate"] == 0.0 and cut["summary"]["falls"] == 0  # cut short
+    expert = evaluate("expert", walks[:1], episodes=1)
+    assert expert["summary"]["success_rate"] == 1.0 and expert["summary"]["falls"] == 0
+    with pytest.raises(ValueError, match="episodes must be an integer >= 1, got 0"):
         evaluate("expert", walks, episodes=0)
     with pytest.raises(ValueError, match="no references to evaluate on"):
         evaluate("expert", [])
     table = markdown_table([results, expert]).splitlines()
-    assert table[0].count("|") == table[1].count("|") == 9 and set(table[1]) == {"|", "-"}
-    assert table[2].startswith("| expert | 100 % (1) | 0 |")
-    s = results["summary"]
-    assert table[3] == (f"| _Flail | {100 * s['completion_rate']:.0f} % (4) | {s['falls']} | "
-                        f"{100 * s['com_rms_m']:.2f} | {100 * s['final_position_error_m']:.2f} | "
-                        f"{s['mean_return']:.1f} | {s['joint_error_rad']:.3f} | "
-                        f"{100 * s['sole_error_m']:.2f} |")
+    assert table[0].count("|") == table[1].count("|") == 10 and set(table[1]) == {"|", "-"}
+    assert table[2].startswith("| expert | nominal | straight | 100 % (1/1; 21-100 %) | 100 % | 0 |")
+    s = results["families"]["straight"]
+    assert s["episodes"] == 4 and s["success_count"] == 0
+    assert table[3] == (f"| _Flail | nominal | straight | 0 % (0/4; 0-49 %) | "
+                        f"{100 * s['completion_rate']:.0f} % | {s['falls']} | "
+                        f"{100 * s['final_position_error_m']:.1f} | "
+                        f"{s['final_heading_error_deg']:.1f} | {100 * s['com_rms_m']:.2f} |")
     png = plot_results([results, expert], tmp_path / "per_walk.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
 
@@ -975,22 +1012,29 @@ def test_evaluation_metrics_equal_their_definitions(tmp_path):
 def _check_summary(summary, episodes):
     assert summary["episodes"] == len(episodes)
     assert summary["completion_rate"] == pytest.approx(np.mean([e["completed"] for e in episodes]))
+    assert summary["success_count"] == sum(e["success"] for e in episodes)
     assert summary["falls"] == sum(e["fell"] for e in episodes)
     assert summary["mean_return"] == pytest.approx(np.mean([e["return"] for e in episodes]))
-    for key in ("com_rms_m", "final_position_error_m", "joint_error_rad", "sole_error_m",
-                "base_orientation_error_rad", "duration_s"):
+    for key in ("com_rms_m", "final_position_error_m", "final_heading_error_deg",
+                "joint_error_rad", "sole_error_m", "base_orientation_error_rad", "duration_s"):
         assert summary[key] == pytest.approx(np.mean([e[key] for e in episodes])), key
 
 
 def test_load_policy_names_and_loads(tmp_path):
     from policies.bc import BCConfig, train_bc
     from policies.evaluation import load_policy
-    assert load_policy("expert") == ("expert", None)
+    expert = load_policy("expert")
+    assert (expert.name, expert.action_mode) == ("expert", "torque")
+    assert load_policy("open_loop_pd").action_mode == "pd"
     with pytest.raises(FileNotFoundError, match="missing.zip does not exist"):
         load_policy(str(tmp_path / "missing.zip"))
-    flail = _Flail()
-    assert load_policy(flail) == ("_Flail", flail)
+    with pytest.raises(ValueError, match="policy must be one of"):
+        load_policy(42)
     env = HRP2WalkEnv()
+    env.reset(seed=0)
+    flail = load_policy(_Flail())
+    assert flail.name == "_Flail"
+    np.testing.assert_array_equal(flail.start(env, None)(np.zeros(OBS_DIM)), np.ones(12))
     demos = _toy_demos(2, 5, env.observation_space.shape[0], offset=0.0, seed=0)
     model = train_bc(demos.observations, demos.labels, demos.episode_ids,
                      BCConfig(net_arch=(4,), max_epochs=1), env=env).model
@@ -999,10 +1043,11 @@ def test_load_policy_names_and_loads(tmp_path):
     model.save(str(tmp_path / "clone.zip"))
     obs = demos.observations[:3]
     for path, name in ((tmp_path / "run7" / "model.zip", "run7"), (tmp_path / "clone.zip", "clone")):
-        got_name, loaded = load_policy(path)
-        assert got_name == name
-        np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
-                                      model.predict(obs, deterministic=True)[0])
+        loaded = load_policy(path)
+        assert loaded.name == name and loaded.action_mode == "torque"
+        act = loaded.start(env, obs[0])
+        for o in obs:
+            np.testing.assert_array_equal(act(o), model.predict(o, deterministic=True)[0])
 
 
 # ---------------------------------------------------------------------- demonstrations, DAgger
@@ -1041,9 +1086,10 @@ def test_demonstrations_concatenate_save_and_load(tmp_path, monkeypatch):
     # anything else is a Minari dataset id
     import policies.data
     asked = []
-    monkeypatch.setattr(policies.data, "load_minari", lambda name: asked.append(name) or a)
+    monkeypatch.setattr(policies.data, "load_minari", lambda name, root=None: asked.append((name, root)) or a)
     assert load_demonstrations(Path("hrp2walk/admm-expert-v0")) is a
-    assert asked == ["hrp2walk/admm-expert-v0"]
+    assert load_demonstrations("hrp2walk/admm-expert-v0", tmp_path) is a
+    assert asked == [(Path("hrp2walk/admm-expert-v0"), None), ("hrp2walk/admm-expert-v0", tmp_path)]
 
 
 def test_dagger_settings_and_the_mixture():
@@ -1121,7 +1167,7 @@ def test_from_episodes_casts_and_refuses_nothing():
 
 def test_evaluation_figure_plots_each_policys_rates_per_walk(tmp_path, monkeypatch):
     """``plot_results``: one bar group per walk, one bar per policy (centred on the walk, 0.8
-    wide in all), heights the per-walk completion rate and CoM RMS [cm], labelled."""
+    wide in all), heights the per-walk success rate and final base error [cm], labelled."""
     import planner.plots
     from policies.evaluation import plot_results
     shown = {}
@@ -1132,16 +1178,16 @@ def test_evaluation_figure_plots_each_policys_rates_per_walk(tmp_path, monkeypat
 
     monkeypatch.setitem(planner.plots.__dict__, "_saved", planner.plots.save_figure)
     monkeypatch.setattr(planner.plots, "save_figure", keep)
-    results = [{"policy": name, "walks": [{"summary": {"completion_rate": c, "com_rms_m": r}}
+    results = [{"policy": name, "walks": [{"summary": {"success_rate": c, "final_position_error_m": r}}
                                           for c, r in walks]}
                for name, walks in (("expert", [(1.0, 0.002), (0.5, 0.004), (0.25, 0.001)]),
                                    ("clone", [(0.75, 0.010), (0.0, 0.020), (1.0, 0.003)]))]
     path = plot_results(results, tmp_path / "fig" / "per_walk.png")
     assert path == tmp_path / "fig" / "per_walk.png" and path.read_bytes()[:4] == b"\x89PNG"
     completion, com = shown["fig"].axes
-    assert completion.get_ylabel() == "completion rate" and com.get_ylabel() == "CoM RMS error [cm]"
+    assert completion.get_ylabel() == "success rate" and com.get_ylabel() == "final base error [cm]"
     assert completion.get_xlabel() == com.get_xlabel() == "walk"
-    for ax, key, scale in ((completion, "completion_rate", 1.0), (com, "com_rms_m", 100.0)):
+    for ax, key, scale in ((completion, "success_rate", 1.0), (com, "final_position_error_m", 100.0)):
         bars = ax.patches
         assert len(bars) == 6
         for i, r in enumerate(results):
@@ -1150,4 +1196,5 @@ def test_evaluation_figure_plots_each_policys_rates_per_walk(tmp_path, monkeypat
                 assert bar.get_height() == pytest.approx(scale * walk["summary"][key])
                 assert bar.get_width() == pytest.approx(0.4)
                 assert bar.get_x() + bar.get_width() / 2 == pytest.approx(w + (i - 0.5) * 0.4)
-        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["expert", "clone"]
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        assert [t for t in labels if t != "success tolerance"] == ["expert (nominal)", "clone (nominal)"]
