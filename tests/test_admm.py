@@ -431,12 +431,14 @@ def test_admm_trades_objective_3a_for_its_own_fixed_point(planner, admm, hierarc
 
 @pytest.mark.slow
 @pytest.mark.parametrize("gait", [
-    pytest.param(GaitParameters(step_length=0.8), marks=pytest.mark.xfail(strict=True, reason=(
-        "goal not met: knees 0.19 rad, stance drift 2.2 mm (the plan holds the CoM height at the "
-        "0.4 m double supports; strong tracking drags the soles)")), id="step0.8"),
+    pytest.param(GaitParameters(step_length=0.8), marks=pytest.mark.xfail(
+        strict=True, raises=PlanningError, reason=(
+            "goal not met: no plan (the strong-tracking whole-body solve does not converge in "
+            "100 FDDP iterations under the joint and torque barriers)")), id="step0.8"),
     pytest.param(GaitParameters(n_steps=4, step_length=0.30), id="4x0.30m"),
     pytest.param(GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
-                 marks=pytest.mark.xfail(strict=True, reason="goal not met: stance drift 0.81 mm"),
+                 marks=pytest.mark.xfail(strict=True, raises=AssertionError,
+                                         reason="goal not met: stance drift 0.82 mm"),
                  id="3x0.50m-fast"),
     pytest.param(GaitParameters(n_steps=6, turn=15.0, step_width=0.20), id="turn90"),
 ])
