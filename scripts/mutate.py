@@ -40,12 +40,16 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "fewer_than_two or truncated_reference or hash_mismatch or round_trip or missing_key or "
         "edge_of_the_checks",
         "tests/test_env.py", "tests/test_reference.py")),
-    "consensus": ("planner/consensus.py", "planner.consensus.*", ("tests/test_admm.py",)),
+    "consensus": ("planner/consensus.py", "planner.consensus.*", (
+        "tests/test_admm.py", "-k", "consensus_norms or consensus_arithmetic or "
+        "residuals_are_boyds or boyd_tolerances or residual_balancing")),
     "audit": ("planner/audit.py", "planner.audit.*", (
         "tests/test_contracts.py", "tests/test_scripts_smoke.py", "tests/test_walk_physics.py", "-k",
         "audit")),
     "evaluation": ("policies/evaluation.py", "policies.evaluation.*", (
-        "tests/test_contracts.py", "-k", "falling_policy or evaluation or load_policy")),
+        "tests/test_contracts.py", "tests/test_evaluation.py", "-k",
+        "falling_policy or evaluation or load_policy or wilson or family or success or "
+        "stand_still or expert_succeeds or open_loop or modes or table")),
     "data": ("policies/data.py", "policies.data.*", (
         "tests/test_contracts.py", "tests/test_policies.py", "-k",
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "

@@ -285,6 +285,42 @@ def test_consensus_norms_weigh_each_part_by_its_own_penalty():
     assert x.part_norms(RHO, DT)[2] != pytest.approx(np.sqrt(0.5 * 1e-2 * 1e4))
 
 
+def test_consensus_arithmetic_shapes_stats_and_copy_by_hand():
+    """Φ sums and differences part by part, refuses a wrong shape in any part (naming the
+    shapes), reports the max and RMS of each part's pointwise norm in physical units, and
+    copies deeply."""
+    a, b = Consensus.zeros(2), Consensus.zeros(2)
+    a.com[0] = (3.0, 4.0, 0.0)  # |c_0| = 5 m
+    a.momentum[1, :3] = (0.0, 6.0, 8.0)  # |h_1| = 10 kg m/s
+    a.momentum[2, 3:] = (1.0, 2.0, 2.0)  # |L_2| = 3 kg m^2/s
+    a.wrenches[1, 0, :3] = (0.0, 0.0, 12.0)  # 12 N on the left sole at interval 1
+    a.wrenches[0, 1, 3:] = (1.0, 2.0, 2.0)  # 3 N m on the right sole at interval 0
+    b.com[:] = 1.0
+    b.momentum[:] = 2.0
+    b.wrenches[:] = -1.0
+    total, diff = a + b, a - b
+    for name in ("com", "momentum", "wrenches"):
+        np.testing.assert_array_equal(getattr(total, name), getattr(a, name) + getattr(b, name))
+        np.testing.assert_array_equal(getattr(diff, name), getattr(a, name) - getattr(b, name))
+    stats = a.stats()
+    assert stats == pytest.approx({
+        "com_max": 5.0, "com_rms": np.sqrt(25.0 / 3),
+        "linear_momentum_max": 10.0, "linear_momentum_rms": np.sqrt(100.0 / 3),
+        "angular_momentum_max": 3.0, "angular_momentum_rms": np.sqrt(9.0 / 3),
+        "force_max": 12.0, "force_rms": np.sqrt(144.0 / 4),
+        "torque_max": 3.0, "torque_rms": np.sqrt(9.0 / 4)}, rel=1e-12)
+    c = a.copy()
+    c.com[0, 0] = c.momentum[1, 1] = c.wrenches[1, 0, 2] = -7.0
+    assert a.com[0, 0] == 3.0 and a.momentum[1, 1] == 6.0 and a.wrenches[1, 0, 2] == 12.0
+    assert a.n_knots == 2
+    for bad in (dict(com=np.zeros((3, 2))), dict(momentum=np.zeros((3, 5))),
+                dict(wrenches=np.zeros((2, 1, 6))), dict(wrenches=np.zeros((3, 2, 6)))):
+        parts = {"com": np.zeros((3, 3)), "momentum": np.zeros((3, 6)),
+                 "wrenches": np.zeros((2, 2, 6)), **bad}
+        with pytest.raises(ValueError, match=r"consensus shapes must be .*got \("):
+            Consensus(**parts)
+
+
 def test_residuals_are_boyds_in_the_scaled_variables():
     """r = ‖Φ_c − Φ_l‖, s = ‖σ (Φ_l − Φ_l_previous)‖, per part, by hand."""
     phi_c, phi_l, previous = _one_interval(2.0, 1.0, 10.0), _one_interval(1.0, 1.0, 7.0), _one_interval(1.0, 3.0, 7.0)
