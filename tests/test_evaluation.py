@@ -132,3 +132,48 @@ def test_bench_policy_times_policy_and_expert_on_the_same_states(tmp_path):
     for key in ("expert_qp", "policy_predict", "policy_forward"):
         assert saved[key]["calls"] == result["states"] == steps
         assert 0 < saved[key]["median_us"] <= saved[key]["p99_us"] <= saved[key]["max_us"]
+
+
+def test_families_tables_and_summaries_by_hand(tmp_path):
+    """Named families (one name for all, or per walk), the table's family order with its "all"
+    row, a summary's rates, and the heading difference across ±180°."""
+    import shutil
+    from policies.evaluation import _angle_difference, summarise
+    a, b = tmp_path / "a.npz", tmp_path / "b.npz"
+    shutil.copy(default_reference_path(), a)
+    shutil.copy(default_reference_path(), b)
+    named = evaluate("stand_still", [a, b], families={str(b): "out_of_distribution"})
+    assert [w["family"] for w in named["walks"]] == ["straight", "out_of_distribution"]
+    assert set(named["families"]) == {"straight", "out_of_distribution"}
+    assert all(s["episodes"] == 1 for s in named["families"].values())
+    one = evaluate("stand_still", [a], families="sideways", condition="randomized")
+    assert one["walks"][0]["family"] == "sideways" and one["condition"] == "randomized"
+    rows = markdown_table([named, one]).splitlines()[2:]
+    assert [r.split("|")[2:4] for r in rows] == [
+        [" nominal ", " straight "], [" nominal ", " out_of_distribution "], [" nominal ", " all "],
+        [" randomized ", " sideways "]]
+    episodes = [{"success": s, "completed": True, "fell": False, "final_position_error_m": 0.01 * i,
+                 "final_heading_error_deg": 1.0, "com_rms_m": 0.01, "return": 1.0,
+                 "joint_error_rad": 0.1, "sole_error_m": 0.01, "base_orientation_error_rad": 0.1,
+                 "duration_s": 1.0} for i, s in enumerate((True, False, True, False))]
+    s = summarise(episodes)
+    assert s["success_count"] == 2 and s["success_rate"] == 0.5
+    assert s["success_ci95"] == pytest.approx(list(wilson_interval(2, 4)))
+    assert s["final_position_error_m"] == pytest.approx(0.015)
+    with pytest.raises(ValueError, match="no episodes to summarise"):
+        summarise([])
+    assert math.degrees(_angle_difference(math.radians(179.0), math.radians(-179.0))) == pytest.approx(2.0)
+    assert math.degrees(_angle_difference(3.0, -3.0)) == pytest.approx(math.degrees(2 * math.pi - 6.0))
+    ref = load_default_reference()
+    ref.meta["gait"] = {**ref.meta["gait"], "turn": 0.5}
+    assert walk_family(ref) == "turning"
+    with pytest.raises(ValueError, match="episodes must be an integer"):
+        evaluate("expert", [a], episodes=1.5)
+
+
+def test_an_episode_cut_short_near_the_end_is_not_a_completed_walk():
+    from envs.hrp2_walk import HRP2WalkEnv
+    from policies.evaluation import load_policy, run_episode
+    steps = round(load_default_reference().duration / 0.02)
+    result, _ = run_episode(HRP2WalkEnv(max_episode_steps=steps - 5), load_policy("expert"), seed=0)
+    assert not result["fell"] and not result["completed"] and not result["success"]
