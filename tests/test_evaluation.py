@@ -177,3 +177,22 @@ def test_an_episode_cut_short_near_the_end_is_not_a_completed_walk():
     steps = round(load_default_reference().duration / 0.02)
     result, _ = run_episode(HRP2WalkEnv(max_episode_steps=steps - 5), load_policy("expert"), seed=0)
     assert not result["fell"] and not result["completed"] and not result["success"]
+
+
+def test_stand_still_pd_is_the_documented_joint_pd_on_the_first_posture():
+    """τ = K_p (q_first − q) − K_d q̇ with the env's gains, normalised by τ_max and clipped."""
+    from envs.hrp2_walk import HRP2WalkEnv
+    from policies.evaluation import load_policy
+    env = HRP2WalkEnv()
+    obs, _ = env.reset(seed=0)
+    controller = load_policy("stand_still")
+    act = controller.start(env, obs)
+    q_first = env.data.qpos[7:].copy()
+    rng = np.random.default_rng(0)
+    for scale in (0.002, 0.05):  # inside and beyond the torque limits
+        env.data.qpos[7:] = q_first + rng.normal(0.0, scale, q_first.shape)
+        env.data.qvel[6:] = rng.normal(0.0, 20 * scale, q_first.shape)
+        tau = env.kp * (q_first - env.data.qpos[7:]) - env.kd * env.data.qvel[6:]
+        expected = np.clip(tau / env.tau_max, -1.0, 1.0)
+        np.testing.assert_allclose(act(obs), expected, rtol=1e-6, atol=1e-7)
+    assert 0 < np.abs(expected).max() <= 1.0
