@@ -55,7 +55,7 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "bc_demonstration or bc_normalisation or dagger_resume or minari or "
         "demonstrations_label or concatenate_save or from_episodes")),
     "dagger": ("policies/dagger.py", "policies.dagger.*", (
-        "tests/test_contracts.py", "-k", "dagger")),
+        "tests/test_contracts.py", "tests/test_policies.py", "-k", "dagger")),
     "walk": ("demos/walk.py", "demos.walk.*", (
         "tests/test_contracts.py", "tests/test_demos.py", "-k",
         "dataset or distribution or invalid_gait")),
