@@ -205,6 +205,9 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
             saved = json.loads((folder / "round.json").read_text())
             run = {"dagger": _jsonable(asdict(config)), "initial_states": n_initial,
                    "init": str(init_model_path), "validation_walks": validation_walks}
+            # a round written without validation walks has no "validation_walks": None, so
+            # that a run with them does not pick its best round among unscored ones
+            saved.setdefault("validation_walks", None)
             for key, value in run.items():
                 if key in saved and saved[key] != value and not (key == "dagger" and _same_but_rounds(
                         saved[key], value)):

@@ -223,7 +223,7 @@ def run_episode(env, controller: Controller, seed: int, criteria: SuccessCriteri
     # the end is reached when less than one control step of the reference is left
     reached_end = bool(truncated and not terminated
                        and info["time"] > reference.duration - u.dt - 1e-9)
-    completed = reached_end and not terminated
+    completed = reached_end
     success = (completed and final_position_error <= criteria.position_tolerance_m
                and final_heading_error <= criteria.heading_tolerance_deg)
     return {"seed": int(seed), "success": bool(success), "completed": bool(completed),

@@ -160,6 +160,19 @@ def test_dagger_keeps_the_round_best_on_the_validation_walks(bc_zip, tmp_path, m
     last = PPO.load(str(tmp_path / "dagger" / "round_002" / "model.zip"), device="cpu")
     assert any(not torch.equal(a, b) for a, b in zip(result.model.policy.parameters(),
                                                        last.policy.parameters()))
+    # resuming without the validation walks (or a run without them with them) is refused:
+    # the best round would be chosen among unscored rounds
+    with pytest.raises(ValueError, match="validation_walks"):
+        dagger.run_dagger(env, path, tmp_path / "dagger", cfg, refit)
+    dagger.run_dagger(env, path, tmp_path / "plain", dagger.DAggerConfig(
+        rounds=1, episodes_per_round=1, seed=0), refit)  # writes round 0 unscored
+    saved = tmp_path / "plain" / "round_000" / "round.json"  # as a round of earlier code wrote it
+    saved.write_text(json.dumps({k: v for k, v in json.loads(saved.read_text()).items()
+                                 if k != "validation_walks"}))
+    with pytest.raises(ValueError, match="validation_walks"):
+        dagger.run_dagger(env, path, tmp_path / "plain", dagger.DAggerConfig(
+            rounds=2, episodes_per_round=1, seed=0), refit,
+            validation_references=[default_reference_path()], validation_episodes=2)
     # ties are broken by survival, then by CoM tracking
     assert dagger._validation_score({"round": 0, "validation": {
         "success_rate": 0.5, "completion_rate": 1.0, "com_rms_m": 0.01}}) == (0.5, 1.0, -0.01, 0)
