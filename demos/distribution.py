@@ -142,5 +142,24 @@ class WalkDistribution:
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
 
+    @classmethod
+    def from_file(cls, path) -> "WalkDistribution":
+        """The defaults with the fields a JSON file names overridden (ranges as ``[low, high]``),
+        the format of ``scripts/generate_dataset.py --distribution``; ``ValueError`` naming the
+        file when it cannot be read, is not a JSON object, or holds a bad range."""
+        from pathlib import Path
+        path = Path(path)
+        try:
+            overrides = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"walk distribution file {str(path)!r}: {exc}") from exc
+        if not isinstance(overrides, dict):
+            raise ValueError(f"walk distribution file {str(path)!r} must hold a JSON object, "
+                             f"got {type(overrides).__name__}")
+        try:
+            return cls.from_dict({**cls().to_dict(), **overrides})
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"walk distribution file {str(path)!r}: {exc}") from exc
+
 
 __all__ = ["WalkDistribution", "DURATION_FIELDS", "INTEGER_FIELDS"]

@@ -199,8 +199,7 @@ def main(argv=None) -> int:
         return 0
     distribution = WalkDistribution()
     if args.distribution is not None:
-        distribution = WalkDistribution.from_dict(
-            {**distribution.to_dict(), **json.loads(args.distribution.read_text())})
+        distribution = WalkDistribution.from_file(args.distribution)
     config = GenerationConfig(n_walks=args.walks, seed=args.seed,
                               episodes_per_walk=args.episodes, distribution=distribution,
                               max_admm_iterations=args.max_admm_iterations)

@@ -65,12 +65,9 @@ def build_config(args: argparse.Namespace) -> GenerationConfig:
     distribution = WalkDistribution()
     if args.distribution is not None:
         try:
-            overrides = json.loads(args.distribution.read_text())
-        except (OSError, ValueError) as exc:
-            raise ValueError(f"--distribution {str(args.distribution)!r}: {exc}") from exc
-        if not isinstance(overrides, dict):
-            raise ValueError(f"--distribution {str(args.distribution)!r} must hold a JSON object")
-        distribution = WalkDistribution.from_dict({**distribution.to_dict(), **overrides})
+            distribution = WalkDistribution.from_file(args.distribution)
+        except ValueError as exc:
+            raise ValueError(f"--distribution: {exc}") from exc
     return GenerationConfig(n_walks=args.walks, seed=args.seed, episodes_per_walk=args.episodes,
                             distribution=distribution, noise_std=args.noise_std,
                             reset_noise_scale=args.reset_noise, random_start=args.random_start,

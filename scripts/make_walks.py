@@ -10,7 +10,13 @@ from training, for model selection), ``OUT/eval/walk_XXX.npz`` (seed ``--eval-se
 used for training or selection); the three seeds must differ, and the gaits are checked
 disjoint; and
 ``OUT/ood/*.npz`` (``policies.walks.OUT_OF_DISTRIBUTION``), plus ``OUT/gaits.json``. Walks are
-drawn from ``demos.WalkDistribution`` (``policies.walks.sample_gaits``).
+drawn from ``demos.WalkDistribution`` (``policies.walks.sample_gaits``): its defaults (straight
+walks), or the fields ``--distribution FILE`` overrides, the file a dataset was generated with
+(``policies/distributions/whole.json``: turns and sideways steps). Walk ``i`` keeps its index
+in its name; a gait the validator refuses (``demos.walk.check_gait``) is skipped, as a dataset
+skips it, and listed under ``"invalid"`` in ``gaits.json``.
+
+    python scripts/make_walks.py --train 0 --val 8 --eval 0 --distribution policies/distributions/whole.json --out walks_whole
 """
 
 from __future__ import annotations
@@ -23,7 +29,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from demos.distribution import WalkDistribution  # noqa: E402
+from demos.walk import InvalidGait, check_gait  # noqa: E402
 from policies.walks import OUT_OF_DISTRIBUTION, plan_walks, sample_gaits  # noqa: E402
+
+
+def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict) -> dict:
+    """Walks ``0..n-1`` of ``seed`` that the gait validator accepts, named by index; the
+    refused ones go to ``invalid`` (name: the validator's message)."""
+    out = {}
+    for i, gait in enumerate(sample_gaits(n, seed, distribution)):
+        try:
+            check_gait(gait)
+        except InvalidGait as exc:
+            invalid[f"seed{seed}/walk_{i:03d}"] = str(exc)
+            continue
+        out[f"walk_{i:03d}"] = gait
+    return out
 
 
 def main(argv=None) -> dict:
@@ -35,16 +57,26 @@ def main(argv=None) -> dict:
     parser.add_argument("--train-seed", type=int, default=0)
     parser.add_argument("--eval-seed", type=int, default=1)
     parser.add_argument("--val-seed", type=int, default=2)
+    parser.add_argument("--distribution", type=Path, default=None,
+                        help="JSON file of WalkDistribution fields to override (as "
+                             "generate_dataset.py's); default: the straight defaults")
     parser.add_argument("--out", type=Path, default=Path("walks"))
     args = parser.parse_args(argv)
+    try:
+        distribution = (WalkDistribution() if args.distribution is None
+                        else WalkDistribution.from_file(args.distribution))
+    except ValueError as exc:
+        raise SystemExit(f"--distribution: {exc}") from exc
     if len({args.train_seed, args.eval_seed, args.val_seed}) < 3:
         raise SystemExit("--train-seed, --val-seed and --eval-seed must differ (validation and "
                          "evaluation walks are held out)")
-    train = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.train, args.train_seed))}
-    val = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.val, args.val_seed))}
-    evaluation = {f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(args.eval, args.eval_seed))}
+    invalid: dict[str, str] = {}
+    train = valid_walks(args.train, args.train_seed, distribution, invalid)
+    val = valid_walks(args.val, args.val_seed, distribution, invalid)
+    evaluation = valid_walks(args.eval, args.eval_seed, distribution, invalid)
     # a dataset of seed --train-seed may hold more walks than --train: check against 1000
-    reserved = {repr(asdict(g)) for g in sample_gaits(max(args.train, 1000), args.train_seed)}
+    reserved = {repr(asdict(g))
+                for g in sample_gaits(max(args.train, 1000), args.train_seed, distribution)}
     for name, held_out in (("validation", val), ("evaluation", evaluation)):
         overlap = reserved & {repr(asdict(g)) for g in held_out.values()}
         if overlap:
@@ -54,14 +86,16 @@ def main(argv=None) -> dict:
     gaits = {"train": {k: asdict(g) for k, g in train.items()},
              "val": {k: asdict(g) for k, g in val.items()},
              "eval": {k: asdict(g) for k, g in evaluation.items()},
-             "ood": {k: asdict(g) for k, g in OUT_OF_DISTRIBUTION.items()}}
+             "ood": {k: asdict(g) for k, g in OUT_OF_DISTRIBUTION.items()},
+             "distribution": distribution.to_dict(), "invalid": invalid}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "gaits.json").write_text(json.dumps(gaits, indent=2) + "\n")
     if train:
         plan_walks(train, args.out / "train", progress=True)
     if val:
         plan_walks(val, args.out / "val", progress=True)
-    plan_walks(evaluation, args.out / "eval", progress=True)
+    if evaluation:
+        plan_walks(evaluation, args.out / "eval", progress=True)
     plan_walks(OUT_OF_DISTRIBUTION, args.out / "ood", progress=True)
     return gaits
 

@@ -77,6 +77,11 @@ def main(argv=None) -> dict:
                         help="held-out walks of the training distribution: DAgger keeps the round "
                              "that does best on them")
     parser.add_argument("--validation-episodes", type=int, default=1)
+    parser.add_argument("--validation-condition", choices=("nominal", "randomized", "randomized_push"),
+                        default=None,
+                        help="condition of DAgger's validation episodes (default: randomized_push "
+                             "with --domain-randomization --push, randomized with "
+                             "--domain-randomization alone, else nominal)")
     parser.add_argument("--domain-randomization", action="store_true",
                         help="domain randomisation in DAgger's and PPO's rollouts")
     parser.add_argument("--push", action="store_true", help="random pushes in DAgger's and PPO's rollouts")
@@ -194,9 +199,14 @@ def main(argv=None) -> dict:
                               beta0=args.beta0, beta_decay=args.beta_decay, seed=args.seed)
         refit = BCConfig(**{**asdict(bc_config), "max_epochs": args.refit_epochs})
         env = HRP2WalkEnv(reference=reference, expert_solver={"time_limit": 1e6}, **robustness)
+        condition = args.validation_condition or (
+            "randomized_push" if args.domain_randomization and args.push else
+            "randomized" if args.domain_randomization else "nominal")
+        extra["validation_condition"] = condition
         result = run_dagger(env, args.init, out / "rounds", config, refit, initial=initial,
                             progress=True, extra_config=extra, validation_references=validation,
-                            validation_episodes=args.validation_episodes)
+                            validation_episodes=args.validation_episodes,
+                            validation_condition=condition)
         result.model.save(str(out / "model.zip"))
         writer = SummaryWriter(str(out / "tb" / "dagger"))
         for r in result.rounds:
