@@ -64,7 +64,7 @@ SUITES: dict[str, Suite] = {s.name: s for s in (
           "than the training distributions", {
         "ood_long_steps": G(n_steps=3, step_length=0.6005),
         "ood_fast": G(n_steps=3, step_length=0.4005, single_support=0.50, double_support=0.10),
-        "ood_five_steps": G(n_steps=5, step_length=0.3005),
+        "ood_eight_steps": G(n_steps=8, step_length=0.3005),
         "ood_sharp_turn_120": G(n_steps=6, step_length=0.2505, turn=19.9995, step_width=0.22),
     }),
 )}

@@ -3,8 +3,9 @@ with ADMM.
 
 There is one walk sampler, :class:`demos.distribution.WalkDistribution`: datasets, the
 training walks of DAgger and PPO, and held-out evaluation walks drawn with another seed all
-come from it. :data:`TRAINING_DISTRIBUTION` is the straight-walk distribution of the README's
-pipeline (the dataset default); :data:`OUT_OF_DISTRIBUTION` are a few walks outside it (longer
+come from it. :data:`WHOLE_DISTRIBUTION` is the distribution of the README's pipeline
+(straight, turning and sideways walks); :data:`TRAINING_DISTRIBUTION` the straight-walk
+dataset default; :data:`OUT_OF_DISTRIBUTION` are a few walks outside it (longer
 steps, faster timing, more steps), reported apart. The shipped evaluation suites, disjoint
 from every sampled walk by construction, are in :mod:`policies.suites`.
 """
@@ -17,15 +18,22 @@ from demos.distribution import WalkDistribution
 from planner.gait import GaitParameters
 
 TRAINING_DISTRIBUTION = WalkDistribution()
-"""The walks of the README's learning pipeline: ``WalkDistribution``'s defaults (straight)."""
+"""``WalkDistribution``'s defaults: straight walks (the dataset default)."""
+WHOLE_DISTRIBUTION_FILE = Path(__file__).resolve().parent / "distributions" / "whole.json"
+"""The shipped policy's training distribution as ``generate_dataset.py --distribution`` reads
+it: the defaults with 2-6 steps, turns of up to ±15° a step, sideways steps of up to ±5 cm a
+step and widths 0.20-0.22 m (the room turns need)."""
+WHOLE_DISTRIBUTION = WalkDistribution.from_file(WHOLE_DISTRIBUTION_FILE)
+"""The walks of the README's learning pipeline (:data:`WHOLE_DISTRIBUTION_FILE`): the
+straight, turning and sideways suites lie inside it, the out-of-distribution suite outside."""
 OUT_OF_DISTRIBUTION: dict[str, GaitParameters] = {
     "ood_long_steps": GaitParameters(n_steps=3, step_length=0.60),
     "ood_fast": GaitParameters(n_steps=3, step_length=0.40, single_support=0.50,
                                double_support=0.10),
-    "ood_five_steps": GaitParameters(n_steps=5, step_length=0.30),
+    "ood_eight_steps": GaitParameters(n_steps=8, step_length=0.30),
 }
-"""Walks outside :data:`TRAINING_DISTRIBUTION` (step 0.60 m > 0.50; single support 0.5 s <
-0.6; 5 steps > 4)."""
+"""Walks outside :data:`WHOLE_DISTRIBUTION` and :data:`TRAINING_DISTRIBUTION` (step 0.60 m >
+0.50; single support 0.5 s < 0.6; 8 steps > 6)."""
 
 
 def sample_gaits(n: int, seed: int, distribution: WalkDistribution = TRAINING_DISTRIBUTION
@@ -60,4 +68,5 @@ def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: b
     return paths
 
 
-__all__ = ["OUT_OF_DISTRIBUTION", "TRAINING_DISTRIBUTION", "plan_walks", "sample_gaits"]
+__all__ = ["OUT_OF_DISTRIBUTION", "TRAINING_DISTRIBUTION", "WHOLE_DISTRIBUTION",
+           "WHOLE_DISTRIBUTION_FILE", "plan_walks", "sample_gaits"]

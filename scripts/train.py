@@ -202,7 +202,7 @@ def main(argv=None) -> dict:
         condition = args.validation_condition or (
             "randomized_push" if args.domain_randomization and args.push else
             "randomized" if args.domain_randomization else "nominal")
-        extra["validation_condition"] = condition
+        extra["validation_condition"] = metrics["validation_condition"] = condition
         result = run_dagger(env, args.init, out / "rounds", config, refit, initial=initial,
                             progress=True, extra_config=extra, validation_references=validation,
                             validation_episodes=args.validation_episodes,

@@ -686,3 +686,46 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
         left = _processes_naming(str(temp))
         shutil.rmtree(temp, ignore_errors=True)
     assert not left, f"head-node processes {left} outlived the test"
+
+
+def test_distribution_file_overrides_defaults_and_names_itself_when_bad(tmp_path):
+    from demos.distribution import WalkDistribution
+    good = tmp_path / "d.json"
+    good.write_text('{"turn": [-15, 15], "n_steps": [2, 6]}')
+    d = WalkDistribution.from_file(good)
+    assert d.turn == (-15, 15) and d.n_steps == (2, 6)
+    assert d.step_length == WalkDistribution().step_length  # not named: the default
+    for text, cause in (("[1, 2]", "JSON object"), ("{", "d.json"), ('{"turns": [0, 1]}', "turns"),
+                        ('{"turn": [5, -5]}', "low <= high")):
+        good.write_text(text)
+        with pytest.raises(ValueError, match=cause):
+            WalkDistribution.from_file(good)
+    with pytest.raises(ValueError, match="missing.json"):
+        WalkDistribution.from_file(tmp_path / "missing.json")
+
+
+def test_make_walks_skips_refused_gaits_and_keeps_indices():
+    """The shipped whole distribution (turns, sideways steps) draws gaits the validator
+    refuses (a sideways 2-step walk, a stance wider than the legs reach); make_walks keeps the
+    others under their own index, as a dataset does."""
+    import importlib.util
+
+    from demos.distribution import WalkDistribution
+    spec = importlib.util.spec_from_file_location("make_walks", ROOT / "scripts" / "make_walks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    distribution = WalkDistribution.from_file(ROOT / "policies" / "distributions" / "whole.json")
+    invalid: dict = {}
+    kept = module.valid_walks(40, 0, distribution, invalid)
+    assert invalid and kept and len(kept) + len(invalid) == 40
+    for i in range(40):
+        gait = distribution.sample(0, i)
+        name = f"walk_{i:03d}"
+        if name in kept:
+            assert kept[name] == gait
+        else:
+            assert f"seed0/{name}" in invalid
+    # a refused gait with no lateral step and <= 4 steps would be a validator change: the
+    # refusals here are all sideways steps the legs or the step count cannot take
+    refused = [distribution.sample(0, int(k.split("_")[1])) for k in invalid]
+    assert all(abs(g.lateral) > 0 for g in refused)

@@ -67,6 +67,11 @@ def test_generate_train_evaluate(tmp_path):
                          "--out", str(tmp_path / "runs" / "dagger"), "--seed", "0"])
     assert dagger["best_round"] in (0, 1)
     assert all("validation" in r for r in dagger["rounds"])
+    # validated under the rollouts' own condition (domain randomisation, no pushes)
+    assert dagger["validation_condition"] == "randomized"
+    assert all(r["validation_walks"]["condition"] == "randomized" for r in
+               (json.loads(p.read_text()) for p in
+                sorted((tmp_path / "runs" / "dagger" / "rounds").glob("round_*/round.json"))))
     assert dagger["aggregate_states"] > len(demos)
 
     ppo = train.main(["--algo", "ppo", "--init", str(tmp_path / "runs" / "dagger" / "model.zip"),
@@ -83,3 +88,14 @@ def test_generate_train_evaluate(tmp_path):
     assert results["summary"]["episodes"] == 1 and results["families"].keys() == {"straight"}
     table = (tmp_path / "eval" / "results.md").read_text()
     assert all(name in table for name in ("expert", "open_loop_pd", "stand_still", "ppo"))
+
+    # the seed to ship is chosen on the validation walks, and copied where it is shipped
+    select = _script("select_policy")
+    chosen = select.main(["--candidates", str(tmp_path / "runs" / "dagger" / "model.zip"),
+                          str(tmp_path / "runs" / "ppo" / "model.zip"), "--references", str(val),
+                          "--episodes", "1", "--conditions", "nominal",
+                          "--out", str(tmp_path / "selection.json"),
+                          "--ship", str(tmp_path / "shipped.zip")])
+    scores = [tuple(c["score"]) for c in chosen["candidates"]]
+    assert chosen["best"] == chosen["candidates"][scores.index(max(scores))]["policy"]
+    assert (tmp_path / "shipped.zip").read_bytes() == Path(chosen["best"]).read_bytes()

@@ -24,13 +24,29 @@ def _half_grid(x: float, resolution: float = 1e-3) -> bool:
 def test_every_suite_walk_is_off_the_samplers_grid_so_no_sample_equals_one():
     suite_gaits = [g for s in suites.SUITES.values() for g in s.walks.values()]
     assert all(_half_grid(g.step_length) for g in suite_gaits)
-    whole = WalkDistribution(turn=(-15.0, 15.0), lateral=(-0.05, 0.05), step_width=(0.20, 0.22))
-    for distribution in (WalkDistribution(), whole):
+    from policies.walks import WHOLE_DISTRIBUTION
+    for distribution in (WalkDistribution(), WHOLE_DISTRIBUTION):
         for seed in range(3):
             for i in range(300):
                 g = distribution.sample(seed, i)
                 assert not _half_grid(g.step_length)
                 assert g not in suite_gaits
+
+
+def _inside(distribution: WalkDistribution, gait) -> bool:
+    return all(low <= getattr(gait, name) <= high
+               for name, (low, high) in distribution.ranges().items())
+
+
+def test_in_distribution_suites_lie_inside_the_training_distribution_and_ood_outside():
+    """The shipped policy's distribution covers the straight, turning and sideways suites
+    (every gait parameter within its range); each out-of-distribution walk leaves it."""
+    from policies.walks import WHOLE_DISTRIBUTION
+    for name in ("straight", "turning", "sideways"):
+        for walk, gait in suites.SUITES[name].walks.items():
+            assert _inside(WHOLE_DISTRIBUTION, gait), walk
+    for walk, gait in suites.SUITES["out_of_distribution"].walks.items():
+        assert not _inside(WHOLE_DISTRIBUTION, gait), walk
 
 
 def test_suites_are_named_by_family_and_their_walks_are_of_that_family():
