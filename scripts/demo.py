@@ -32,9 +32,9 @@ def _policy_rollout(args, outputs: list) -> dict:
     from envs.rollout import (expert_policy, plot_trajectory, rollout, sb3_policy, side_by_side,
                               write_video)
     from planner.admm import plan_walk
-    from policies.walks import sample_gaits
+    from policies.walks import WHOLE_DISTRIBUTION, sample_gaits
     shipped = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip"
-    gait = sample_gaits(1, seed=1)[0]
+    gait = sample_gaits(1, seed=1, distribution=WHOLE_DISTRIBUTION)[0]
     print(f"== the shipped policy ({shipped.name}) on evaluation walk 0: {gait}", flush=True)
     walk = plan_walk(**hrp2_planner_arguments(), gait=gait).reference
     walk.save(args.out / "eval_walk.npz")

@@ -53,6 +53,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--push", action="store_true",
                         help="random pushes (needs --domain-randomization: the condition "
                              "'randomized_push')")
+    parser.add_argument("--push-force", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                        help="push magnitudes [N] instead of the default range "
+                             "(envs.robustness.PushSettings.force, 50-150 N); needs --push")
     parser.add_argument("--baselines", action="store_true",
                         help=f"also evaluate {', '.join(BASELINES)} on the same walks and seeds")
     parser.add_argument("--family", default=None,
@@ -63,6 +66,15 @@ def main(argv=None) -> dict:
         parser.error("--push is evaluated with --domain-randomization (condition randomized_push)")
     condition = ("randomized_push" if args.push else
                  "randomized" if args.domain_randomization else "nominal")
+    env_kwargs = None
+    if args.push_force is not None:
+        if not args.push:
+            parser.error("--push-force needs --push")
+        from envs.robustness import PushSettings
+        try:
+            env_kwargs = {"push": PushSettings(force=tuple(args.push_force))}
+        except ValueError as exc:
+            parser.error(f"--push-force: {exc}")
     import torch
     torch.set_num_threads(args.threads)
 
@@ -89,9 +101,18 @@ def main(argv=None) -> dict:
         raise SystemExit(f"--references {args.references} does not exist")
     args.out.mkdir(parents=True, exist_ok=True)
     common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
-                  families=families, progress=True)
-    results = evaluate(args.policy, references, video_dir=args.out if args.video else None,
-                       **common)
+                  families=families, env_kwargs=env_kwargs, progress=True)
+    label = (None if args.push_force is None else
+             f"{condition} ({args.push_force[0]:g}-{args.push_force[1]:g} N)")
+
+    def run(policy, **kwargs):
+        out = evaluate(policy, references, **common, **kwargs)
+        if label is not None:  # the condition with its non-default push range, in every table
+            out["condition"] = label
+            out["push_force_N"] = list(args.push_force)
+        return out
+
+    results = run(args.policy, video_dir=args.out if args.video else None)
     (args.out / "results.json").write_text(json.dumps(results, indent=2) + "\n")
     others = [json.loads(p.read_text()) for p in args.compare]
     if args.baselines:
@@ -99,7 +120,7 @@ def main(argv=None) -> dict:
         for name in BASELINES:
             if name == results["policy"]:
                 continue
-            baseline = evaluate(name, references, **common)
+            baseline = run(name)
             (args.out / "baselines" / f"{name}.json").write_text(json.dumps(baseline, indent=2) + "\n")
             others.append(baseline)
     table = markdown_table([results] + others)

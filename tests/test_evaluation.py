@@ -123,6 +123,37 @@ def test_evaluate_script_runs_baselines_under_pushes(tmp_path):
                               "--out", str(out), "--push"])
 
 
+def test_evaluate_script_push_force_reaches_every_env_and_labels_the_condition(tmp_path, monkeypatch):
+    """--push-force LOW HIGH: the policy's and the baselines' envs get pushes of that range, and
+    every result says so (condition label and push_force_N); without --push it is refused."""
+    sys.path.insert(0, str(REPO / "scripts"))
+    import evaluate as evaluate_script
+    import envs.hrp2_walk
+    from envs.robustness import PushSettings
+    original, forces = envs.hrp2_walk.HRP2WalkEnv, []
+
+    class Recording(original):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            forces.append(self.push_settings.force)
+
+    monkeypatch.setattr(envs.hrp2_walk, "HRP2WalkEnv", Recording)
+    out = tmp_path / "eval"
+    evaluate_script.main(["--policy", "stand_still", "--references", str(default_reference_path()),
+                          "--episodes", "1", "--seed", "0", "--out", str(out), "--baselines",
+                          "--domain-randomization", "--push", "--push-force", "200", "260"])
+    assert forces == [(200.0, 260.0)] * 3 and PushSettings().force != (200.0, 260.0)
+    for path in [out / "results.json", *(out / "baselines").glob("*.json")]:
+        r = json.loads(path.read_text())
+        assert r["condition"] == "randomized_push (200-260 N)" and r["push_force_N"] == [200, 260]
+    assert "randomized_push (200-260 N)" in (out / "results.md").read_text()
+    for bad in (["--domain-randomization", "--push-force", "200", "260"],
+                ["--domain-randomization", "--push", "--push-force", "260", "200"]):
+        with pytest.raises(SystemExit):
+            evaluate_script.main(["--policy", "expert", "--references",
+                                  str(default_reference_path()), "--out", str(out), *bad])
+
+
 def test_bench_policy_times_policy_and_expert_on_the_same_states(tmp_path):
     sys.path.insert(0, str(REPO / "scripts"))
     import bench_policy
@@ -196,3 +227,35 @@ def test_stand_still_pd_is_the_documented_joint_pd_on_the_first_posture():
         expected = np.clip(tau / env.tau_max, -1.0, 1.0)
         np.testing.assert_allclose(act(obs), expected, rtol=1e-6, atol=1e-7)
     assert 0 < np.abs(expected).max() <= 1.0
+
+
+def test_seed_table_gives_each_seed_its_mean_minimum_and_pooled_interval(tmp_path):
+    """scripts/seed_table.py over three seeds' results: per family the per-seed counts, the mean
+    and minimum of the seeds' rates and the pooled Wilson interval, by hand; mixed conditions
+    are refused."""
+    sys.path.insert(0, str(REPO / "scripts"))
+    import seed_table
+    from policies.evaluation import wilson_interval
+
+    def result(k_straight, k_turning, condition="nominal"):
+        fam = {"straight": {"episodes": 4, "success_rate": k_straight / 4},
+               "turning": {"episodes": 4, "success_rate": k_turning / 4}}
+        return {"policy": "p", "condition": condition, "families": fam,
+                "summary": {"episodes": 8, "success_rate": (k_straight + k_turning) / 8}}
+
+    for i, (a, b) in enumerate(((4, 4), (3, 4), (4, 2))):
+        (tmp_path / f"s{i}.json").write_text(json.dumps(result(a, b)))
+    table = seed_table.main(["--method", "m", str(tmp_path / "s*.json")])
+    rows = {row.split("|")[3].strip(): row for row in table.splitlines()[2:]}
+    assert set(rows) == {"straight", "turning", "all"}
+    cells = [c.strip() for c in rows["straight"].split("|")[1:-1]]
+    low, high = wilson_interval(11, 12)
+    assert cells[3:] == ["4/4 / 3/4 / 4/4", f"{100 * (1 + 0.75 + 1) / 3:.1f} %", "75 %",
+                         f"11/12 ({100 * low:.0f}-{100 * high:.0f} %)"]
+    assert [c.strip() for c in rows["turning"].split("|")[1:-1]][5] == "50 %"
+    assert [c.strip() for c in rows["all"].split("|")[1:-1]][3] == "8/8 / 7/8 / 6/8"
+    (tmp_path / "s3.json").write_text(json.dumps(result(4, 4, "randomized")))
+    with pytest.raises(SystemExit, match="different conditions"):
+        seed_table.main(["--method", "m", str(tmp_path / "s*.json")])
+    with pytest.raises(SystemExit, match="no file matches"):
+        seed_table.main(["--method", "m", str(tmp_path / "none*.json")])

@@ -266,14 +266,21 @@ def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path):
 
 @pytest.mark.slow
 def test_shipped_policy_walks_evaluation_walks(tmp_path):
-    """policies/pretrained/hrp2walk.zip on evaluation walks 0-4 (seed 1, never trained on), 2
-    seeds each: at least 90 % succeed (no fall, final base within 5 cm and heading within 10°
-    of the reference's)."""
+    """policies/pretrained/hrp2walk.zip on evaluation walks 0-3 of its training distribution
+    (seed 1, never trained on: turns, sideways steps, 3-6 steps), 2 seeds each: at least 90 %
+    succeed (no fall, final base within 5 cm and heading within 10° of the reference's)."""
+    from demos.walk import InvalidGait, check_gait
     from policies.evaluation import evaluate
-    from policies.walks import plan_walks, sample_gaits
+    from policies.walks import WHOLE_DISTRIBUTION, plan_walks, sample_gaits
     shipped = REPO / "policies" / "pretrained" / "hrp2walk.zip"
-    walks = plan_walks({f"walk_{i:03d}": g for i, g in enumerate(sample_gaits(5, seed=1))},
-                       tmp_path / "eval")
+    gaits = {}
+    for i, gait in enumerate(sample_gaits(8, seed=1, distribution=WHOLE_DISTRIBUTION)):
+        try:
+            check_gait(gait)
+        except InvalidGait:
+            continue
+        gaits[f"walk_{i:03d}"] = gait
+    walks = plan_walks(dict(list(gaits.items())[:4]), tmp_path / "eval")
     results = evaluate(shipped, walks, episodes=2, seed=100)
     assert results["summary"]["success_rate"] >= 0.9, results["summary"]
     assert results["summary"]["com_rms_m"] < 0.03

@@ -147,7 +147,7 @@ def test_demo_script_plans_walks_films_and_summarises(tmp_path, monkeypatch, cap
     from planner.reference import WalkingReference
     short = GaitParameters(n_steps=1, step_length=0.2)
     monkeypatch.setattr(demo_script, "GaitParameters", lambda: short)
-    monkeypatch.setattr(policies.walks, "sample_gaits", lambda n, seed: [short] * n)
+    monkeypatch.setattr(policies.walks, "sample_gaits", lambda n, seed, distribution=None: [short] * n)
     out = tmp_path / "demo"
     code = demo_script.main(["--out", str(out), "--width", "64", "--height", "48"])
     capsys.readouterr()
