@@ -53,6 +53,8 @@ class PPOConfig:
     random_start: float = 0.5
     domain_randomization: bool = False
     push: bool = False
+    push_force: tuple[float, float] | None = None
+    """[N] push magnitudes with ``push`` (None: ``envs.robustness.PushSettings``' default range)."""
     seed: int = 0
     vec_env: str = "subproc"
     """``"subproc"`` (``SubprocVecEnv``) or ``"dummy"`` (in-process, for tests)."""
@@ -65,6 +67,21 @@ class PPOConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}")
         if int(self.warmup_updates) < 0:
             raise ValueError(f"warmup_updates must be >= 0, got {self.warmup_updates!r}")
+        if self.push_force is not None:
+            if not self.push:
+                raise ValueError("push_force is set but push is off")
+            from envs.robustness import PushSettings
+            PushSettings(force=tuple(self.push_force))  # raises on a bad range
+
+    def push_settings(self):
+        """The env's ``push`` argument: None, True (the defaults) or the settings with
+        :attr:`push_force`."""
+        if not self.push:
+            return None
+        if self.push_force is None:
+            return True
+        from envs.robustness import PushSettings
+        return PushSettings(force=tuple(float(f) for f in self.push_force))
 
 
 def actor_parameters(policy) -> list[tuple[str, torch.nn.Parameter]]:
@@ -160,7 +177,7 @@ def make_vec_env(reference, config: PPOConfig, n_envs: int | None = None):
     env_kwargs = dict(reference=None if reference is None else str(reference),
                       action_mode="torque", random_start=config.random_start,
                       domain_randomization=config.domain_randomization or None,
-                      push=config.push or None, max_episode_steps=-1)
+                      push=config.push_settings(), max_episode_steps=-1)
     cls = SubprocVecEnv if config.vec_env == "subproc" else DummyVecEnv
     kwargs = {"start_method": "forkserver"} if cls is SubprocVecEnv else None
     return sb3_make_vec_env("envs:HRP2Walk-v0", n_envs=n_envs or config.n_envs, seed=config.seed,

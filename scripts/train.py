@@ -85,6 +85,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--domain-randomization", action="store_true",
                         help="domain randomisation in DAgger's and PPO's rollouts")
     parser.add_argument("--push", action="store_true", help="random pushes in DAgger's and PPO's rollouts")
+    parser.add_argument("--push-force", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
+                        help="push magnitudes [N] of the rollouts instead of the default range "
+                             "(envs.robustness.PushSettings.force); needs --push")
     parser.add_argument("--init", type=Path, default=None, help="PPO zip to start from (dagger, ppo)")
     parser.add_argument("--out", type=Path, required=True, help="run folder, e.g. runs/NAME")
     parser.add_argument("--seed", type=int, default=0)
@@ -150,8 +153,16 @@ def main(argv=None) -> dict:
                   else [args.validation_references])
     if validation is not None and not validation:
         raise SystemExit(f"--validation-references {args.validation_references} holds no .npz file")
-    robustness = {"domain_randomization": args.domain_randomization or None,
-                  "push": args.push or None}
+    if args.push_force is not None and not args.push:
+        raise SystemExit("--push-force needs --push")
+    push = args.push or None
+    if args.push_force is not None:
+        from envs.robustness import PushSettings
+        try:
+            push = PushSettings(force=tuple(args.push_force))
+        except ValueError as exc:
+            raise SystemExit(f"--push-force: {exc}") from exc
+    robustness = {"domain_randomization": args.domain_randomization or None, "push": push}
     if args.algo in ("dagger", "ppo") and args.init is None:
         raise SystemExit(f"--algo {args.algo} needs --init (a BC or DAgger model.zip)")
     bc_config = BCConfig(net_arch=tuple(args.net_arch), max_epochs=args.max_epochs,
@@ -160,7 +171,8 @@ def main(argv=None) -> dict:
     extra = {"command": " ".join(["scripts/train.py"] + (argv if argv is not None else sys.argv[1:])),
              "seed": args.seed, "references": reference, "dataset": dataset_record,
              "validation_references": None if validation is None else [str(v) for v in validation],
-             "domain_randomization": args.domain_randomization, "push": args.push}
+             "domain_randomization": args.domain_randomization, "push": args.push,
+             "push_force": args.push_force}
     start = time.perf_counter()
     metrics: dict = {"algo": args.algo, **extra}
 
@@ -233,6 +245,7 @@ def main(argv=None) -> dict:
                            warmup_critic_epochs=args.warmup_critic_epochs,
                            random_start=args.random_start,
                            domain_randomization=args.domain_randomization, push=args.push,
+                           push_force=None if args.push_force is None else tuple(args.push_force),
                            seed=args.seed)
         result = finetune(args.init, reference, config, tensorboard_log=out / "tb",
                           progress=True, extra_config=extra)

@@ -349,3 +349,27 @@ def test_load_minari_reads_the_datasets_format(tmp_path, monkeypatch):
         load_demonstrations("hrp2walk/other-v0", tmp_path)
     digest = dataset_sha256(folder)
     assert len(digest) == 64 and digest == dataset_sha256(folder)
+
+
+def test_ppo_push_force_reaches_the_training_envs_and_is_checked():
+    """PPOConfig.push_force: the vectorised envs push with that range; without push, or with a
+    bad range, the config is refused; train.py refuses --push-force without --push."""
+    from envs.robustness import PushSettings
+    from policies.finetune import PPOConfig, make_vec_env
+    assert PPOConfig(push=True).push_settings() is True and PPOConfig().push_settings() is None
+    config = PPOConfig(push=True, push_force=(150.0, 250.0), n_envs=1, vec_env="dummy")
+    assert config.push_settings() == PushSettings(force=(150.0, 250.0))
+    vec = make_vec_env(None, config)
+    try:
+        assert vec.envs[0].unwrapped.push_settings.force == (150.0, 250.0)
+    finally:
+        vec.close()
+    with pytest.raises(ValueError, match="push is off"):
+        PPOConfig(push_force=(150.0, 250.0))
+    with pytest.raises(ValueError, match="force"):
+        PPOConfig(push=True, push_force=(250.0, 150.0))
+    sys.path.insert(0, str(REPO / "scripts"))
+    import train as train_script
+    with pytest.raises(SystemExit, match="needs --push"):
+        train_script.main(["--algo", "ppo", "--init", "x.zip", "--out", "/tmp/unused",
+                           "--push-force", "100", "200"])
