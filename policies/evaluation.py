@@ -37,7 +37,10 @@ baselines of :data:`BASELINES`:
   angles of the episode's first state: it never steps.
 
 **Conditions** (:data:`CONDITIONS`): ``nominal``; ``randomized`` (the env's domain
-randomisation at its default ranges); ``randomized_push`` (the same and random pushes).
+randomisation at its default ranges); ``randomized_push`` (the same and random pushes at
+their defaults: 50-150 N for 0.1 s every 1-2 s); ``randomized_hard_push`` (pushes of 150-250 N,
+what ``scripts/evaluate.py --push-force 150 250`` runs: the expert itself survives ~160-340 N
+depending on the phase and direction, ``scripts/bench_push.py``).
 
 **Walk families**: ``straight``, ``turning`` (the gait turns), ``sideways`` (it steps
 sideways and does not turn), from the reference's ``meta["gait"]``; a caller may name the
@@ -62,9 +65,11 @@ CONDITIONS: dict[str, dict] = {
     "nominal": {},
     "randomized": {"domain_randomization": True},
     "randomized_push": {"domain_randomization": True, "push": True},
+    "randomized_hard_push": {"domain_randomization": True, "push": {"force": (150.0, 250.0)}},
 }
 """Evaluation conditions: extra ``HRP2WalkEnv`` keywords (defaults of
-:class:`envs.robustness.DomainRandomization` and :class:`envs.robustness.PushSettings`)."""
+:class:`envs.robustness.DomainRandomization` and :class:`envs.robustness.PushSettings`, but
+the hard pushes' force range)."""
 FAMILIES = ("straight", "turning", "sideways", "out_of_distribution")
 
 

@@ -33,6 +33,7 @@ def main(argv=None) -> dict:
                         choices=tuple(CONDITIONS))
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--seed", type=int, default=500)
+    parser.add_argument("--workers", type=int, default=1, help="candidates evaluated in parallel")
     parser.add_argument("--out", type=Path, required=True, help="selection JSON")
     parser.add_argument("--ship", type=Path, default=None, help="copy the best zip here")
     args = parser.parse_args(argv)
@@ -44,7 +45,7 @@ def main(argv=None) -> dict:
     if not references:
         raise SystemExit(f"--references {args.references} holds no .npz file")
     result = select_best(args.candidates, references, args.conditions, args.episodes,
-                         args.seed, progress=True)
+                         args.seed, progress=args.workers == 1, workers=args.workers)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
     if args.ship is not None:

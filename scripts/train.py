@@ -77,7 +77,8 @@ def main(argv=None) -> dict:
                         help="held-out walks of the training distribution: DAgger keeps the round "
                              "that does best on them")
     parser.add_argument("--validation-episodes", type=int, default=1)
-    parser.add_argument("--validation-condition", choices=("nominal", "randomized", "randomized_push"),
+    parser.add_argument("--validation-condition",
+                        choices=("nominal", "randomized", "randomized_push", "randomized_hard_push"),
                         default=None,
                         help="condition of DAgger's validation episodes (default: randomized_push "
                              "with --domain-randomization --push, randomized with "

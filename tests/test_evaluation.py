@@ -259,3 +259,23 @@ def test_seed_table_gives_each_seed_its_mean_minimum_and_pooled_interval(tmp_pat
         seed_table.main(["--method", "m", str(tmp_path / "s*.json")])
     with pytest.raises(SystemExit, match="no file matches"):
         seed_table.main(["--method", "m", str(tmp_path / "none*.json")])
+
+
+def test_hard_push_condition_pushes_with_its_own_force_range(monkeypatch):
+    """CONDITIONS["randomized_hard_push"]: domain randomisation and pushes of 150-250 N, above
+    the default range."""
+    import envs.hrp2_walk
+    from envs.robustness import PushSettings
+    from policies.evaluation import CONDITIONS, evaluate
+    original, seen = envs.hrp2_walk.HRP2WalkEnv, []
+
+    class Recording(original):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            seen.append((self.push_settings.force, self.domain_randomization is not None))
+
+    monkeypatch.setattr(envs.hrp2_walk, "HRP2WalkEnv", Recording)
+    out = evaluate("stand_still", [default_reference_path()], episodes=1,
+                   condition="randomized_hard_push")
+    assert seen == [((150.0, 250.0), True)] and PushSettings().force[1] <= 150.0
+    assert out["condition"] == "randomized_hard_push" and "randomized_hard_push" in CONDITIONS

@@ -59,3 +59,17 @@ def test_select_best_picks_the_better_policy_and_keeps_order_on_ties(monkeypatch
     assert [row["score"][0] for row in out["candidates"]] == [0.5, 1.0, 1.0]
     # every candidate on the same walks and seeds
     assert {c[1:] for c in calls} == {(("w0.npz", "w1.npz"), 3, 7, "nominal")}
+
+
+def test_select_best_gives_the_same_result_with_two_workers():
+    """Real evaluations (the baselines as candidates, the default walk): two worker processes
+    choose the same candidate with the same scores as one, and the expert beats standing."""
+    from envs.default_reference import default_reference_path
+    walks = [default_reference_path()]
+    one = select_best(["stand_still", "expert"], walks, ("nominal",), episodes=1, seed=3)
+    two = select_best(["stand_still", "expert"], walks, ("nominal",), episodes=1, seed=3,
+                      workers=2)
+    assert one["best"] == two["best"] == "expert"
+    assert [c["score"] for c in one["candidates"]] == [c["score"] for c in two["candidates"]]
+    with pytest.raises(ValueError, match="workers"):
+        select_best(["expert"], walks, workers=0)
