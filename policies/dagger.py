@@ -78,7 +78,8 @@ class RoundData(NamedTuple):
 
 
 def _reference_index(u) -> int:
-    """Index in the env's reference pool of the reference the episode tracks."""
+    """Index in the env's reference pool of the reference the episode tracks (0 for an env
+    without a pool, i.e. no ``_tracks``)."""
     for k, track in getattr(u, "_tracks", {}).items():
         if track is u.track:
             return int(k)
@@ -175,6 +176,9 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
     Args:
         env: a torque-mode ``HRP2Walk-v0`` env (its references are the training walks).
         out: the run folder; complete rounds found there are loaded, not re-run.
+        config: round i collects with :func:`collect_round` (the previous round's policy, the
+            initial one for round 0; seed ``config.seed + 10_000 (i + 1)``, so its episode e
+            is reset with that seed + e).
         initial: demonstrations the aggregate starts from (e.g. the BC dataset; None: none).
         bc_config: the refit's settings (the normalisation stays the initial policy's).
         validation_references: held-out walks of the training distribution (``.npz`` paths);

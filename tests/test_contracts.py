@@ -479,6 +479,209 @@ def test_dagger_resume_keeps_the_initial_demonstrations(tmp_path):
     assert alone.dataset.observations.shape[1] == obs_dim and alone.dataset.labels.shape[1] == 12
 
 
+class _ConstantLearner:
+    """A learner whose deterministic action (0.05 on every joint) is not the expert's; its
+    stochastic one (``deterministic=False``, SB3's default) is another (-0.05), so a rollout
+    that asked for it would differ. Records the ``deterministic`` flag of every call."""
+
+    def __init__(self):
+        self.flags = []
+
+    def predict(self, obs, deterministic=False):
+        self.flags.append(deterministic)
+        return np.full(12, 0.05 if deterministic is True else -0.05, np.float32), None
+
+
+def _replay_mixture(env, learner, beta, n_episodes, seed, exploration_std):
+    """The β-mixture as ``collect_round``'s docstring states it, stepped again in ``env``:
+    episode e reset with seed ``seed + e``; per step one coin flip of
+    ``default_rng([seed, 0xDA6])`` (expert's action below β, else the learner's deterministic
+    one), then, with exploration, that generator's 12 standard normals times the std; the
+    action clipped to [-1, 1] as the float32 the action space holds. Returns the rows
+    (observation, label, qpos, qvel, time, episode), the episodes that reached the end and how
+    many steps executed the expert and the learner."""
+    rng = np.random.default_rng([seed, 0xDA6])
+    rows, reached, executed = [], 0, {"expert": 0, "learner": 0}
+    for e in range(n_episodes):
+        obs, _ = env.reset(seed=seed + e)
+        ended = False
+        while not ended:
+            label = env.unwrapped.expert_action()
+            u = env.unwrapped
+            rows.append((obs.copy(), label, u.data.qpos.copy(), u.data.qvel.copy(), u.time, e))
+            expert = rng.random() < beta
+            executed["expert" if expert else "learner"] += 1
+            action = (label if expert else learner.predict(obs, deterministic=True)[0]).astype(float)
+            if exploration_std > 0:
+                action = action + exploration_std * rng.standard_normal(12)
+            obs, _, terminated, truncated, _ = env.step(np.clip(action, -1, 1).astype(np.float32))
+            ended = terminated or truncated
+            reached += int(truncated and not terminated)
+        u = env.unwrapped
+        rows.append((obs.copy(), u.expert_action(), u.data.qpos.copy(), u.data.qvel.copy(),
+                     u.time, e))
+    return rows, reached, executed
+
+
+def _assert_round_is_the_replay(rd, rows, episode_offset=0):
+    assert len(rd.demos) == len(rows)
+    for i, (obs, label, qpos, qvel, t, e) in enumerate(rows):
+        np.testing.assert_array_equal(rd.demos.observations[i], obs, err_msg=f"row {i}")
+        np.testing.assert_array_equal(rd.demos.labels[i], label, err_msg=f"row {i}")
+        np.testing.assert_array_equal(rd.qpos[i], qpos, err_msg=f"row {i}")
+        np.testing.assert_array_equal(rd.qvel[i], qvel, err_msg=f"row {i}")
+        assert rd.time[i] == t and rd.demos.episode_ids[i] == episode_offset + e, i
+
+
+def test_dagger_round_is_the_documented_mixture_replayed_step_by_step():
+    """``collect_round`` with β = 0.5 and a learner unlike the expert, with and without
+    exploration noise, equals the mixture stepped again here from its documented seeds (the
+    resets', the coin flips' and the noise's): the same observations, labels, states, times,
+    episode ids (from 0, or from ``episode_offset``) and completed count (episodes truncated,
+    not terminated); the learner is asked
+    for its deterministic action; a second call with the same seed gives the same round."""
+    from policies.dagger import collect_round
+    env = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=6, random_start=1.0)
+    completions = set()
+    for std in (0.1, 0.0):
+        learner = _ConstantLearner()
+        rd = collect_round(env, learner, beta=0.5, n_episodes=2, seed=4, exploration_std=std)
+        assert learner.flags and all(flag is True for flag in learner.flags)
+        fresh = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=6, random_start=1.0)
+        rows, reached, executed = _replay_mixture(fresh, _ConstantLearner(), 0.5, 2, 4, std)
+        assert min(executed.values()) >= 3, executed  # both actions executed, several times
+        assert len({r[4] for r in rows if r[5] == 0} & {r[4] for r in rows if r[5] == 1}) == 0
+        _assert_round_is_the_replay(rd, rows)
+        assert rd.completed == reached
+        completions.add(reached)
+    assert completions == {1, 2}  # (with the noise, episode 0 falls: it is not counted)
+    again = collect_round(env, _ConstantLearner(), beta=0.5, n_episodes=2, seed=4,
+                          exploration_std=0.0, episode_offset=3)
+    _assert_round_is_the_replay(again, rows, episode_offset=3)
+
+
+def test_dagger_round_reference_index_is_the_tracked_walks_place_in_the_sorted_folder(tmp_path):
+    """With a folder of two walks, each row's ``reference_index`` is the position, among the
+    folder's sorted files, of the walk whose knots the episode tracks (both walks drawn over
+    the seeds used); an env without a pool (no ``_tracks``) gives 0."""
+    from envs.default_reference import default_reference_path
+    from planner.reference import WalkingReference
+    from policies.dagger import _reference_index, collect_round
+    import shutil
+    shutil.copy(default_reference_path(), tmp_path / "a_default.npz")
+    standing_reference(0.6).save(tmp_path / "b_stand.npz")
+    knots = [WalkingReference.load(tmp_path / name).q for name in ("a_default.npz", "b_stand.npz")]
+    env = HRP2WalkEnv(tmp_path, expert_solver=SOLVER, max_episode_steps=2)
+    rd = collect_round(env, None, beta=1.0, n_episodes=6, seed=0)
+    fresh = HRP2WalkEnv(tmp_path, expert_solver=SOLVER, max_episode_steps=2)
+    expected = []
+    for e in range(6):
+        fresh.reset(seed=e)
+        index = [k for k, q in enumerate(knots) if np.array_equal(q, fresh.reference.q)]
+        assert len(index) == 1
+        expected.append(index[0])
+    assert set(expected) == {0, 1}
+    for e in range(6):
+        assert np.all(rd.reference_index[rd.demos.episode_ids == e] == expected[e]), e
+    assert rd.reference_index.dtype.kind == "i"
+    from types import SimpleNamespace
+    assert _reference_index(SimpleNamespace(track=object())) == 0
+
+
+def test_dagger_config_accepts_the_closed_interval_and_refuses_outside():
+    """β₀ and the decay may each be 0 or 1 (the learner alone; no decay); a decay above 1 is
+    refused."""
+    from policies.dagger import DAggerConfig
+    for beta0 in (0.0, 1.0):
+        for decay in (0.0, 1.0):
+            assert DAggerConfig(beta0=beta0, beta_decay=decay).beta(1) == beta0 * decay
+    with pytest.raises(ValueError, match="beta_decay"):
+        DAggerConfig(beta_decay=1.5)
+    from types import SimpleNamespace
+    from policies.dagger import collect_round
+    with pytest.raises(ValueError, match="needs action_mode='torque'.*None"):  # not an HRP2 env
+        collect_round(SimpleNamespace(unwrapped=SimpleNamespace()), None, 1.0, 1, 0)
+
+
+def test_dagger_validation_is_the_evaluation_summarys_four_entries(monkeypatch):
+    """``_validate`` evaluates the model on the walks with the episodes, seed and condition
+    given and keeps the summary's success rate, completion rate, CoM RMS and episodes."""
+    import policies.evaluation as evaluation
+    from policies.dagger import _validate
+    calls = []
+
+    def fake_evaluate(policy, references, episodes=1, seed=0, condition="nominal", **kwargs):
+        calls.append((policy, list(references), episodes, seed, condition, kwargs))
+        return {"summary": {"success_rate": 0.25, "completion_rate": 0.5, "com_rms_m": 0.03,
+                            "episodes": 4, "return": 12.0}, "walks": []}
+    monkeypatch.setattr(evaluation, "evaluate", fake_evaluate)
+    model = object()
+    got = _validate(model, ["w1.npz", "w2.npz"], 2, 17, "randomized")
+    assert got == {"success_rate": 0.25, "completion_rate": 0.5, "com_rms_m": 0.03, "episodes": 4}
+    assert calls == [(model, ["w1.npz", "w2.npz"], 2, 17, "randomized", {})]
+
+
+def test_dagger_rounds_roll_out_each_rounds_learner_and_validate_its_policy(tmp_path, monkeypatch):
+    """β₀ = 0 with exploration noise: round i's states are the previous round's policy (the
+    initial clone for round 0) rolled out with the noise, replayed here from the documented
+    seeds (resets ``seed + 10_000 (i + 1) + e``); each round's refitted policy is validated
+    with the validation seed ``seed + 900_000``, one episode per walk by default and the
+    condition given; the saved states carry their reference index; the initial clone's
+    ``training_config`` entries are kept, and a plain PPO zip (no ``training_config``) starts
+    a run too."""
+    import torch
+    import policies.dagger as dagger
+    from policies.bc import BCConfig, train_bc
+    from stable_baselines3 import PPO
+    env = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=5, random_start=1.0)
+    obs_dim = env.observation_space.shape[0]
+    initial = _toy_demos(2, 7, obs_dim, offset=0.0, seed=1)
+    tiny = BCConfig(net_arch=(8,), max_epochs=1, seed=0)
+    init = tmp_path / "init.zip"
+    train_bc(initial.observations, initial.labels, initial.episode_ids, tiny, env=env,
+             extra_config={"dataset": "toy"}).model.save(str(init))
+    seen = []
+
+    def fake_validate(model, references, episodes, seed, condition):
+        seen.append(([p.detach().clone() for p in model.policy.parameters()], list(references),
+                     episodes, seed, condition))
+        return {"success_rate": 1.0, "completion_rate": 1.0, "com_rms_m": 0.01, "episodes": 1}
+    monkeypatch.setattr(dagger, "_validate", fake_validate)
+    stand = tmp_path / "stand.npz"
+    cfg = dagger.DAggerConfig(rounds=2, episodes_per_round=1, beta0=0.0, exploration_std=0.1,
+                              seed=3)
+    out = tmp_path / "dagger"
+    result = dagger.run_dagger(env, init, out, cfg, tiny, initial=initial,
+                               validation_references=[stand], validation_condition="randomized")
+    learners = [PPO.load(str(init), device="cpu"),
+                PPO.load(str(out / "round_000" / "model.zip"), device="cpu")]
+    for i, learner in enumerate(learners):
+        fresh = HRP2WalkEnv(expert_solver=SOLVER, max_episode_steps=5, random_start=1.0)
+        rows, reached, executed = _replay_mixture(fresh, learner, 0.0, 1, 3 + 10_000 * (i + 1), 0.1)
+        assert executed["expert"] == 0
+        rd = dagger.Demonstrations.load(out / f"round_{i:03d}" / "data.npz")
+        with np.load(out / f"round_{i:03d}" / "data.npz") as data:
+            saved = dagger.RoundData(rd, data["qpos"], data["qvel"], data["time"],
+                                     data["reference_index"], reached)
+        _assert_round_is_the_replay(saved, rows)
+        assert saved.reference_index.dtype.kind == "i" and np.all(saved.reference_index == 0)
+        kept = PPO.load(str(out / f"round_{i:03d}" / "model.zip"), device="cpu")
+        params, references, episodes, seed, condition = seen[i]
+        assert all(torch.equal(a, b) for a, b in zip(params, kept.policy.parameters()))
+        assert (references, episodes, seed, condition) == ([stand], 1, 3 + 900_000, "randomized")
+    assert len(seen) == 2 and result.best_round == 1
+    assert result.rounds[0]["validation_walks"] == {"walks": ["stand.npz"], "episodes": 1,
+                                                    "condition": "randomized"}
+    config = result.model.training_config
+    assert config["dataset"] == "toy" and config["algo"] == "dagger"
+    plain = tmp_path / "plain.zip"
+    PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0).save(str(plain))
+    run = dagger.run_dagger(env, plain, tmp_path / "from_plain",
+                            dagger.DAggerConfig(rounds=1, episodes_per_round=1), tiny)
+    assert run.model.training_config["algo"] == "dagger"
+    assert run.model.training_config["rounds_done"] == 1
+
+
 # ---------------------------------------------------------------------- reference checks
 def _reference_with(reference, key, value):
     return dataclasses.replace(reference, **{key: value})
