@@ -627,7 +627,8 @@ def test_dagger_rounds_roll_out_each_rounds_learner_and_validate_its_policy(tmp_
     seeds (resets ``seed + 10_000 (i + 1) + e``); each round's refitted policy is validated
     with the validation seed ``seed + 900_000``, one episode per walk by default and the
     condition given; the saved states carry their reference index; the initial clone's
-    ``training_config`` entries are kept, and a plain PPO zip (no ``training_config``) starts
+    ``training_config`` entries are kept; a second run reads every round back (the last one's
+    saved policy, not re-validated); a plain PPO zip (no ``training_config``) starts
     a run too."""
     import torch
     import policies.dagger as dagger
@@ -674,6 +675,12 @@ def test_dagger_rounds_roll_out_each_rounds_learner_and_validate_its_policy(tmp_
                                                     "condition": "randomized"}
     config = result.model.training_config
     assert config["dataset"] == "toy" and config["algo"] == "dagger"
+    # a run with every round on disk reads them back: the policy is the saved last round's
+    resumed = dagger.run_dagger(env, init, out, cfg, tiny, initial=initial,
+                                validation_references=[stand], validation_condition="randomized")
+    assert len(seen) == 2 and resumed.rounds == result.rounds
+    assert all(torch.equal(a, b) for a, b in zip(resumed.model.policy.parameters(),
+                                                 kept.policy.parameters()))
     plain = tmp_path / "plain.zip"
     PPO("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0).save(str(plain))
     run = dagger.run_dagger(env, plain, tmp_path / "from_plain",
