@@ -312,3 +312,79 @@ def test_expert_walks_twenty_noisy_episodes_with_domain_randomization(planned_wa
     assert max(r[1] for r in results) < TRACKING_BOUNDS["domain_randomization"][0], (
         "CoM tracking error RMS")
     assert len({r[2]["floor_friction"] for r in results}) == 20  # each episode randomised anew
+
+
+def _near_the_cone_boundary(violation, rng) -> np.ndarray:
+    """A wrench on a random ray from a strictly inside one (f_z alone), at a violation of
+    ±10^u, u uniform in [-7, -2] (inside for -, outside for +), found by bisection on the
+    ray (``violation`` is convex along it: the largest of affine rows)."""
+    w0 = np.array([0.0, 0.0, rng.uniform(50.0, 500.0), 0.0, 0.0, 0.0])
+    while True:
+        d = rng.normal(0.0, 1.0, 6) * np.array([100.0, 100.0, 100.0, 5.0, 5.0, 5.0])
+        far = 1.0
+        while violation(w0 + far * d) <= 1.0 and far < 1e6:
+            far *= 2.0
+        if violation(w0 + far * d) > 1.0:
+            break  # (a ray that stays in the cone is drawn again)
+    target = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-7, -2)
+    target = max(target, 0.5 * violation(w0))  # (inside, not deeper than the start)
+
+    def root(a, b):  # violation(w0 + a d) <= target < violation(w0 + b d)
+        for _ in range(200):
+            m = 0.5 * (a + b)
+            if violation(w0 + m * d) <= target:
+                a = m
+            else:
+                b = m
+        return a if target < 0 else b
+    return w0 + root(0.0, far) * d
+
+
+def test_kkt_feasibility_check_is_the_stance_cones_and_the_torque_limits():
+    """``_feasible`` decides whether the KKT solution is returned without the QP: it is true iff
+    every torque is within its limit (inclusive, as the returned torques are clipped) and each
+    *stance* sole's wrench, rotated into that sole's frame, lies in :func:`wrench_cone`'s
+    polytope ``lb <= A w <= ub`` to 1e-9; a swinging sole's wrench is not checked. Wrenches on
+    rays from a strictly inside one, ending inside or outside by 1e-7 to 1e-2 (N, N m), soles
+    turned by random rotations; the verdict recomputed from the polytope's rows."""
+    import pinocchio as pin
+    expert = InverseDynamicsController(standing_reference(0.2))
+    A, lb, ub = wrench_cone(expert.gains.friction)
+    nv, rng = expert.nv, np.random.default_rng(3)
+
+    def violation(w):  # the largest amount by which w leaves lb <= A w <= ub (<= 0: inside)
+        return float(max((A @ w - ub).max(), (lb - A @ w).max()))
+
+    verdicts = {True: 0, False: 0}
+    margins = []
+    for draw in range(300):
+        rotations = [pin.exp3(rng.normal(0.0, 1.0, 3)) for _ in range(2)]
+        local = [_near_the_cone_boundary(violation, rng) for _ in range(2)]
+        contacts = [(True, True), (True, False), (False, True)][draw % 3]
+        x = np.zeros(expert.n)
+        for i, (R, w) in enumerate(zip(rotations, local)):
+            expert._sole_placements[i, :3, :3] = R
+            x[nv + 6 * i:nv + 6 * i + 3] = R @ w[:3]
+            x[nv + 6 * i + 3:nv + 6 * i + 6] = R @ w[3:]
+        tau = expert.tau_max * rng.uniform(-1.0, 1.0, 12)
+        expected = all(violation(w) <= 1e-9 for w, c in zip(local, contacts) if c)
+        margins += [violation(w) for w, c in zip(local, contacts) if c]
+        assert expert._feasible(x, tau, contacts) == expected, draw
+        verdicts[expected] += 1
+        # a torque over its limit makes it infeasible; one at its limit does not
+        j = draw % 12
+        over = tau.copy()
+        over[j] = np.sign(rng.uniform(-1, 1)) * (expert.tau_max[j] + 10.0 ** rng.uniform(-6, 0))
+        assert not expert._feasible(x, over, contacts)
+        at = tau.copy()
+        at[j] = expert.tau_max[j] * (1 if draw % 2 else -1)
+        assert expert._feasible(x, at, contacts) == expected
+        # a swinging sole's wrench does not count, however far outside
+        if not all(contacts):
+            swing = contacts.index(False)
+            far = x.copy()
+            far[nv + 6 * swing + 2] = -1e3
+            assert expert._feasible(far, tau, contacts) == expected
+    assert min(verdicts.values()) >= 60  # both verdicts, many times
+    margins = np.array(margins)
+    assert ((margins > 1e-9) & (margins < 1e-2)).sum() >= 60  # outside by far less than 1 N
