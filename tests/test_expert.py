@@ -388,3 +388,72 @@ def test_kkt_feasibility_check_is_the_stance_cones_and_the_torque_limits():
     assert min(verdicts.values()) >= 60  # both verdicts, many times
     margins = np.array(margins)
     assert ((margins > 1e-9) & (margins < 1e-2)).sum() >= 60  # outside by far less than 1 N
+
+
+def _off_plan_states(n_episodes=4, steps=25, std=1.0):
+    """(qpos, qvel, t) visited by the expert's action plus N(0, std²) noise, from starts 0.4 s
+    apart."""
+    env = HRP2WalkEnv(expert_solver={"time_limit": 1e6})
+    rng = np.random.default_rng(0)
+    states = []
+    for episode in range(n_episodes):
+        env.reset(seed=episode, options={"start_time": 0.4 * episode})
+        for _ in range(steps):
+            states.append((env.data.qpos.copy(), env.data.qvel.copy(), env.time))
+            action = np.clip(env.expert_action() + rng.normal(0.0, std, 12), -1, 1)
+            if any(env.step(action)[2:4]):
+                break
+    return env.reference, states
+
+
+def test_expert_qp_status_reports_what_the_solve_did():
+    """Off the plan, each call's :class:`ExpertStatus` says what was solved: ``qp`` iff
+    ``qp_calls`` went up (by one); the KKT shortcut's status is (optimal, 0, 0, 0); a QP call
+    has at least one outer iteration and at least as many inner ones; its slack is the largest
+    residual |J_i a − b_i| of the stance rows (the rows the soft QP relaxes) at the returned
+    solution, to the solver's tolerance (0 for a hard QP, whose rows hold), and a solved soft
+    QP is "relaxed" iff that slack exceeds ``slack_tolerance``. With the hard QP capped at one
+    outer iteration and a tolerance of 1 m/s², soft QPs settle on either side of it (some
+    "optimal" with a slack > 0); with both capped every QP call fails, and ``failures``
+    counts them."""
+    reference, states = _off_plan_states()
+    settings = {"default": SolverSettings(time_limit=1e6),
+                "hard capped": SolverSettings(max_iter_hard=1, time_limit=1e6, slack_tolerance=1.0),
+                "both capped": SolverSettings(max_iter_hard=1, max_iter=1, chunk_iter=1,
+                                              time_limit=1e6)}
+    seen = {}
+    for name, st in settings.items():
+        expert = InverseDynamicsController(reference, solver=st)
+        statuses = []
+        for qpos, qvel, t in states:
+            calls = expert.qp_calls
+            expert.torques(qpos, qvel, t)
+            s = expert.last_status
+            assert expert.qp_calls - calls == int(s.qp), (name, s)
+            statuses.append(s)
+            if not s.qp:
+                assert s == ("optimal", 0.0, 0, 0, False)
+                continue
+            assert isinstance(s.outer_iterations, int) and isinstance(s.iterations, int)
+            assert 1 <= s.outer_iterations <= s.iterations, (name, s)
+            if s.status == "failed":
+                continue
+            x = expert.last_solution
+            residual = max(float(np.abs(expert._A[6 + 6 * i:12 + 6 * i] @ x
+                                        - expert._b[6 + 6 * i:12 + 6 * i]).max()) for i in range(2))
+            assert isinstance(s.slack, float)
+            if s.slack == 0.0:  # the hard QP
+                assert s.status == "optimal" and residual <= st.eps_abs, (name, s, residual)
+            else:
+                assert abs(s.slack - residual) <= st.eps_abs_soft, (name, s, residual)
+                assert (s.status == "relaxed") == (s.slack > st.slack_tolerance), (name, s)
+        seen[name] = statuses
+        if name == "both capped":
+            failed = sum(s.status == "failed" for s in statuses)
+            assert failed == sum(s.qp for s in statuses) > 10
+            assert expert.failures == expert.counts["failed"] == failed
+    default = seen["default"]
+    assert sum(not s.qp for s in default) >= 3 and sum(s.qp and s.slack == 0.0 for s in default) >= 3
+    assert sum(s.status == "relaxed" for s in default) >= 3
+    soft_optimal = [s for s in seen["hard capped"] if s.qp and s.status == "optimal" and s.slack > 0]
+    assert len(soft_optimal) >= 3, seen["hard capped"]
