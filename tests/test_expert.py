@@ -457,3 +457,35 @@ def test_expert_qp_status_reports_what_the_solve_did():
     assert sum(s.status == "relaxed" for s in default) >= 3
     soft_optimal = [s for s in seen["hard capped"] if s.qp and s.status == "optimal" and s.slack > 0]
     assert len(soft_optimal) >= 3, seen["hard capped"]
+
+
+def test_expert_qp_after_a_non_finite_kkt_solve_starts_from_zero(monkeypatch):
+    """Where the KKT system gives no finite solution (a singular system: LAPACK's ``info`` > 0
+    with NaNs, or NaNs in the primal part alone), the QP is warm-started from zero instead and
+    returns the same torques as after a finite KKT solve (to the 10⁻³ · max|τ| of the
+    KKT-versus-QP comparison above), on the off-plan states where the QP was needed."""
+    import envs.expert as expert_module
+    reference, states = _off_plan_states()
+    st = SolverSettings(time_limit=1e6)
+    plain = InverseDynamicsController(reference, solver=st)
+    wanted = []
+    for qpos, qvel, t in states:
+        tau = plain.torques(qpos, qvel, t)
+        if plain.last_status.qp and plain.last_status.status != "failed":
+            wanted.append((qpos, qvel, t, tau))
+    assert len(wanted) >= 10
+    dgesv = expert_module.lapack.dgesv
+    for broken in ("all", "primal"):
+        def nan_dgesv(K, rhs, broken=broken):
+            lu, piv, x_y, info = dgesv(K, rhs)
+            x_y = x_y.copy()
+            x_y[:K.shape[0] if broken == "all" else plain.n] = np.nan
+            return lu, piv, x_y, (1 if broken == "all" else info)
+        monkeypatch.setattr(expert_module.lapack, "dgesv", nan_dgesv)
+        cold = InverseDynamicsController(reference, solver=st)
+        for k, (qpos, qvel, t, tau) in enumerate(wanted):
+            got = cold.torques(qpos, qvel, t)
+            assert cold.last_status.qp and cold.last_status.status != "failed", (broken, k)
+            np.testing.assert_allclose(got, tau, atol=1e-3 * np.max(np.abs(tau)),
+                                       err_msg=f"{broken} {k}")
+        monkeypatch.setattr(expert_module.lapack, "dgesv", dgesv)
