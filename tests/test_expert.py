@@ -489,3 +489,36 @@ def test_expert_qp_after_a_non_finite_kkt_solve_starts_from_zero(monkeypatch):
             np.testing.assert_allclose(got, tau, atol=1e-3 * np.max(np.abs(tau)),
                                        err_msg=f"{broken} {k}")
         monkeypatch.setattr(expert_module.lapack, "dgesv", dgesv)
+
+
+
+def _open_loop_states(n_episodes=6, steps=25, std=0.3):
+    """(qpos, qvel, t) visited by the reference's torques plus N(0, std²) noise (normalised),
+    from starts 0.2 s apart: off-plan states that do not depend on the expert's code."""
+    env = HRP2WalkEnv()
+    rng = np.random.default_rng(0)
+    states = []
+    for episode in range(n_episodes):
+        env.reset(seed=episode, options={"start_time": 0.2 * episode})
+        for _ in range(steps):
+            states.append((env.data.qpos.copy(), env.data.qvel.copy(), env.time))
+            k = min(int(round(env.time / env.dt)), len(env.reference.tau) - 1)
+            action = env.reference.tau[k] / env.tau_max + rng.normal(0.0, std, 12)
+            if any(env.step(np.clip(action, -1, 1))[2:4]):
+                break
+    return env.reference, states
+
+
+def test_expert_qp_soft_stage_settles_off_the_plan():
+    """``SolverSettings``: proxsuite's default BCL update stalls on the soft QP or wrongly
+    declares it infeasible off the plan; the plain update, resumed after a numerical
+    infeasibility verdict, settles it: with no time limit, none of the QP calls on ~100
+    off-plan states (reached without the expert) fails, and the QPs there need both stages
+    (some hard QPs solve, some calls are relaxed)."""
+    reference, states = _open_loop_states()
+    expert = InverseDynamicsController(reference, solver=SolverSettings(time_limit=1e6))
+    for qpos, qvel, t in states:
+        expert.torques(qpos, qvel, t)
+    assert len(states) >= 100 and expert.qp_calls >= 50
+    assert expert.counts["failed"] == 0 and expert.failures == 0, expert.counts
+    assert expert.counts["relaxed"] >= 10
