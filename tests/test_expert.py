@@ -312,3 +312,213 @@ def test_expert_walks_twenty_noisy_episodes_with_domain_randomization(planned_wa
     assert max(r[1] for r in results) < TRACKING_BOUNDS["domain_randomization"][0], (
         "CoM tracking error RMS")
     assert len({r[2]["floor_friction"] for r in results}) == 20  # each episode randomised anew
+
+
+def _near_the_cone_boundary(violation, rng) -> np.ndarray:
+    """A wrench on a random ray from a strictly inside one (f_z alone), at a violation of
+    ±10^u, u uniform in [-7, -2] (inside for -, outside for +), found by bisection on the
+    ray (``violation`` is convex along it: the largest of affine rows)."""
+    w0 = np.array([0.0, 0.0, rng.uniform(50.0, 500.0), 0.0, 0.0, 0.0])
+    while True:
+        d = rng.normal(0.0, 1.0, 6) * np.array([100.0, 100.0, 100.0, 5.0, 5.0, 5.0])
+        far = 1.0
+        while violation(w0 + far * d) <= 1.0 and far < 1e6:
+            far *= 2.0
+        if violation(w0 + far * d) > 1.0:
+            break  # (a ray that stays in the cone is drawn again)
+    target = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-7, -2)
+    target = max(target, 0.5 * violation(w0))  # (inside, not deeper than the start)
+
+    def root(a, b):  # violation(w0 + a d) <= target < violation(w0 + b d)
+        for _ in range(200):
+            m = 0.5 * (a + b)
+            if violation(w0 + m * d) <= target:
+                a = m
+            else:
+                b = m
+        return a if target < 0 else b
+    return w0 + root(0.0, far) * d
+
+
+def test_kkt_feasibility_check_is_the_stance_cones_and_the_torque_limits():
+    """``_feasible`` decides whether the KKT solution is returned without the QP: it is true iff
+    every torque is within its limit (inclusive, as the returned torques are clipped) and each
+    *stance* sole's wrench, rotated into that sole's frame, lies in :func:`wrench_cone`'s
+    polytope ``lb <= A w <= ub`` to 1e-9; a swinging sole's wrench is not checked. Wrenches on
+    rays from a strictly inside one, ending inside or outside by 1e-7 to 1e-2 (N, N m), soles
+    turned by random rotations; the verdict recomputed from the polytope's rows."""
+    import pinocchio as pin
+    expert = InverseDynamicsController(standing_reference(0.2))
+    A, lb, ub = wrench_cone(expert.gains.friction)
+    nv, rng = expert.nv, np.random.default_rng(3)
+
+    def violation(w):  # the largest amount by which w leaves lb <= A w <= ub (<= 0: inside)
+        return float(max((A @ w - ub).max(), (lb - A @ w).max()))
+
+    verdicts = {True: 0, False: 0}
+    margins = []
+    for draw in range(300):
+        rotations = [pin.exp3(rng.normal(0.0, 1.0, 3)) for _ in range(2)]
+        local = [_near_the_cone_boundary(violation, rng) for _ in range(2)]
+        contacts = [(True, True), (True, False), (False, True)][draw % 3]
+        x = np.zeros(expert.n)
+        for i, (R, w) in enumerate(zip(rotations, local)):
+            expert._sole_placements[i, :3, :3] = R
+            x[nv + 6 * i:nv + 6 * i + 3] = R @ w[:3]
+            x[nv + 6 * i + 3:nv + 6 * i + 6] = R @ w[3:]
+        tau = expert.tau_max * rng.uniform(-1.0, 1.0, 12)
+        expected = all(violation(w) <= 1e-9 for w, c in zip(local, contacts) if c)
+        margins += [violation(w) for w, c in zip(local, contacts) if c]
+        assert expert._feasible(x, tau, contacts) == expected, draw
+        verdicts[expected] += 1
+        # a torque over its limit makes it infeasible; one at its limit does not
+        j = draw % 12
+        over = tau.copy()
+        over[j] = np.sign(rng.uniform(-1, 1)) * (expert.tau_max[j] + 10.0 ** rng.uniform(-6, 0))
+        assert not expert._feasible(x, over, contacts)
+        at = tau.copy()
+        at[j] = expert.tau_max[j] * (1 if draw % 2 else -1)
+        assert expert._feasible(x, at, contacts) == expected
+        # a swinging sole's wrench does not count, however far outside
+        if not all(contacts):
+            swing = contacts.index(False)
+            far = x.copy()
+            far[nv + 6 * swing + 2] = -1e3
+            assert expert._feasible(far, tau, contacts) == expected
+    assert min(verdicts.values()) >= 60  # both verdicts, many times
+    margins = np.array(margins)
+    assert ((margins > 1e-9) & (margins < 1e-2)).sum() >= 60  # outside by far less than 1 N
+
+
+def _off_plan_states(n_episodes=4, steps=25, std=1.0):
+    """(qpos, qvel, t) visited by the expert's action plus N(0, std²) noise, from starts 0.4 s
+    apart."""
+    env = HRP2WalkEnv(expert_solver={"time_limit": 1e6})
+    rng = np.random.default_rng(0)
+    states = []
+    for episode in range(n_episodes):
+        env.reset(seed=episode, options={"start_time": 0.4 * episode})
+        for _ in range(steps):
+            states.append((env.data.qpos.copy(), env.data.qvel.copy(), env.time))
+            action = np.clip(env.expert_action() + rng.normal(0.0, std, 12), -1, 1)
+            if any(env.step(action)[2:4]):
+                break
+    return env.reference, states
+
+
+def test_expert_qp_status_reports_what_the_solve_did():
+    """Off the plan, each call's :class:`ExpertStatus` says what was solved: ``qp`` iff
+    ``qp_calls`` went up (by one); the KKT shortcut's status is (optimal, 0, 0, 0); a QP call
+    has at least one outer iteration and at least as many inner ones; its slack is the largest
+    residual |J_i a − b_i| of the stance rows (the rows the soft QP relaxes) at the returned
+    solution, to the solver's tolerance (0 for a hard QP, whose rows hold), and a solved soft
+    QP is "relaxed" iff that slack exceeds ``slack_tolerance``. With the hard QP capped at one
+    outer iteration and a tolerance of 1 m/s², soft QPs settle on either side of it (some
+    "optimal" with a slack > 0); with both capped every QP call fails, and ``failures``
+    counts them."""
+    reference, states = _off_plan_states()
+    settings = {"default": SolverSettings(time_limit=1e6),
+                "hard capped": SolverSettings(max_iter_hard=1, time_limit=1e6, slack_tolerance=1.0),
+                "both capped": SolverSettings(max_iter_hard=1, max_iter=1, chunk_iter=1,
+                                              time_limit=1e6)}
+    seen = {}
+    for name, st in settings.items():
+        expert = InverseDynamicsController(reference, solver=st)
+        statuses = []
+        for qpos, qvel, t in states:
+            calls = expert.qp_calls
+            expert.torques(qpos, qvel, t)
+            s = expert.last_status
+            assert expert.qp_calls - calls == int(s.qp), (name, s)
+            statuses.append(s)
+            if not s.qp:
+                assert s == ("optimal", 0.0, 0, 0, False)
+                continue
+            assert isinstance(s.outer_iterations, int) and isinstance(s.iterations, int)
+            assert 1 <= s.outer_iterations <= s.iterations, (name, s)
+            if s.status == "failed":
+                continue
+            x = expert.last_solution
+            residual = max(float(np.abs(expert._A[6 + 6 * i:12 + 6 * i] @ x
+                                        - expert._b[6 + 6 * i:12 + 6 * i]).max()) for i in range(2))
+            assert isinstance(s.slack, float)
+            if s.slack == 0.0:  # the hard QP
+                assert s.status == "optimal" and residual <= st.eps_abs, (name, s, residual)
+            else:
+                assert abs(s.slack - residual) <= st.eps_abs_soft, (name, s, residual)
+                assert (s.status == "relaxed") == (s.slack > st.slack_tolerance), (name, s)
+        seen[name] = statuses
+        if name == "both capped":
+            failed = sum(s.status == "failed" for s in statuses)
+            assert failed == sum(s.qp for s in statuses) > 10
+            assert expert.failures == expert.counts["failed"] == failed
+    default = seen["default"]
+    assert sum(not s.qp for s in default) >= 3 and sum(s.qp and s.slack == 0.0 for s in default) >= 3
+    assert sum(s.status == "relaxed" for s in default) >= 3
+    soft_optimal = [s for s in seen["hard capped"] if s.qp and s.status == "optimal" and s.slack > 0]
+    assert len(soft_optimal) >= 3, seen["hard capped"]
+
+
+def test_expert_qp_after_a_non_finite_kkt_solve_starts_from_zero(monkeypatch):
+    """Where the KKT system gives no finite solution (a singular system: LAPACK's ``info`` > 0
+    with NaNs, or NaNs in the primal part alone), the QP is warm-started from zero instead and
+    returns the same torques as after a finite KKT solve (to the 10⁻³ · max|τ| of the
+    KKT-versus-QP comparison above), on the off-plan states where the QP was needed."""
+    import envs.expert as expert_module
+    reference, states = _off_plan_states()
+    st = SolverSettings(time_limit=1e6)
+    plain = InverseDynamicsController(reference, solver=st)
+    wanted = []
+    for qpos, qvel, t in states:
+        tau = plain.torques(qpos, qvel, t)
+        if plain.last_status.qp and plain.last_status.status != "failed":
+            wanted.append((qpos, qvel, t, tau))
+    assert len(wanted) >= 10
+    dgesv = expert_module.lapack.dgesv
+    for broken in ("all", "primal"):
+        def nan_dgesv(K, rhs, broken=broken):
+            lu, piv, x_y, info = dgesv(K, rhs)
+            x_y = x_y.copy()
+            x_y[:K.shape[0] if broken == "all" else plain.n] = np.nan
+            return lu, piv, x_y, (1 if broken == "all" else info)
+        monkeypatch.setattr(expert_module.lapack, "dgesv", nan_dgesv)
+        cold = InverseDynamicsController(reference, solver=st)
+        for k, (qpos, qvel, t, tau) in enumerate(wanted):
+            got = cold.torques(qpos, qvel, t)
+            assert cold.last_status.qp and cold.last_status.status != "failed", (broken, k)
+            np.testing.assert_allclose(got, tau, atol=1e-3 * np.max(np.abs(tau)),
+                                       err_msg=f"{broken} {k}")
+        monkeypatch.setattr(expert_module.lapack, "dgesv", dgesv)
+
+
+
+def _open_loop_states(n_episodes=6, steps=25, std=0.3):
+    """(qpos, qvel, t) visited by the reference's torques plus N(0, std²) noise (normalised),
+    from starts 0.2 s apart: off-plan states that do not depend on the expert's code."""
+    env = HRP2WalkEnv()
+    rng = np.random.default_rng(0)
+    states = []
+    for episode in range(n_episodes):
+        env.reset(seed=episode, options={"start_time": 0.2 * episode})
+        for _ in range(steps):
+            states.append((env.data.qpos.copy(), env.data.qvel.copy(), env.time))
+            k = min(int(round(env.time / env.dt)), len(env.reference.tau) - 1)
+            action = env.reference.tau[k] / env.tau_max + rng.normal(0.0, std, 12)
+            if any(env.step(np.clip(action, -1, 1))[2:4]):
+                break
+    return env.reference, states
+
+
+def test_expert_qp_soft_stage_settles_off_the_plan():
+    """``SolverSettings``: proxsuite's default BCL update stalls on the soft QP or wrongly
+    declares it infeasible off the plan; the plain update, resumed after a numerical
+    infeasibility verdict, settles it: with no time limit, none of the QP calls on ~100
+    off-plan states (reached without the expert) fails, and the QPs there need both stages
+    (some hard QPs solve, some calls are relaxed)."""
+    reference, states = _open_loop_states()
+    expert = InverseDynamicsController(reference, solver=SolverSettings(time_limit=1e6))
+    for qpos, qvel, t in states:
+        expert.torques(qpos, qvel, t)
+    assert len(states) >= 100 and expert.qp_calls >= 50
+    assert expert.counts["failed"] == 0 and expert.failures == 0, expert.counts
+    assert expert.counts["relaxed"] >= 10
