@@ -62,20 +62,20 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "export": ("demos/export.py", "demos.export.*", (
         "tests/test_contracts.py::test_dataset_with_a_fall_flags_it_in_arrays_metadata_and_summary",
         "tests/test_demos.py::test_planning_error_is_logged_counted_and_the_run_completes")),
-    # the env: its reward, observation and termination (HRP2WalkEnv._observe, _bad_contact,
-    # step's termination and truncation, RewardWeights)
+    # the env: its reward, observation and termination (HRP2WalkEnv._observe, _contacts, step:
+    # action modes, pushes, the expert's report, termination and truncation)
     "hrp2_walk": ("envs/hrp2_walk.py", "envs.hrp2_walk.x*_observe*", (
         "tests/test_contracts.py", "tests/test_env.py", "tests/test_env_options.py",
         "tests/test_expert.py", "-k", "reward or shin or tilt or falling or observation or "
         "start_time or truncat or pd_mode or residual or push or expert_status or step_after or "
-        "action")),
+        "action or legs_touching or step_renders")),
     # the expert's QP assembly: the cone, the KKT shortcut's check and the QP's rows
     "expert": ("envs/expert.py", "envs.expert.x*_feasible*", (
         "tests/test_contracts.py", "tests/test_expert.py", "-k",
         "expert_qp or wrench_cone or kkt or caps_hold")),
 }
 """The contract modules, the functions mutated and their fast tests."""
-EXTRA_PATTERNS = {"hrp2_walk": ("envs.hrp2_walk.x*_bad_contact*", "envs.hrp2_walk.x*step__*"),
+EXTRA_PATTERNS = {"hrp2_walk": ("envs.hrp2_walk.x*_contacts__*", "envs.hrp2_walk.x*step__*"),
                   "expert": ("envs.expert.x*_solve_qp*", "envs.expert.x_wrench_cone*")}
 """More mutant-name patterns of the big modules (only these functions are mutation-tested)."""
 

@@ -460,3 +460,18 @@ def test_env_pickles_at_any_time(mode):
             break
     obs = [env.reset()[0] for env in (e, copy)]  # same RNG stream after the copy
     assert np.array_equal(obs[0], obs[1])
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_step_renders_only_in_human_mode(render_mode):
+    """Only the ``"human"`` mode draws at each step (Gymnasium's convention): without a render
+    mode, or in ``"rgb_array"`` (frames on request), :meth:`step` never calls :meth:`render`
+    (which warns when there is no render mode, and costs a frame in ``"rgb_array"``)."""
+    e = HRP2WalkEnv(render_mode=render_mode)
+    e.reset(seed=0)
+    calls = []
+    e.render = lambda: calls.append(1)  # (an instance attribute shadows the method)
+    for _ in range(3):
+        e.step(e.expert_action())
+    assert calls == []
+    e.close()

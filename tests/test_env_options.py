@@ -131,6 +131,24 @@ def test_residual_mode_adds_the_scaled_action_to_the_expert():
                                    rtol=1e-6, atol=1e-6 * e.tau_max.max())
 
 
+def test_residual_mode_clips_the_sum_to_the_torque_range():
+    """At the largest ``residual_scale`` (2) the sum a* + σ_r a leaves [−1, 1] in most joints:
+    the torque applied is the sum clipped to [−1, 1], times τ_max (each bound reached)."""
+    e = HRP2WalkEnv(action_mode="residual", residual_scale=2.0, frame_skip=1)
+    expert = InverseDynamicsController(e.reference)  # an independent expert
+    e.reset(seed=0)
+    rng = np.random.default_rng(5)
+    raw = []
+    for _ in range(5):
+        a = rng.uniform(-1, 1, NJ)
+        star = expert.action(e.data.qpos.copy(), e.data.qvel.copy(), e.time)
+        raw.append(star + 2.0 * a)
+        e.step(a)
+        np.testing.assert_allclose(e.data.ctrl, np.clip(raw[-1], -1, 1) * e.tau_max,
+                                   rtol=1e-6, atol=1e-6 * e.tau_max.max())
+    assert np.max(raw) > 1.1 and np.min(raw) < -1.1  # both bounds clipped
+
+
 def test_residual_zero_is_the_expert_and_scale_changes_the_effect():
     runs = {}
     for name, kwargs in {"torque": dict(action_mode="torque"),

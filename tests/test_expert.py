@@ -522,3 +522,53 @@ def test_expert_qp_soft_stage_settles_off_the_plan():
     assert len(states) >= 100 and expert.qp_calls >= 50
     assert expert.counts["failed"] == 0 and expert.failures == 0, expert.counts
     assert expert.counts["relaxed"] >= 10
+
+
+def test_expert_status_in_info_is_the_call_made_at_the_steps_start():
+    """``info``'s expert entries (``expert_status``, ``expert_slack``, ``expert_iterations``)
+    are those of the :meth:`expert_action` call made at the state the step started from, the
+    ``"none"`` / 0 / 0 defaults when no call was made there, and ``expert_relaxed`` /
+    ``expert_failed`` count this episode's calls, checked against the expert's own
+    ``last_status`` recorded here call by call. Uniform random actions take the robot off the
+    plan, so that relaxed calls (slack > 0, iterations > 0) are among those reported."""
+    env = HRP2WalkEnv()
+    rng = np.random.default_rng(3)
+    reported = Counter()
+    for episode in range(2):
+        env.reset(seed=episode)
+        seen = Counter()
+        for step in range(40):
+            status = None
+            if step % 3 != 2:  # two steps of three from a state the expert was asked about
+                env.expert_action()
+                status = env.expert.last_status
+                seen[status.status] += 1
+            _, _, terminated, truncated, info = env.step(rng.uniform(-1.0, 1.0, 12))
+            if status is None:
+                assert (info["expert_status"], info["expert_slack"], info["expert_iterations"]) == ("none", 0.0, 0)
+            else:
+                assert (info["expert_status"], info["expert_slack"], info["expert_iterations"]) == (
+                    status.status, status.slack, status.iterations)
+                reported[status.status] += 1
+                if status.status == "relaxed":
+                    assert info["expert_slack"] > 0 and info["expert_iterations"] > 0
+            assert (info["expert_relaxed"], info["expert_failed"]) == (seen["relaxed"], seen["failed"])
+            if terminated or truncated:
+                break
+    assert reported["relaxed"] > 0, reported
+
+
+def test_expert_status_in_residual_mode_is_the_steps_own_expert_call():
+    """In the ``"residual"`` mode the step calls the expert at its start state: ``info`` then
+    reports that call (not ``"none"``), whether or not :meth:`expert_action` was called before."""
+    env = HRP2WalkEnv(action_mode="residual")
+    env.reset(seed=0)
+    rng = np.random.default_rng(4)
+    for step in range(6):
+        if step % 2:
+            env.expert_action()  # (the step reuses this call: the same state)
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1.0, 1.0, 12))
+        status = env.expert.last_status  # the last call: the one made at the step's start
+        assert info["expert_status"] == status.status != "none"
+        assert (info["expert_slack"], info["expert_iterations"]) == (status.slack, status.iterations)
+        assert not terminated and not truncated
