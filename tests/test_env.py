@@ -475,3 +475,38 @@ def test_step_renders_only_in_human_mode(render_mode):
         e.step(e.expert_action())
     assert calls == []
     e.close()
+
+
+def _reference_at(ref, t):
+    """The reference's CoM, soles (2, 3) and base position at time ``t``, each coordinate
+    interpolated linearly between its knots (np.interp over ``ref.t``)."""
+    def lerp(values):
+        flat = np.asarray(values, dtype=float).reshape(len(ref.t), -1)
+        return np.array([np.interp(t, ref.t, column) for column in flat.T])
+    return lerp(ref.com), lerp(ref.sole_positions).reshape(2, 3), lerp(np.asarray(ref.q)[:, :3])
+
+
+def test_reward_reference_is_the_reference_interpolated_at_the_step_time():
+    """The reward's reference (``info``'s ``com_ref``, ``soles_ref``, ``base_position_ref``) is
+    the reference at the step's time, linear between knots: at a 10 ms control step every
+    other step falls halfway between two 20 ms knots; the step that reaches the reference's
+    end T compares against its last knot."""
+    ref = load_default_reference()
+    e = HRP2WalkEnv(frame_skip=5)  # 10 ms control steps
+    e.reset(seed=0, options={"start_time": 1.0})
+    times = []
+    for _ in range(4):
+        info = e.step(e.expert_action())[4]
+        times.append(info["time"])
+        com, soles, base = _reference_at(ref, info["time"])
+        np.testing.assert_allclose(info["com_ref"], com, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(info["soles_ref"], soles, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(info["base_position_ref"], base, rtol=0, atol=1e-12)
+    assert any(abs(t / ref.dt - round(t / ref.dt)) > 0.4 for t in times)  # halfway knots seen
+    T = float(ref.t[-1])
+    e.reset(seed=0, options={"start_time": T - e.dt})
+    _, _, _, truncated, info = e.step(e.expert_action())
+    assert truncated and info["time"] == pytest.approx(T)
+    np.testing.assert_allclose(info["com_ref"], ref.com[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(info["soles_ref"], ref.sole_positions[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(info["base_position_ref"], np.asarray(ref.q)[-1, :3], rtol=0, atol=1e-12)
