@@ -510,3 +510,25 @@ def test_reward_reference_is_the_reference_interpolated_at_the_step_time():
     np.testing.assert_allclose(info["com_ref"], ref.com[-1], rtol=0, atol=1e-12)
     np.testing.assert_allclose(info["soles_ref"], ref.sole_positions[-1], rtol=0, atol=1e-12)
     np.testing.assert_allclose(info["base_position_ref"], np.asarray(ref.q)[-1, :3], rtol=0, atol=1e-12)
+
+
+def test_reward_base_orientation_error_between_knots_is_against_the_slerped_reference():
+    """Halfway between two knots (10 ms control steps on the 20 ms grid, where the reference
+    base turns by up to ~0.008 rad a knot) ``info["base_orientation_error_rad"]`` is the angle
+    between the base and the reference's orientation slerped at that time (scipy), not the
+    angle to an un-normalised interpolated quaternion."""
+    from scipy.spatial.transform import Rotation, Slerp
+    ref = load_default_reference()
+    q = np.asarray(ref.q)
+    slerp = Slerp(np.asarray(ref.t), Rotation.from_quat(q[:, 3:7]))  # pinocchio: (x, y, z, w)
+    e = HRP2WalkEnv(frame_skip=5)
+    e.reset(seed=0, options={"start_time": 1.40})
+    halfway = 0
+    for _ in range(8):
+        info = e.step(e.expert_action())[4]
+        t = info["time"]
+        w, x, y, z = e.data.qpos[3:7]
+        angle = (Rotation.from_quat([x, y, z, w]).inv() * slerp(t)).magnitude()
+        assert info["base_orientation_error_rad"] == pytest.approx(angle, rel=1e-7, abs=1e-10), t
+        halfway += abs(t / ref.dt - round(t / ref.dt)) > 0.4
+    assert halfway >= 4
