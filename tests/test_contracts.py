@@ -218,6 +218,25 @@ def test_a_tilt_alone_terminates_with_fell():
     assert not terminated and not info["fell"]
 
 
+def test_a_low_base_alone_terminates_with_fell():
+    """Standing upright on its soles (no other contact, no tilt), the robot ends the episode
+    when its base height is below ``min_base_height`` and only then: a threshold 2 cm above
+    the standing height terminates the first step, one 2 cm below does not."""
+    fell = {}
+    for offset in (0.02, -0.02):
+        height = HRP2WalkEnv(reference=standing_reference(1.0), reset_noise_scale=0.0)
+        height.reset(seed=0)
+        z = float(height.data.qpos[2])  # the floor is at z = 0
+        env = HRP2WalkEnv(reference=standing_reference(1.0), reset_noise_scale=0.0,
+                          min_base_height=z + offset)
+        env.reset(seed=0)
+        _, _, terminated, _, info = env.step(env.expert_action())
+        assert info["tilt_rad"] < 0.05 and abs(env.data.qpos[2] - z) < 0.01
+        assert terminated == info["fell"]
+        fell[offset] = info["fell"]
+    assert fell == {0.02: True, -0.02: False}
+
+
 # ---------------------------------------------------------------------- label alignment
 class _StateRecorder:
     """Wraps an env; remembers the MuJoCo state and reference time behind every observation it
