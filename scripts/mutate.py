@@ -68,7 +68,7 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "tests/test_contracts.py", "tests/test_env.py", "tests/test_env_options.py",
         "tests/test_expert.py", "-k", "reward or shin or tilt or falling or observation or "
         "start_time or truncat or pd_mode or residual or push or expert_status or step_after or "
-        "action or legs_touching or step_renders or sole_orientations or low_base")),
+        "action or legs_touching or step_renders or sole_orientations or low_base or infos_are_copies")),
     # the expert's QP assembly: the cone, the KKT shortcut's check and the QP's rows
     "expert": ("envs/expert.py", "envs.expert.x*_feasible*", (
         "tests/test_contracts.py", "tests/test_expert.py", "-k",

@@ -502,6 +502,7 @@ def test_reward_reference_is_the_reference_interpolated_at_the_step_time():
         np.testing.assert_allclose(info["com_ref"], com, rtol=0, atol=1e-12)
         np.testing.assert_allclose(info["soles_ref"], soles, rtol=0, atol=1e-12)
         np.testing.assert_allclose(info["base_position_ref"], base, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(info["base_position"], e.data.qpos[:3])  # MuJoCo's base
     assert any(abs(t / ref.dt - round(t / ref.dt)) > 0.4 for t in times)  # halfway knots seen
     T = float(ref.t[-1])
     e.reset(seed=0, options={"start_time": T - e.dt})

@@ -277,6 +277,19 @@ def test_domain_randomization_is_seeded_in_range_and_applied():
     np.testing.assert_allclose(e.data.qfrc_actuator[6:], 0.1 * e.tau_max * other["actuator_strength"], rtol=1e-6)
 
 
+def test_domain_randomization_infos_are_copies():
+    """Each step's ``info`` holds its own copies of the episode's randomised values: changing
+    one step's ``mass_scale`` or ``com_offset_m`` leaves the next step's as drawn."""
+    e = HRP2WalkEnv(domain_randomization=True)
+    _, first = e.reset(seed=0)
+    drawn = {key: first[key].copy() for key in ("mass_scale", "com_offset_m", "actuator_strength")}
+    for _ in range(2):
+        info = e.step(e.expert_action())[4]
+        for key, value in drawn.items():
+            np.testing.assert_array_equal(info[key], value)
+            info[key] += 1.0  # (a user's change, in place)
+
+
 def test_apply_push_pushes_the_base_for_its_duration():
     e = HRP2WalkEnv()
     e.reset(seed=0)
