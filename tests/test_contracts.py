@@ -207,6 +207,7 @@ def test_a_tilt_alone_terminates_with_fell():
     mujoco.mj_forward(m, d)
     _, _, terminated, _, info = env.step(np.zeros(12))
     assert d.ncon == 0 and d.qpos[2] > env.min_base_height
+    assert info["leg_collision"] is False  # (no contact at all)
     assert info["tilt_rad"] == pytest.approx(tilt, abs=0.02)
     assert terminated and info["fell"]
     # the same pose upright is not a fall
