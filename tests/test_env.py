@@ -460,3 +460,76 @@ def test_env_pickles_at_any_time(mode):
             break
     obs = [env.reset()[0] for env in (e, copy)]  # same RNG stream after the copy
     assert np.array_equal(obs[0], obs[1])
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array"])
+def test_step_renders_only_in_human_mode(render_mode):
+    """Only the ``"human"`` mode draws at each step (Gymnasium's convention): without a render
+    mode, or in ``"rgb_array"`` (frames on request), :meth:`step` never calls :meth:`render`
+    (which warns when there is no render mode, and costs a frame in ``"rgb_array"``)."""
+    e = HRP2WalkEnv(render_mode=render_mode)
+    e.reset(seed=0)
+    calls = []
+    e.render = lambda: calls.append(1)  # (an instance attribute shadows the method)
+    for _ in range(3):
+        e.step(e.expert_action())
+    assert calls == []
+    e.close()
+
+
+def _reference_at(ref, t):
+    """The reference's CoM, soles (2, 3) and base position at time ``t``, each coordinate
+    interpolated linearly between its knots (np.interp over ``ref.t``)."""
+    def lerp(values):
+        flat = np.asarray(values, dtype=float).reshape(len(ref.t), -1)
+        return np.array([np.interp(t, ref.t, column) for column in flat.T])
+    return lerp(ref.com), lerp(ref.sole_positions).reshape(2, 3), lerp(np.asarray(ref.q)[:, :3])
+
+
+def test_reward_reference_is_the_reference_interpolated_at_the_step_time():
+    """The reward's reference (``info``'s ``com_ref``, ``soles_ref``, ``base_position_ref``) is
+    the reference at the step's time, linear between knots: at a 10 ms control step every
+    other step falls halfway between two 20 ms knots; the step that reaches the reference's
+    end T compares against its last knot."""
+    ref = load_default_reference()
+    e = HRP2WalkEnv(frame_skip=5)  # 10 ms control steps
+    e.reset(seed=0, options={"start_time": 1.0})
+    times = []
+    for _ in range(4):
+        info = e.step(e.expert_action())[4]
+        times.append(info["time"])
+        com, soles, base = _reference_at(ref, info["time"])
+        np.testing.assert_allclose(info["com_ref"], com, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(info["soles_ref"], soles, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(info["base_position_ref"], base, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(info["base_position"], e.data.qpos[:3])  # MuJoCo's base
+    assert any(abs(t / ref.dt - round(t / ref.dt)) > 0.4 for t in times)  # halfway knots seen
+    T = float(ref.t[-1])
+    e.reset(seed=0, options={"start_time": T - e.dt})
+    _, _, _, truncated, info = e.step(e.expert_action())
+    assert truncated and info["time"] == pytest.approx(T)
+    np.testing.assert_allclose(info["com_ref"], ref.com[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(info["soles_ref"], ref.sole_positions[-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(info["base_position_ref"], np.asarray(ref.q)[-1, :3], rtol=0, atol=1e-12)
+
+
+def test_reward_base_orientation_error_between_knots_is_against_the_slerped_reference():
+    """Halfway between two knots (10 ms control steps on the 20 ms grid, where the reference
+    base turns by up to ~0.008 rad a knot) ``info["base_orientation_error_rad"]`` is the angle
+    between the base and the reference's orientation slerped at that time (scipy), not the
+    angle to an un-normalised interpolated quaternion."""
+    from scipy.spatial.transform import Rotation, Slerp
+    ref = load_default_reference()
+    q = np.asarray(ref.q)
+    slerp = Slerp(np.asarray(ref.t), Rotation.from_quat(q[:, 3:7]))  # pinocchio: (x, y, z, w)
+    e = HRP2WalkEnv(frame_skip=5)
+    e.reset(seed=0, options={"start_time": 1.40})
+    halfway = 0
+    for _ in range(8):
+        info = e.step(e.expert_action())[4]
+        t = info["time"]
+        w, x, y, z = e.data.qpos[3:7]
+        angle = (Rotation.from_quat([x, y, z, w]).inv() * slerp(t)).magnitude()
+        assert info["base_orientation_error_rad"] == pytest.approx(angle, rel=1e-7, abs=1e-10), t
+        halfway += abs(t / ref.dt - round(t / ref.dt)) > 0.4
+    assert halfway >= 4

@@ -131,6 +131,24 @@ def test_residual_mode_adds_the_scaled_action_to_the_expert():
                                    rtol=1e-6, atol=1e-6 * e.tau_max.max())
 
 
+def test_residual_mode_clips_the_sum_to_the_torque_range():
+    """At the largest ``residual_scale`` (2) the sum a* + σ_r a leaves [−1, 1] in most joints:
+    the torque applied is the sum clipped to [−1, 1], times τ_max (each bound reached)."""
+    e = HRP2WalkEnv(action_mode="residual", residual_scale=2.0, frame_skip=1)
+    expert = InverseDynamicsController(e.reference)  # an independent expert
+    e.reset(seed=0)
+    rng = np.random.default_rng(5)
+    raw = []
+    for _ in range(5):
+        a = rng.uniform(-1, 1, NJ)
+        star = expert.action(e.data.qpos.copy(), e.data.qvel.copy(), e.time)
+        raw.append(star + 2.0 * a)
+        e.step(a)
+        np.testing.assert_allclose(e.data.ctrl, np.clip(raw[-1], -1, 1) * e.tau_max,
+                                   rtol=1e-6, atol=1e-6 * e.tau_max.max())
+    assert np.max(raw) > 1.1 and np.min(raw) < -1.1  # both bounds clipped
+
+
 def test_residual_zero_is_the_expert_and_scale_changes_the_effect():
     runs = {}
     for name, kwargs in {"torque": dict(action_mode="torque"),
@@ -257,6 +275,19 @@ def test_domain_randomization_is_seeded_in_range_and_applied():
     # the applied actuator strength scales the joint torque MuJoCo applies
     e.step(np.full(NJ, 0.1, dtype=np.float32))
     np.testing.assert_allclose(e.data.qfrc_actuator[6:], 0.1 * e.tau_max * other["actuator_strength"], rtol=1e-6)
+
+
+def test_domain_randomization_infos_are_copies():
+    """Each step's ``info`` holds its own copies of the episode's randomised values: changing
+    one step's ``mass_scale`` or ``com_offset_m`` leaves the next step's as drawn."""
+    e = HRP2WalkEnv(domain_randomization=True)
+    _, first = e.reset(seed=0)
+    drawn = {key: first[key].copy() for key in ("mass_scale", "com_offset_m", "actuator_strength")}
+    for _ in range(2):
+        info = e.step(e.expert_action())[4]
+        for key, value in drawn.items():
+            np.testing.assert_array_equal(info[key], value)
+            info[key] += 1.0  # (a user's change, in place)
 
 
 def test_apply_push_pushes_the_base_for_its_duration():
