@@ -419,9 +419,13 @@ def test_killing_the_driver_kills_its_workers(tmp_path, sig):
     command = _command(tmp_path / "out", "--workers", "2")
     log = tmp_path / "stderr.txt"  # (a file: orphaned workers would hold a pipe open)
     with open(log, "w") as stderr_file:
+        # SIGINT at its default disposition in the driver, as under a terminal: a shell without
+        # job control starts background jobs (e.g. `make test &`) with SIGINT ignored, and a
+        # Python started so keeps ignoring it
         proc = subprocess.Popen(command, env={**os.environ, "PYTHONPATH": str(ROOT),
                                               "DEMOS_WORKER_PID_FILE": str(pid_file)},
-                                stdout=subprocess.DEVNULL, stderr=stderr_file)
+                                stdout=subprocess.DEVNULL, stderr=stderr_file,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 120
     while not (pid_file.exists() and len(pid_file.read_text().split()) == 2):
         assert proc.poll() is None, log.read_text()
