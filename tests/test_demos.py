@@ -10,6 +10,7 @@ The walks are short (one step, ~1 s) so that planning one takes ~1-2 s.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -729,3 +730,459 @@ def test_make_walks_skips_refused_gaits_and_keeps_indices():
     # refusals here are all sideways steps the legs or the step count cannot take
     refused = [distribution.sample(0, int(k.split("_")[1])) for k in invalid]
     assert all(abs(g.lateral) > 0 for g in refused)
+
+
+# ---------------------------------------------------------------------- one walk: config, records, files
+# Fast tests of demos.walk's contracts without planning (a standing reference, a few env steps),
+# so that mutation testing (scripts/mutate.py walk) runs them for each mutant in seconds.
+@pytest.mark.parametrize("changes, name", [
+    ({"n_walks": 0}, "n_walks"), ({"n_walks": True}, "n_walks"), ({"n_walks": 2.0}, "n_walks"),
+    ({"episodes_per_walk": 0}, "episodes_per_walk"), ({"frame_skip": 0}, "frame_skip"),
+    ({"frame_skip": 1.5}, "frame_skip"),
+    ({"seed": -1}, "seed"), ({"seed": True}, "seed"), ({"seed": 1.0}, "seed"),
+    ({"random_start": -0.01}, "random_start"), ({"random_start": 1.01}, "random_start"),
+    ({"random_start": True}, "random_start"), ({"random_start": "0.5"}, "random_start"),
+    ({"noise_std": -0.1}, "noise_std"), ({"noise_std": math.nan}, "noise_std"),
+    ({"noise_std": math.inf}, "noise_std"), ({"noise_std": True}, "noise_std"),
+    ({"noise_std": "0.1"}, "noise_std"),
+    ({"reset_noise_scale": -1e-3}, "reset_noise_scale"),
+    ({"reset_noise_scale": math.nan}, "reset_noise_scale"),
+    ({"distribution": {"n_steps": (1, 1)}}, "distribution"),
+    ({"max_admm_iterations": 0}, "max_admm_iterations"),
+    ({"max_admm_iterations": True}, "max_admm_iterations"),
+    ({"max_admm_iterations": 2.0}, "max_admm_iterations"),
+    ({"expert_time_limit": 0.0}, "expert_time_limit"),
+    ({"expert_time_limit": True}, "expert_time_limit"),
+    ({"expert_time_limit": "1"}, "expert_time_limit"),
+    ({"domain_randomization": 1}, "domain_randomization"), ({"push": 0}, "push"),
+], ids=lambda v: repr(v) if isinstance(v, dict) else None)
+def test_dataset_config_refuses_a_bad_setting_naming_it(changes, name):
+    """Each out-of-range or mistyped setting of GenerationConfig is refused with its name."""
+    with pytest.raises(ValueError, match=f"^{name} must be"):
+        GenerationConfig(**{"n_walks": 1, **changes})
+
+
+def test_dataset_config_accepts_the_edges_of_each_range():
+    """The documented bounds themselves are valid settings (>= 1, >= 0, [0, 1], > 0)."""
+    for changes in ({"seed": 0}, {"episodes_per_walk": 1, "frame_skip": 1},
+                    {"random_start": 0.0}, {"random_start": 1.0}, {"random_start": 1},
+                    {"noise_std": 0.0, "reset_noise_scale": 0}, {"max_admm_iterations": 1},
+                    {"max_admm_iterations": None}, {"expert_time_limit": 1e-9},
+                    {"expert_time_limit": 2}, {"domain_randomization": True, "push": True}):
+        config = GenerationConfig(n_walks=1, **changes)
+        assert all(getattr(config, k) == v for k, v in changes.items())
+
+
+def test_dataset_config_env_keywords_seeds_and_json():
+    """env_kwargs are the config's env settings (with the expert's time limit); episode seeds
+    depend on (seed, walk, episode) only, differ across them and fit reset's uint32; to_dict
+    is JSON-able and from_dict inverts it, refusing unknown keys by name."""
+    config = GenerationConfig(n_walks=2, seed=5, reset_noise_scale=0.02, random_start=0.25,
+                              frame_skip=5, domain_randomization=True, push=True,
+                              expert_time_limit=3.0, distribution=WalkDistribution(**SHORT))
+    assert config.env_kwargs() == {"reset_noise_scale": 0.02, "random_start": 0.25,
+                                   "frame_skip": 5, "domain_randomization": True, "push": True,
+                                   "expert_solver": {"time_limit": 3.0}}
+    seeds = {(s, i, j): GenerationConfig(n_walks=1, seed=s).episode_seed(i, j)
+             for s in (0, 1) for i in (0, 1, 2) for j in (0, 1, 2)}
+    assert len(set(seeds.values())) == len(seeds)
+    assert all(isinstance(v, int) and 0 <= v < 2 ** 32 for v in seeds.values())
+    assert GenerationConfig(n_walks=9, noise_std=0.3).episode_seed(2, 1) == seeds[(0, 2, 1)]
+    assert config.episode_seed(np.int64(1), np.int64(2)) == config.episode_seed(1, 2)
+    data = json.loads(json.dumps(config.to_dict()))
+    assert data["distribution"] == json.loads(json.dumps(config.distribution.to_dict()))
+    assert {k: v for k, v in data.items() if k != "distribution"} == {
+        f.name: getattr(config, f.name) for f in fields(GenerationConfig) if f.name != "distribution"}
+    assert GenerationConfig.from_dict(data) == config
+    assert "distribution" in data and data["n_walks"] == 2  # from_dict did not change its input
+    assert GenerationConfig.from_dict({"n_walks": 3}) == GenerationConfig(n_walks=3)
+    with pytest.raises(ValueError, match=r"unknown keys \['colour', 'size'\]"):
+        GenerationConfig.from_dict({"n_walks": 1, "size": 2, "colour": 1})
+
+
+def test_dataset_make_env_applies_the_config():
+    """make_env: HRP2WalkEnv on the reference with the config's settings, inside
+    ExpertNoiseInjection at noise_std (the bare env with ``noise=False``)."""
+    from envs.default_reference import standing_reference
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.wrappers import ExpertNoiseInjection
+    from demos.walk import make_env
+    reference = standing_reference(0.2)
+    config = GenerationConfig(n_walks=1, noise_std=0.07, reset_noise_scale=0.03,
+                              random_start=0.75, frame_skip=5, expert_time_limit=2.5)
+    env = make_env(reference, config)
+    bare = make_env(reference, config, noise=False)
+    assert isinstance(env, ExpertNoiseInjection) and env.noise_std == 0.07
+    assert type(bare) is HRP2WalkEnv
+    for base in (env.unwrapped, bare):
+        assert reference_sha256(base.reference) == reference_sha256(reference)
+        assert (base.frame_skip, base.reset_noise_scale, base.random_start) == (5, 0.03, 0.75)
+        assert base.expert.solver.time_limit == 2.5
+
+
+@pytest.fixture(scope="module")
+def standing_walk():
+    """A finished walk record on a 0.3 s standing reference: a calm episode (no noise, from the
+    start) and one with noise and random starts, each truncated at the reference's end."""
+    from demos.walk import WalkRecord, make_env, rollout
+    from envs.default_reference import standing_reference
+    reference = standing_reference(0.3)
+    calm = GenerationConfig(n_walks=1, noise_std=0.0, random_start=0.0)
+    noisy = GenerationConfig(n_walks=1, noise_std=0.2, random_start=1.0)
+    episodes = [rollout(make_env(reference, calm), seed=3),
+                rollout(make_env(reference, noisy), seed=4)]
+    gait = WalkDistribution(**SHORT).sample(0, 0)
+    return WalkRecord(4, gait, WALK_OK, "", reference, episodes, 1.25, 2.5)
+
+
+def test_dataset_rollout_arrays_and_summaries(standing_walk):
+    """A rollout's arrays as the glossary gives them (shapes, dtypes, last-step flags, the
+    reference contacts read from the observations, both soles on the floor while standing) and
+    the episode's and walk's summaries computed from those arrays."""
+    from envs.hrp2_walk import OBS_SLICES
+    for ep in standing_walk.episodes:
+        T = len(ep.rewards)
+        assert T >= 2 and ep.n_steps == T and ep.observations.shape == (T + 1, OBS_DIM)
+        assert ep.actions.shape == (T, 12) and ep.actions.dtype == np.float32
+        assert ep.rewards.dtype == np.float64 and np.all((ep.rewards >= 0) & (ep.rewards <= 1))
+        assert ep.truncations.dtype == ep.terminations.dtype == bool
+        assert ep.truncations[-1] and not ep.truncations[:-1].any() and not ep.terminations.any()
+        assert list(ep.infos) == list(INFO_FIELDS)
+        assert all(len(v) == T + 1 for v in ep.infos.values())
+        assert ep.infos["expert_action"].dtype == np.float32
+        assert ep.infos["expert_action"].shape == (T + 1, 12)
+        assert ep.infos["expert_status"].dtype == np.int8
+        assert set(ep.infos["expert_status"]) <= {1, 2}  # optimal or relaxed, never none/failed
+        assert ep.infos["expert_slack"].dtype == np.float64 and (ep.infos["expert_slack"] >= 0).all()
+        assert ep.infos["fell"].dtype == bool and not ep.infos["fell"].any()
+        for key in ("reference_contacts", "sole_contacts"):
+            assert ep.infos[key].dtype == bool and ep.infos[key].shape == (T + 1, 2)
+        assert ep.infos["reference_contacts"].all()  # standing: both soles in contact
+        np.testing.assert_array_equal(ep.infos["reference_contacts"],
+                                      ep.observations[:, OBS_SLICES["contacts"]] > 0.5)
+        np.testing.assert_allclose(np.diff(ep.infos["time"]), 0.02, atol=1e-9)
+        assert ep.fell is False and ep.start_time == ep.infos["time"][0]
+        assert ep.summary() == {"seed": ep.seed, "steps": T, "start_time": ep.infos["time"][0],
+                                "fell": False, "return": pytest.approx(ep.rewards.sum())}
+    calm, noisy = standing_walk.episodes
+    assert calm.seed == 3 and noisy.seed == 4 and calm.start_time == 0.0
+    np.testing.assert_array_equal(calm.actions, calm.infos["expert_action"][:-1])  # no noise
+    # without noise both soles are on the floor once the reset's joint noise has settled (a
+    # sole may start a hair above it); the noisy episode's torques lift one
+    assert calm.infos["sole_contacts"][1:].all() and not noisy.infos["sole_contacts"].all()
+    assert np.std(noisy.actions - noisy.infos["expert_action"][:-1]) > 0.1
+    summary = standing_walk.summary()
+    assert summary == {"index": 4, "gait": standing_walk.gait.to_dict(), "status": WALK_OK,
+                       "reason": "", "reference_sha256": reference_sha256(standing_walk.reference),
+                       "episodes": [calm.summary(), noisy.summary()],
+                       "plan_seconds": 1.25, "rollout_seconds": 2.5}
+
+
+def test_dataset_sole_contacts_are_floor_contacts_of_each_sole():
+    """_sole_contacts: both soles on the floor standing; lifting the left sole's foot (its
+    ankle roll turned) or the whole robot clears that sole or both, in [left, right] order."""
+    import mujoco
+
+    from demos.walk import _sole_contacts, make_env
+    from envs.default_reference import standing_reference
+    env = make_env(standing_reference(0.2), GenerationConfig(n_walks=1, random_start=0.0),
+                   noise=False)
+    env.reset(seed=0)
+    assert _sole_contacts(env).tolist() == [True, True]
+    qpos = env.data.qpos.copy()
+    env.data.qpos[2] += 0.2
+    mujoco.mj_forward(env.model, env.data)
+    assert _sole_contacts(env).tolist() == [False, False]
+    for side, name in ((0, "LLEG_JOINT3"), (1, "RLEG_JOINT3")):  # bend one knee: that sole lifts
+        env.data.qpos[:] = qpos
+        joint = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        env.data.qpos[env.model.jnt_qposadr[joint]] += 0.6
+        mujoco.mj_forward(env.model, env.data)
+        expected = [True, True]
+        expected[side] = False
+        assert _sole_contacts(env).tolist() == expected, name
+
+
+def test_dataset_leg_length_is_hip_to_sole():
+    """_leg_length: the right sole frame's distance to the right hip (RLEG_JOINT0's origin) at
+    the neutral configuration, computed here by name."""
+    import pinocchio as pin
+
+    from demos.walk import _gait_bounds, _leg_length
+    from envs import robot
+    model = robot.load_pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    hip = data.oMi[model.getJointId("RLEG_JOINT0")].translation
+    sole = data.oMf[model.getFrameId(robot.RIGHT_SOLE)].translation
+    assert _leg_length(model) == pytest.approx(np.linalg.norm(sole - hip), abs=1e-12)
+    assert 0.5 < _leg_length(model) < 0.9
+    assert _gait_bounds() == {"leg_length": _leg_length(model),
+                              "sole_half_size": robot.SOLE_HALF_SIZE}
+
+
+def test_dataset_plan_passes_the_admm_cap(monkeypatch):
+    """plan: plan_walk with the HRP-2 legs and ADMM capped at max_admm_iterations (the
+    planner's default settings when None), its reference returned."""
+    import planner.admm
+    from envs import robot
+    calls = []
+
+    class Result:
+        reference = "the reference"
+
+    def plan_walk(**kwargs):
+        calls.append(kwargs)
+        return Result()
+
+    monkeypatch.setattr(planner.admm, "plan_walk", plan_walk)
+    from demos.walk import plan
+    gait = GaitParameters(n_steps=1)
+    assert plan(gait, GenerationConfig(n_walks=1, max_admm_iterations=3)) == "the reference"
+    assert plan(gait, GenerationConfig(n_walks=1)) == "the reference"
+    capped, default = calls
+    assert capped["settings"].admm.max_iterations == 3
+    assert default["settings"] == planner.admm.PlannerSettings()
+    assert capped["settings"].wholebody == default["settings"].wholebody
+    for call in calls:
+        assert call["gait"] == gait
+        assert call["left_sole"] == robot.LEFT_SOLE and call["right_sole"] == robot.RIGHT_SOLE
+        assert call["sole_half_size"] == robot.SOLE_HALF_SIZE
+        np.testing.assert_array_equal(call["q0"], robot.half_sitting_configuration())
+        assert call["robot_meta"] == {"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()}
+        assert call["model"].nq == robot.load_pinocchio_model().nq
+
+
+def test_dataset_run_walk_records_each_outcome(monkeypatch):
+    """run_walk without planning (plan replaced): the sampled gait; K episodes seeded by
+    episode_seed on the planned reference; an invalid gait and a PlanningError recorded with
+    their reasons and no reference; timings measured."""
+    import demos.walk
+    from envs.default_reference import standing_reference
+    reference = standing_reference(0.1)
+    config = GenerationConfig(n_walks=3, seed=2, episodes_per_walk=2, random_start=0.0,
+                              distribution=WalkDistribution(**SHORT))
+
+    def plan(gait, cfg):
+        assert cfg is config
+        if gait == config.distribution.sample(config.seed, 1):
+            raise PlanningError("injected", subproblem="wholebody", iteration=2)
+        time.sleep(0.01)
+        return reference
+
+    monkeypatch.setattr(demos.walk, "plan", plan)
+    ok = run_walk(config, 2)
+    assert ok.index == 2 and ok.status == WALK_OK and ok.reason == "" and ok.reference is reference
+    assert ok.gait == config.distribution.sample(2, 2)
+    assert [e.seed for e in ok.episodes] == [config.episode_seed(2, j) for j in range(2)]
+    assert all(e.truncations[-1] and e.n_steps == 5 for e in ok.episodes)
+    assert ok.plan_seconds >= 0.01 and ok.rollout_seconds > 0
+    failed = run_walk(config, 1)
+    assert (failed.index, failed.status, failed.reference, failed.episodes) == (
+        1, "planning_failed", None, [])
+    assert failed.reason.startswith("PlanningError: ") and "injected" in failed.reason
+    assert failed.plan_seconds > 0 and failed.rollout_seconds == 0
+    long_steps = GenerationConfig(n_walks=1, distribution=WalkDistribution(step_length=(1.5, 1.6)))
+    invalid = run_walk(long_steps, 0)
+    assert invalid.reason.startswith("ValueError: ") and "step_length" in invalid.reason
+    assert invalid.plan_seconds > 0 and invalid.index == 0 and invalid.episodes == []
+
+
+def test_dataset_walk_files_round_trip_with_checksums(tmp_path, standing_walk):
+    """write_walk then read_walk gives the record back (every array with its dtype, the seeds,
+    the outcome); walk.json lists each file's SHA-256 (hashlib over the bytes read here); a
+    failed walk stores walk.json alone; a walk already there is not written again; nothing
+    temporary is left."""
+    import hashlib
+
+    from demos.walk import WalkRecord, file_sha256, read_walk, walk_damage, write_walk
+    walks = tmp_path / "walks"
+    path = write_walk(walks, standing_walk)
+    assert path == walks / "walk_000004" and walk_damage(path) is None
+    summary = json.loads((path / "walk.json").read_text())
+    assert summary["files"] == {name: hashlib.sha256((path / name).read_bytes()).hexdigest()
+                                for name in ("reference.npz", "episodes.npz")}
+    assert summary["files"]["episodes.npz"] == file_sha256(path / "episodes.npz")
+    assert {k: v for k, v in summary.items() if k != "files"} == json.loads(
+        json.dumps(standing_walk.summary()))
+    back = read_walk(path)
+    assert (back.index, back.gait, back.status, back.reason) == (4, standing_walk.gait, WALK_OK, "")
+    assert (back.plan_seconds, back.rollout_seconds) == (1.25, 2.5)
+    assert reference_sha256(back.reference) == reference_sha256(standing_walk.reference)
+    assert len(back.episodes) == 2
+    for ours, theirs in zip(back.episodes, standing_walk.episodes):
+        assert ours.seed == theirs.seed and type(ours.seed) is int
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            a, b = getattr(ours, name), getattr(theirs, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        assert list(ours.infos) == list(INFO_FIELDS)
+        for key in INFO_FIELDS:
+            assert ours.infos[key].dtype == theirs.infos[key].dtype
+            np.testing.assert_array_equal(ours.infos[key], theirs.infos[key])
+    assert back.summary() == standing_walk.summary()
+    # written once: a second record with the same index leaves the first as it is
+    stamp = (path / "walk.json").stat().st_mtime_ns
+    assert write_walk(walks, WalkRecord(4, standing_walk.gait, "planning_failed", "x")) == path
+    assert (path / "walk.json").stat().st_mtime_ns == stamp and read_walk(path).status == WALK_OK
+    # a failed walk: walk.json alone, no checksums to list
+    failed = WalkRecord(7, standing_walk.gait, WALK_INVALID_GAIT, "ValueError: too long", plan_seconds=0.5)
+    path = write_walk(walks, failed)
+    assert sorted(p.name for p in path.iterdir()) == ["walk.json"]
+    assert json.loads((path / "walk.json").read_text())["files"] == {}
+    assert walk_damage(path) is None
+    back = read_walk(path)
+    assert (back.index, back.status, back.reason, back.reference, back.episodes,
+            back.plan_seconds) == (7, WALK_INVALID_GAIT, "ValueError: too long", None, [], 0.5)
+    assert sorted(p.name for p in walks.iterdir()) == ["walk_000004", "walk_000007"]
+
+
+def test_dataset_walk_write_interrupted_leaves_nothing(tmp_path, standing_walk, monkeypatch):
+    """An exception while writing (here KeyboardInterrupt, as SIGINT raises, or an OSError)
+    removes the temporary folder and propagates: no walk is recorded; a rename that loses
+    the race to another writer of the same walk keeps that writer's folder."""
+    import demos.walk
+    from demos.walk import finished_walks, write_walk
+    walks = tmp_path / "walks"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(np, "savez", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            write_walk(walks, standing_walk)
+    assert list(walks.iterdir()) == []
+    real_rename = os.rename
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(demos.walk.os, "rename", disk_full)
+        with pytest.raises(OSError, match="No space left"):
+            write_walk(walks, standing_walk)
+    assert list(walks.iterdir()) == []
+
+    def raced(src, dst):  # another writer renames its copy first
+        (Path(dst) / "walk.json").parent.mkdir()
+        (Path(dst) / "walk.json").write_text("{}")
+        real_rename(src, Path(dst) / "inner")  # what rename onto a non-empty folder refuses
+        raise OSError(39, "Directory not empty")
+
+    with monkeypatch.context() as m:
+        m.setattr(demos.walk.os, "rename", raced)
+        assert write_walk(walks, standing_walk) == walks / "walk_000004"
+    assert (walks / "walk_000004" / "walk.json").read_text() == "{}"
+    assert not list(walks.glob(".tmp-*")) and list(finished_walks(walks)) == [4]
+
+
+def test_dataset_walk_damage_names_each_cause(tmp_path, standing_walk):
+    """walk_damage: None for a whole walk; otherwise the cause, for each way a folder can be
+    unusable (walk.json missing or not JSON, no checksums, the wrong files listed for its
+    status, a file missing, a byte changed)."""
+    from demos.walk import walk_damage, write_walk
+    source = write_walk(tmp_path / "walks", standing_walk)
+    summary = json.loads((source / "walk.json").read_text())
+
+    def damaged(edit):
+        path = tmp_path / f"case{len(list(tmp_path.glob('case*')))}"
+        shutil.copytree(source, path)
+        edit(path)
+        return walk_damage(path)
+
+    assert damaged(lambda p: None) is None
+    assert damaged(lambda p: (p / "walk.json").unlink()).startswith("walk.json unreadable")
+    assert damaged(lambda p: (p / "walk.json").write_text("{")).startswith("walk.json unreadable")
+    no_files = {k: v for k, v in summary.items() if k != "files"}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(no_files))) == \
+        "walk.json has no file checksums"
+    listed = {**summary, "files": list(summary["files"])}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(listed))) == \
+        "walk.json has no file checksums"
+    one = {**summary, "files": {"reference.npz": summary["files"]["reference.npz"]}}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(one))) == \
+        "walk.json lists files ['reference.npz'], expected ['episodes.npz', 'reference.npz']"
+    failed_with_files = {**summary, "status": "planning_failed"}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(failed_with_files))) == \
+        "walk.json lists files ['episodes.npz', 'reference.npz'], expected []"
+    assert damaged(lambda p: (p / "reference.npz").unlink()) == "reference.npz is missing"
+    assert damaged(lambda p: (p / "episodes.npz").mkdir() if (p / "episodes.npz").unlink() is None
+                   else None) == "episodes.npz is missing"
+
+    def flip_last_byte(p):
+        data = bytearray((p / "episodes.npz").read_bytes())
+        data[-1] ^= 1
+        (p / "episodes.npz").write_bytes(bytes(data))
+
+    assert damaged(flip_last_byte) == \
+        "episodes.npz does not match its SHA-256 in walk.json (damaged or truncated)"
+
+
+def test_dataset_finished_and_damaged_walks_are_found_and_removed(tmp_path, standing_walk, caplog):
+    """finished_walks lists the walk folders with a walk.json by index (not temporary folders,
+    files or folders without one); remove_damaged_walks deletes and logs the damaged ones,
+    keeps the whole ones, and returns index → cause; remove_partial_walks deletes the
+    temporary folders and counts them."""
+    import logging
+
+    from demos.walk import (WalkRecord, finished_walks, remove_damaged_walks,
+                            remove_partial_walks, write_walk)
+    walks = tmp_path / "walks"
+    assert finished_walks(walks) == {} and remove_partial_walks(walks) == 0
+    assert remove_damaged_walks(walks) == {}
+    paths = {i: write_walk(walks, WalkRecord(i, standing_walk.gait, WALK_INVALID_GAIT, "r"))
+             for i in (0, 3, 12)}
+    good = write_walk(walks, standing_walk)
+    (walks / "walk_000005").mkdir()  # no walk.json: not finished
+    (walks / "walk_000006").write_text("a file")
+    for name in (".tmp-walk_000008-abc", ".tmp-walk_000009-killed"):
+        (walks / name).mkdir()
+        (walks / name / "walk.json").write_text("{}")
+    (walks / "other").mkdir()
+    assert finished_walks(walks) == {0: paths[0], 3: paths[3], 4: good, 12: paths[12]}
+    (paths[3] / "walk.json").write_text("not json")
+    (good / "reference.npz").unlink()
+    log = logging.getLogger("test.walks")
+    with caplog.at_level("WARNING", logger="test.walks"):
+        damaged = remove_damaged_walks(walks, log)
+    assert set(damaged) == {3, 4} and damaged[4] == "reference.npz is missing"
+    assert damaged[3].startswith("walk.json unreadable")
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2 and all(r.levelname == "WARNING" for r in caplog.records)
+    assert messages[0].startswith(f"walk 3 ({paths[3]}) is damaged: walk.json unreadable")
+    assert messages[1] == f"walk 4 ({good}) is damaged: reference.npz is missing; it is run again"
+    assert finished_walks(walks) == {0: paths[0], 12: paths[12]}
+    assert not paths[3].exists() and not good.exists() and not list(walks.glob("*damaged*"))
+    assert remove_damaged_walks(walks, log) == {}
+    assert remove_partial_walks(walks) == 2 and not list(walks.glob(".tmp-*"))
+    assert sorted(p.name for p in walks.iterdir()) == ["other", "walk_000000", "walk_000005",
+                                                       "walk_000006", "walk_000012"]
+
+
+def test_dataset_hashes_are_of_the_bytes_and_the_arrays():
+    """file_sha256 is hashlib's SHA-256 of the whole file (larger than its 1 MiB blocks);
+    reference_sha256 changes with any array's values, dtype or shape, not with meta."""
+    import dataclasses
+    import hashlib
+
+    from demos.walk import file_sha256
+    from envs.default_reference import standing_reference
+    path = Path(tempfile.mkdtemp()) / "blob"
+    data = np.random.default_rng(0).bytes(int(2.5 * (1 << 20)))
+    path.write_bytes(data)
+    assert file_sha256(path) == hashlib.sha256(data).hexdigest()
+    path.write_bytes(b"")
+    assert file_sha256(path) == hashlib.sha256(b"").hexdigest()
+    shutil.rmtree(path.parent)
+    reference = standing_reference(0.2)
+    digest = reference_sha256(reference)
+    assert len(digest) == 64 and reference_sha256(standing_reference(0.2)) == digest
+    assert reference_sha256(dataclasses.replace(reference, meta={"other": 1})) == digest
+    for key in ("t", "q", "tau", "com", "sole_rotations", "footstep_yaws"):
+        changed = getattr(reference, key).copy()
+        changed.flat[-1] += 1e-12 if key != "footstep_yaws" else 0.5
+        assert reference_sha256(dataclasses.replace(reference, **{key: changed})) != digest, key
+    contacts = reference.contacts
+    other_dtype = contacts.astype(np.uint8) if contacts.dtype == bool else contacts.astype(bool)
+    assert reference_sha256(dataclasses.replace(reference, contacts=other_dtype)) != digest
+    assert reference_sha256(standing_reference(0.24)) != digest
