@@ -60,8 +60,8 @@ MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "tests/test_contracts.py", "tests/test_demos.py", "-k",
         "dataset or distribution or invalid_gait")),
     "export": ("demos/export.py", "demos.export.*", (
-        "tests/test_contracts.py::test_dataset_with_a_fall_flags_it_in_arrays_metadata_and_summary",
-        "tests/test_demos.py::test_planning_error_is_logged_counted_and_the_run_completes")),
+        "tests/test_contracts.py", "tests/test_demos.py", "-k",
+        "export or dataset_with_a_fall or planning_error_is_logged")),
     # the env: its reward, observation and termination (HRP2WalkEnv._observe, _bad_contact,
     # step's termination and truncation, RewardWeights)
     "hrp2_walk": ("envs/hrp2_walk.py", "envs.hrp2_walk.x*_observe*", (

@@ -1186,3 +1186,203 @@ def test_dataset_hashes_are_of_the_bytes_and_the_arrays():
     other_dtype = contacts.astype(np.uint8) if contacts.dtype == bool else contacts.astype(bool)
     assert reference_sha256(dataclasses.replace(reference, contacts=other_dtype)) != digest
     assert reference_sha256(standing_reference(0.24)) != digest
+
+
+# ---------------------------------------------------------------------- assembly (demos.export), fast
+def _outcome(index, status, fells=(), steps=10):
+    """A walk.json-like outcome: ``fells`` gives each episode's fall flag."""
+    return {"index": index, "status": status, "gait": WalkDistribution(**SHORT).sample(0, index).to_dict(),
+            "reason": "" if status == WALK_OK else "why", "reference_sha256": None,
+            "episodes": [{"seed": j, "steps": steps + j, "start_time": 0.0, "fell": f,
+                          "return": 1.0} for j, f in enumerate(fells)],
+            "plan_seconds": 1.0, "rollout_seconds": 2.0}
+
+
+def test_export_summary_counts_and_rates_by_hand():
+    """summarise on five hand-made outcomes (3 planned with 2 + 3 + 1 episodes, 2 of them
+    fallen; a planning failure; an invalid gait) and status counts: every count and rate
+    recomputed here."""
+    from demos.export import summarise
+    walks = [_outcome(0, WALK_OK, (False, True), steps=10), _outcome(1, "planning_failed"),
+             _outcome(2, WALK_OK, (False, False, False), steps=20),
+             _outcome(3, WALK_INVALID_GAIT), _outcome(4, WALK_OK, (True,), steps=5)]
+    config = GenerationConfig(n_walks=5, frame_skip=4)
+    s = summarise(walks, config, {1: 6, 2: 3, 3: 1})
+    steps = [10, 11, 20, 21, 22, 5]
+    assert s == {"walks": 5, "walks_planned": 3, "walks_planning_failed": 1,
+                 "walks_invalid_gait": 1, "planning_success_rate": 3 / 5, "episodes": 6,
+                 "episodes_fallen": 2, "episode_success_rate": pytest.approx(1 - 2 / 6),
+                 "walks_all_episodes_walked": 1, "steps": sum(steps),
+                 "episode_steps": {"min": 5, "mean": pytest.approx(sum(steps) / 6), "max": 22},
+                 "control_step_s": pytest.approx(0.008),
+                 "expert_status_fractions": {"optimal": 0.6, "relaxed": 0.3, "failed": 0.1}}
+    assert type(s["steps"]) is int and type(s["episodes_fallen"]) is int
+    assert type(s["episode_steps"]["min"]) is int and type(s["episode_steps"]["max"]) is int
+    json.dumps(s)  # JSON-able
+    none = summarise([_outcome(0, "planning_failed")], config)
+    assert none["episodes"] == 0 and none["episode_steps"] is None and none["steps"] == 0
+    assert none["planning_success_rate"] == 0.0 and none["episode_success_rate"] == 0.0
+    assert none["expert_status_fractions"] == {"optimal": 0.0, "relaxed": 0.0, "failed": 0.0}
+    assert summarise([], config)["planning_success_rate"] == 0.0
+
+
+def test_export_dataset_env_and_its_spec(tmp_path, monkeypatch):
+    """dataset_env_spec: HRP2Walk-v0 by dataset_env, no TimeLimit, the run's env keywords and
+    the dataset's id; dataset_env finds references/ under MINARI_DATASETS_PATH or dataset_dir,
+    and refuses a folder without them or no dataset named."""
+    from demos.export import DATASET_ENV_ENTRY_POINT, dataset_env, dataset_env_spec
+    from envs.default_reference import standing_reference
+    config = GenerationConfig(n_walks=1, frame_skip=5, reset_noise_scale=0.02)
+    spec = dataset_env_spec("ns/name-v1", config)
+    assert (spec.id, spec.entry_point, spec.max_episode_steps) == (
+        "HRP2Walk-v0", DATASET_ENV_ENTRY_POINT, None)
+    assert spec.disable_env_checker is True
+    assert spec.kwargs == {"dataset_id": "ns/name-v1", **config.env_kwargs()}
+    folder = tmp_path / "ns" / "name-v1"
+    reference = standing_reference(0.2)
+    reference.save(folder / "references" / "a.npz")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    for env in (dataset_env("ns/name-v1", frame_skip=5),
+                dataset_env(dataset_dir=folder, frame_skip=5)):
+        env.reset(seed=0)
+        assert env.frame_skip == 5
+        assert reference_sha256(env.reference) == reference_sha256(reference)
+    with pytest.raises(ValueError, match="needs dataset_id or dataset_dir"):
+        dataset_env()
+    with pytest.raises(FileNotFoundError, match="no references/ folder in .*'ns/other-v0'"):
+        dataset_env("ns/other-v0")
+
+
+def _write_walks(out, dataset_id, records):
+    from demos.generate import work_dir
+    from demos.walk import write_walk
+    for record in records:
+        write_walk(work_dir(out, dataset_id) / "walks", record)
+
+
+def test_export_assembly_from_walk_files(tmp_path, standing_walk, monkeypatch):
+    """assemble_dataset on two written walks (walk 0 failed, walk 1 the standing walk): the
+    Minari episodes are walk 1's arrays with their metadata, the reference is copied under its
+    hash, walks.jsonl holds the outcomes without timings or checksums, generation.json the
+    config, summary.json the counts with the expert-status fractions counted here, the card and
+    the figure exist; a second assembly replaces the first, and stale temporary roots go; the
+    caller's MINARI_DATASETS_PATH is kept."""
+    import dataclasses
+
+    import minari
+
+    from demos.export import assemble_dataset, episode_env
+    from demos.walk import WalkRecord
+    dataset_id = "fast/standing-v0"
+    config = GenerationConfig(n_walks=2, episodes_per_walk=2, distribution=WalkDistribution(**SHORT))
+    failed = WalkRecord(0, standing_walk.gait, "planning_failed", "PlanningError: x")
+    walk = dataclasses.replace(standing_walk, index=1)
+    _write_walks(tmp_path, dataset_id, [failed, walk])
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "/somewhere/else")
+    (tmp_path / ".assembly-stale").mkdir()
+    (tmp_path / ".old-stale").mkdir()
+    summary = assemble_dataset(tmp_path, dataset_id, config, run={"note": 1})
+    assert os.environ["MINARI_DATASETS_PATH"] == "/somewhere/else"
+    assert not list(tmp_path.glob(".assembly-*")) and not list(tmp_path.glob(".old-*"))
+    folder = tmp_path / dataset_id
+    statuses = np.concatenate([e.infos["expert_status"] for e in walk.episodes])
+    n = len(statuses)
+    assert summary["expert_status_fractions"] == {
+        name: pytest.approx(np.sum(statuses == code) / n) for name, code in
+        (("optimal", 1), ("relaxed", 2), ("failed", 3))}
+    assert summary["dataset_id"] == dataset_id and summary["run"] == {"note": 1}
+    assert (summary["walks"], summary["walks_planned"], summary["episodes"]) == (2, 1, 2)
+    assert summary["steps"] == sum(e.n_steps for e in walk.episodes)
+    assert summary["versions"]["env"] == "HRP2Walk-v0"
+    assert json.loads((folder / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    lines = [json.loads(x) for x in (folder / "walks.jsonl").read_text().splitlines()]
+    assert [w["index"] for w in lines] == [0, 1] and [w["status"] for w in lines] == [
+        "planning_failed", WALK_OK]
+    assert all(not {"plan_seconds", "rollout_seconds", "files"} & set(w) for w in lines)
+    assert lines[1]["episodes"] == json.loads(json.dumps([e.summary() for e in walk.episodes]))
+    generation = json.loads((folder / "generation.json").read_text())
+    assert GenerationConfig.from_dict(generation["config"]) == config
+    assert generation["env_kwargs"] == json.loads(json.dumps(config.env_kwargs()))
+    assert generation["info_fields"] == INFO_FIELDS
+    sha = reference_sha256(walk.reference)
+    assert sorted(p.name for p in (folder / "references").iterdir()) == [f"{sha}.npz"]
+    assert "planning success rate | 0.500" in (folder / "README.md").read_text()
+    assert (folder / "walks.png").stat().st_size > 5_000
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset = minari.load_dataset(dataset_id)
+    assert dataset.total_episodes == 2
+    metas = list(dataset.storage.get_episode_metadata([0, 1]))
+    for j, (ep, meta, ours) in enumerate(zip(dataset.iterate_episodes([0, 1]), metas,
+                                             walk.episodes)):
+        assert meta["seed"] == ours.seed and ep.id == j
+        assert (meta["walk_index"], meta["episode_in_walk"]) == (1, j)
+        assert meta["reference_sha256"] == sha and meta["reference_file"] == f"references/{sha}.npz"
+        assert meta["start_time"] == ours.start_time and bool(meta["fell"]) is False
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            np.testing.assert_array_equal(getattr(ep, name), getattr(ours, name))
+        assert set(ep.infos) == set(INFO_FIELDS)
+        np.testing.assert_array_equal(ep.infos["expert_action"], ours.infos["expert_action"])
+        env = episode_env(folder, meta)
+        assert reference_sha256(env.reference) == sha and env.frame_skip == config.frame_skip
+    spec = dataset.storage.metadata["env_spec"]
+    assert json.loads(spec)["kwargs"]["dataset_id"] == dataset_id
+    # a second assembly (another run's note) replaces the first
+    assert assemble_dataset(tmp_path, dataset_id, config, run={"note": 2})["run"] == {"note": 2}
+    assert json.loads((folder / "summary.json").read_text())["run"] == {"note": 2}
+    assert not list(tmp_path.glob(".old-*")) and not list(tmp_path.glob(".assembly-*"))
+    assert (tmp_path / "fast" / "namespace_metadata.json").is_file()
+
+
+def test_export_assembly_refuses_missing_damaged_or_unplanned_walks(tmp_path, standing_walk):
+    """assemble_dataset names the unfinished walks, a damaged one, or a run with nothing
+    planned, and writes no dataset."""
+    from demos.export import assemble_dataset
+    from demos.generate import work_dir
+    from demos.walk import WalkRecord
+    dataset_id = "fast/refused-v0"
+    config = GenerationConfig(n_walks=12)
+    _write_walks(tmp_path, dataset_id, [WalkRecord(i, standing_walk.gait, "planning_failed", "x")
+                                        for i in (0, 2)])
+    with pytest.raises(RuntimeError, match=r"walks \[1, 3, 4, 5, 6, 7, 8, 9, 10, 11\] are not finished"):
+        assemble_dataset(tmp_path, dataset_id, config)
+    with pytest.raises(RuntimeError, match=r"walks \[1, 3, 4, 5, 6, 7, 8, 9, 10, 11\] \.\.\.are not"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=13))
+    with pytest.raises(RuntimeError, match=r"walks \[1\] are not finished"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    _write_walks(tmp_path, dataset_id, [WalkRecord(1, standing_walk.gait, WALK_INVALID_GAIT, "y")])
+    with pytest.raises(RuntimeError, match="none of the 3 walks was planned"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    (work_dir(tmp_path, dataset_id) / "walks" / "walk_000002" / "walk.json").write_text("{")
+    with pytest.raises(RuntimeError, match=r"walk 2 \(.*walk_000002\) is damaged: walk.json"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    assert not (tmp_path / dataset_id).exists() and not list(tmp_path.glob(".assembly-*"))
+
+
+def test_export_card_names_the_settings_and_counts():
+    """dataset_card: the distribution's ranges, the settings and each count of the summary."""
+    from demos.export import dataset_card, summarise
+    config = GenerationConfig(n_walks=2, seed=3, noise_std=0.07, episodes_per_walk=3,
+                              max_admm_iterations=4, push=True,
+                              distribution=WalkDistribution(**SHORT))
+    walks = [_outcome(0, WALK_OK, (False, True, False), steps=8), _outcome(1, WALK_INVALID_GAIT)]
+    summary = {"dataset_id": "a/b-v0", **summarise(walks, config, {1: 3, 2: 1}),
+               "versions": {"minari": "9.9"}}
+    card = dataset_card(summary, config)
+    assert card.startswith("# a/b-v0\n")
+    assert "rolled out 3 times" in card and "N(0, 0.07²)" in card
+    for name, (low, high) in config.distribution.ranges().items():
+        assert f"| `{name}` | {low} | {high} |" in card
+    assert f"| `dt` | {config.distribution.dt} | {config.distribution.dt} |" in card
+    assert "Seed 3;" in card and "ADMM iteration cap 4;" in card
+    assert "domain randomisation off; pushes on." in card
+    for row in ("| walks sampled | 2 |", "| walks planned | 1 |", "| invalid gait (ValueError) | 1 |",
+                "| planning success rate | 0.500 |", "| episodes | 3 |",
+                "| episodes fallen (kept, flagged) | 1 |",
+                "| episode success rate (walked to the end) | 0.667 |", "| steps | 27 |",
+                "| episode length min / mean / max [steps] | 8 / 9.0 / 10 |",
+                "| expert QP optimal / relaxed / failed | 0.750 / 0.250 / 0.000 |",
+                "| minari | 9.9 |"):
+        assert row in card, row
+    assert all(f"`{k}`: {v}" in card for k, v in INFO_FIELDS.items())
+    default = dataset_card(summary, GenerationConfig(n_walks=2))
+    assert "ADMM iteration cap planner default;" in default and "pushes off." in default
