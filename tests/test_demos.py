@@ -971,19 +971,29 @@ def test_dataset_run_walk_records_each_outcome(monkeypatch):
         return reference
 
     monkeypatch.setattr(demos.walk, "plan", plan)
+    begin = time.perf_counter()
     ok = run_walk(config, 2)
+    wall = time.perf_counter() - begin
     assert ok.index == 2 and ok.status == WALK_OK and ok.reason == "" and ok.reference is reference
     assert ok.gait == config.distribution.sample(2, 2)
     assert [e.seed for e in ok.episodes] == [config.episode_seed(2, j) for j in range(2)]
     assert all(e.truncations[-1] and e.n_steps == 5 for e in ok.episodes)
     assert ok.plan_seconds >= 0.01 and ok.rollout_seconds > 0
+    assert ok.plan_seconds + ok.rollout_seconds <= wall  # the durations of the call's parts
+    begin = time.perf_counter()
     failed = run_walk(config, 1)
+    wall = time.perf_counter() - begin
+    assert failed.gait == config.distribution.sample(2, 1)
     assert (failed.index, failed.status, failed.reference, failed.episodes) == (
         1, "planning_failed", None, [])
     assert failed.reason.startswith("PlanningError: ") and "injected" in failed.reason
-    assert failed.plan_seconds > 0 and failed.rollout_seconds == 0
+    assert 0 < failed.plan_seconds <= wall and failed.rollout_seconds == 0
     long_steps = GenerationConfig(n_walks=1, distribution=WalkDistribution(step_length=(1.5, 1.6)))
+    begin = time.perf_counter()
     invalid = run_walk(long_steps, 0)
+    wall = time.perf_counter() - begin
+    assert invalid.gait == long_steps.distribution.sample(0, 0) and invalid.status == WALK_INVALID_GAIT
+    assert invalid.plan_seconds <= wall
     assert invalid.reason.startswith("ValueError: ") and "step_length" in invalid.reason
     assert invalid.plan_seconds > 0 and invalid.index == 0 and invalid.episodes == []
 
@@ -1141,6 +1151,8 @@ def test_dataset_finished_and_damaged_walks_are_found_and_removed(tmp_path, stan
     (walks / "other").mkdir()
     assert finished_walks(walks) == {0: paths[0], 3: paths[3], 4: good, 12: paths[12]}
     (paths[3] / "walk.json").write_text("not json")
+    stale = walks / ".tmp-walk_000003-damaged"  # what a removal killed midway leaves
+    (stale / "sub").mkdir(parents=True)
     (good / "reference.npz").unlink()
     log = logging.getLogger("test.walks")
     with caplog.at_level("WARNING", logger="test.walks"):
