@@ -1047,14 +1047,22 @@ def test_dataset_walk_files_round_trip_with_checksums(tmp_path, standing_walk):
 
 
 def test_dataset_walk_write_interrupted_leaves_nothing(tmp_path, standing_walk, monkeypatch):
-    """An exception while writing (here KeyboardInterrupt, as SIGINT raises, or an OSError)
-    removes the temporary folder and propagates: no walk is recorded; a rename that loses
+    """The walk is filled in ``walks/.tmp-walk_<index>-*``; an exception while writing (here
+    KeyboardInterrupt, as SIGINT raises, or an OSError) removes that folder and propagates: no walk is recorded; a rename that loses
     the race to another writer of the same walk keeps that writer's folder."""
     import demos.walk
     from demos.walk import finished_walks, write_walk
     walks = tmp_path / "walks"
 
-    def interrupted(*args, **kwargs):
+    real_savez = np.savez
+
+    def interrupted(f, **arrays):  # np.savez(file, **arrays): the reference's, then episodes.npz
+        if "ep0_seed" not in arrays:
+            return real_savez(f, **arrays)
+        folder = Path(f.name).parent  # filled under a temporary name beside the walks, which
+        assert folder.parent == walks  # remove_partial_walks finds after a kill
+        assert folder.name.startswith(".tmp-walk_000004-") and folder.is_dir()
+        assert sorted(p.name for p in folder.iterdir()) == ["episodes.npz", "reference.npz"]
         raise KeyboardInterrupt
 
     with monkeypatch.context() as m:
