@@ -1406,3 +1406,44 @@ def test_export_card_names_the_settings_and_counts():
     assert all(f"`{k}`: {v}" in card for k, v in INFO_FIELDS.items())
     default = dataset_card(summary, GenerationConfig(n_walks=2))
     assert "ADMM iteration cap planner default;" in default and "pushes off." in default
+
+
+def test_dataset_sole_contacts_count_the_floor_only():
+    """_sole_contacts on contact lists made here: a sole touching another geom (the other leg)
+    is not on the floor, the floor touching another geom (a shin) is not a sole contact."""
+    from types import SimpleNamespace
+
+    import mujoco
+
+    from demos.walk import _sole_contacts, make_env
+    from envs.default_reference import standing_reference
+    from envs.robot import FLOOR_GEOM, SOLE_GEOMS
+    env = make_env(standing_reference(0.2), GenerationConfig(n_walks=1), noise=False)
+    gid = lambda name: mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
+    left, right, floor = gid(SOLE_GEOMS[0]), gid(SOLE_GEOMS[1]), gid(FLOOR_GEOM)
+    other = next(g for g in range(env.model.ngeom) if g not in (left, right, floor))
+
+    def contacts(pairs, ncon=None):
+        pairs = np.array(pairs + [[left, floor]], dtype=np.int32)  # a last row past ncon
+        data = SimpleNamespace(contact=SimpleNamespace(geom=pairs),
+                               ncon=len(pairs) - 1 if ncon is None else ncon)
+        return _sole_contacts(SimpleNamespace(model=env.model, data=data)).tolist()
+
+    assert contacts([[left, right], [floor, other]]) == [False, False]
+    assert contacts([[right, floor], [left, other]]) == [False, True]
+    assert contacts([[floor, left], [right, other], [other, floor]]) == [True, False]
+    assert contacts([[floor, right], [floor, left]]) == [True, True]
+    assert contacts([]) == [False, False]
+
+
+def test_dataset_walk_files_with_pickles_are_refused(tmp_path, standing_walk):
+    """read_walk loads episodes.npz without pickles: an object array there is refused, not
+    unpickled."""
+    from demos.walk import read_walk, write_walk
+    path = write_walk(tmp_path / "walks", standing_walk)
+    with np.load(path / "episodes.npz") as data:
+        arrays = dict(data)
+    arrays["ep0_seed"] = np.array([{"a": 1}], dtype=object)
+    np.savez(path / "episodes.npz", **arrays)
+    with pytest.raises(ValueError, match="allow_pickle"):
+        read_walk(path)
