@@ -1035,7 +1035,8 @@ def test_dataset_walk_files_round_trip_with_checksums(tmp_path, standing_walk):
     assert write_walk(walks, WalkRecord(4, standing_walk.gait, "planning_failed", "x")) == path
     assert (path / "walk.json").stat().st_mtime_ns == stamp and read_walk(path).status == WALK_OK
     # a failed walk: walk.json alone, no checksums to list
-    failed = WalkRecord(7, standing_walk.gait, WALK_INVALID_GAIT, "ValueError: too long", plan_seconds=0.5)
+    failed = WalkRecord(7, standing_walk.gait, WALK_INVALID_GAIT, "ValueError: too long",
+                        plan_seconds=0.5)
     path = write_walk(walks, failed)
     assert sorted(p.name for p in path.iterdir()) == ["walk.json"]
     assert json.loads((path / "walk.json").read_text())["files"] == {}
@@ -1048,8 +1049,9 @@ def test_dataset_walk_files_round_trip_with_checksums(tmp_path, standing_walk):
 
 def test_dataset_walk_write_interrupted_leaves_nothing(tmp_path, standing_walk, monkeypatch):
     """The walk is filled in ``walks/.tmp-walk_<index>-*``; an exception while writing (here
-    KeyboardInterrupt, as SIGINT raises, or an OSError) removes that folder and propagates: no walk is recorded; a rename that loses
-    the race to another writer of the same walk keeps that writer's folder."""
+    KeyboardInterrupt, as SIGINT raises, or an OSError) removes that folder and propagates: no
+    walk is recorded; a rename that loses the race to another writer of the same walk keeps
+    that writer's folder."""
     import demos.walk
     from demos.walk import finished_walks, write_walk
     walks = tmp_path / "walks"
@@ -1211,7 +1213,8 @@ def test_dataset_hashes_are_of_the_bytes_and_the_arrays():
 # ---------------------------------------------------------------------- assembly (demos.export), fast
 def _outcome(index, status, fells=(), steps=10):
     """A walk.json-like outcome: ``fells`` gives each episode's fall flag."""
-    return {"index": index, "status": status, "gait": WalkDistribution(**SHORT).sample(0, index).to_dict(),
+    return {"index": index, "status": status,
+            "gait": WalkDistribution(**SHORT).sample(0, index).to_dict(),
             "reason": "" if status == WALK_OK else "why", "reference_sha256": None,
             "episodes": [{"seed": j, "steps": steps + j, "start_time": 0.0, "fell": f,
                           "return": 1.0} for j, f in enumerate(fells)],
