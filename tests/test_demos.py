@@ -1450,3 +1450,37 @@ def test_dataset_walk_files_with_pickles_are_refused(tmp_path, standing_walk):
     np.savez(path / "episodes.npz", **arrays)
     with pytest.raises(ValueError, match="allow_pickle"):
         read_walk(path)
+
+
+def test_export_versions_are_the_installed_ones(monkeypatch):
+    """The summary's versions: each distribution's installed version (None where it is not
+    installed: crocoddyl made missing here), the planner's, the env id and the robot file's
+    SHA-256."""
+    from importlib import metadata
+
+    import planner
+    from demos.export import _versions
+    from envs.robot import robot_sha256
+
+    def installed(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    versions = _versions()
+    assert versions == {"planner": planner.__version__,
+                        **{d: installed(d) for d in ("hrp2-consensus-walk", "minari", "mujoco",
+                                                     "crocoddyl", "gymnasium")},
+                        "env": "HRP2Walk-v0", "robot_sha256": robot_sha256()}
+    assert versions["minari"] and versions["mujoco"] and len(versions["robot_sha256"]) == 64
+    real_version = metadata.version
+
+    def version(dist):
+        if dist == "crocoddyl":
+            raise metadata.PackageNotFoundError(dist)
+        return real_version(dist)
+
+    monkeypatch.setattr(metadata, "version", version)
+    missing = _versions()
+    assert missing["crocoddyl"] is None and missing["minari"] == versions["minari"]
