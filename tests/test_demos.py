@@ -1484,3 +1484,32 @@ def test_export_versions_are_the_installed_ones(monkeypatch):
     monkeypatch.setattr(metadata, "version", version)
     missing = _versions()
     assert missing["crocoddyl"] is None and missing["minari"] == versions["minari"]
+
+
+def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
+    """plot_walks: in each parameter's panel, each walk at (index, its value) in the series of
+    its outcome (all walked / some fell / planning failed, worked out here), and the last
+    panel's bars the fraction of each walk's episodes fallen."""
+    import planner.plots
+    from demos.export import plot_walks
+    figures = []
+    monkeypatch.setattr(planner.plots, "save_figure", lambda fig, path, dpi: figures.append(fig))
+    walks = [_outcome(0, WALK_OK, (False, True)), _outcome(1, "planning_failed"),
+             _outcome(2, WALK_OK, (False, False, False)), _outcome(3, WALK_OK, (True, True)),
+             _outcome(4, WALK_INVALID_GAIT)]
+    expected = {"some episodes fell": [0, 3], "planning failed": [1, 4],
+                "all episodes walked": [2]}
+    config = GenerationConfig(n_walks=5, distribution=WalkDistribution(**SHORT))
+    plot_walks(walks, config, tmp_path / "walks.png")
+    (fig,) = figures
+    names = list(config.distribution.ranges())
+    shown = [ax for ax in fig.axes if ax.axison]
+    assert len(shown) == len(names) + 1
+    for ax, name in zip(fig.axes, names):
+        series = {c.get_label(): c.get_offsets() for c in ax.collections}
+        assert {k: sorted(v[:, 0].astype(int).tolist()) for k, v in series.items()} == expected
+        for points in series.values():
+            for i, value in points:
+                assert value == pytest.approx(float(walks[int(i)]["gait"][name]))
+    bars = [p.get_height() for p in shown[-1].patches]
+    np.testing.assert_allclose(bars, [0.5, np.nan, 0.0, 1.0, np.nan])
