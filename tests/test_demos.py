@@ -10,6 +10,7 @@ The walks are short (one step, ~1 s) so that planning one takes ~1-2 s.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -733,3 +734,786 @@ def test_make_walks_skips_refused_gaits_and_keeps_indices():
     # refusals here are all sideways steps the legs or the step count cannot take
     refused = [distribution.sample(0, int(k.split("_")[1])) for k in invalid]
     assert all(abs(g.lateral) > 0 for g in refused)
+
+
+# ---------------------------------------------------------------------- one walk: config, records, files
+# Fast tests of demos.walk's contracts without planning (a standing reference, a few env steps),
+# so that mutation testing (scripts/mutate.py walk) runs them for each mutant in seconds.
+@pytest.mark.parametrize("changes, name", [
+    ({"n_walks": 0}, "n_walks"), ({"n_walks": True}, "n_walks"), ({"n_walks": 2.0}, "n_walks"),
+    ({"episodes_per_walk": 0}, "episodes_per_walk"), ({"frame_skip": 0}, "frame_skip"),
+    ({"frame_skip": 1.5}, "frame_skip"),
+    ({"seed": -1}, "seed"), ({"seed": True}, "seed"), ({"seed": 1.0}, "seed"),
+    ({"random_start": -0.01}, "random_start"), ({"random_start": 1.01}, "random_start"),
+    ({"random_start": True}, "random_start"), ({"random_start": "0.5"}, "random_start"),
+    ({"noise_std": -0.1}, "noise_std"), ({"noise_std": math.nan}, "noise_std"),
+    ({"noise_std": math.inf}, "noise_std"), ({"noise_std": True}, "noise_std"),
+    ({"noise_std": "0.1"}, "noise_std"),
+    ({"reset_noise_scale": -1e-3}, "reset_noise_scale"),
+    ({"reset_noise_scale": math.nan}, "reset_noise_scale"),
+    ({"distribution": {"n_steps": (1, 1)}}, "distribution"),
+    ({"max_admm_iterations": 0}, "max_admm_iterations"),
+    ({"max_admm_iterations": True}, "max_admm_iterations"),
+    ({"max_admm_iterations": 2.0}, "max_admm_iterations"),
+    ({"expert_time_limit": 0.0}, "expert_time_limit"),
+    ({"expert_time_limit": True}, "expert_time_limit"),
+    ({"expert_time_limit": "1"}, "expert_time_limit"),
+    ({"domain_randomization": 1}, "domain_randomization"), ({"push": 0}, "push"),
+], ids=lambda v: repr(v) if isinstance(v, dict) else None)
+def test_dataset_config_refuses_a_bad_setting_naming_it(changes, name):
+    """Each out-of-range or mistyped setting of GenerationConfig is refused with its name."""
+    with pytest.raises(ValueError, match=f"^{name} must be"):
+        GenerationConfig(**{"n_walks": 1, **changes})
+
+
+def test_dataset_config_accepts_the_edges_of_each_range():
+    """The documented bounds themselves are valid settings (>= 1, >= 0, [0, 1], > 0)."""
+    for changes in ({"seed": 0}, {"episodes_per_walk": 1, "frame_skip": 1},
+                    {"random_start": 0.0}, {"random_start": 1.0}, {"random_start": 1},
+                    {"noise_std": 0.0, "reset_noise_scale": 0}, {"max_admm_iterations": 1},
+                    {"max_admm_iterations": None}, {"expert_time_limit": 1e-9},
+                    {"expert_time_limit": 2}, {"domain_randomization": True, "push": True}):
+        config = GenerationConfig(n_walks=1, **changes)
+        assert all(getattr(config, k) == v for k, v in changes.items())
+
+
+def test_dataset_config_env_keywords_seeds_and_json():
+    """env_kwargs are the config's env settings (with the expert's time limit); episode seeds
+    depend on (seed, walk, episode) only, differ across them and fit reset's uint32; to_dict
+    is JSON-able and from_dict inverts it, refusing unknown keys by name."""
+    config = GenerationConfig(n_walks=2, seed=5, reset_noise_scale=0.02, random_start=0.25,
+                              frame_skip=5, domain_randomization=True, push=True,
+                              expert_time_limit=3.0, distribution=WalkDistribution(**SHORT))
+    assert config.env_kwargs() == {"reset_noise_scale": 0.02, "random_start": 0.25,
+                                   "frame_skip": 5, "domain_randomization": True, "push": True,
+                                   "expert_solver": {"time_limit": 3.0}}
+    seeds = {(s, i, j): GenerationConfig(n_walks=1, seed=s).episode_seed(i, j)
+             for s in (0, 1) for i in (0, 1, 2) for j in (0, 1, 2)}
+    assert len(set(seeds.values())) == len(seeds)
+    assert all(isinstance(v, int) and 0 <= v < 2 ** 32 for v in seeds.values())
+    assert GenerationConfig(n_walks=9, noise_std=0.3).episode_seed(2, 1) == seeds[(0, 2, 1)]
+    assert config.episode_seed(np.int64(1), np.int64(2)) == config.episode_seed(1, 2)
+    data = json.loads(json.dumps(config.to_dict()))
+    assert data["distribution"] == json.loads(json.dumps(config.distribution.to_dict()))
+    assert {k: v for k, v in data.items() if k != "distribution"} == {
+        f.name: getattr(config, f.name) for f in fields(GenerationConfig) if f.name != "distribution"}
+    assert GenerationConfig.from_dict(data) == config
+    assert "distribution" in data and data["n_walks"] == 2  # from_dict did not change its input
+    assert GenerationConfig.from_dict({"n_walks": 3}) == GenerationConfig(n_walks=3)
+    with pytest.raises(ValueError, match=r"unknown keys \['colour', 'size'\]"):
+        GenerationConfig.from_dict({"n_walks": 1, "size": 2, "colour": 1})
+
+
+def test_dataset_make_env_applies_the_config():
+    """make_env: HRP2WalkEnv on the reference with the config's settings, inside
+    ExpertNoiseInjection at noise_std (the bare env with ``noise=False``)."""
+    from envs.default_reference import standing_reference
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.wrappers import ExpertNoiseInjection
+    from demos.walk import make_env
+    reference = standing_reference(0.2)
+    config = GenerationConfig(n_walks=1, noise_std=0.07, reset_noise_scale=0.03,
+                              random_start=0.75, frame_skip=5, expert_time_limit=2.5)
+    env = make_env(reference, config)
+    bare = make_env(reference, config, noise=False)
+    assert isinstance(env, ExpertNoiseInjection) and env.noise_std == 0.07
+    assert type(bare) is HRP2WalkEnv
+    for base in (env.unwrapped, bare):
+        assert reference_sha256(base.reference) == reference_sha256(reference)
+        assert (base.frame_skip, base.reset_noise_scale, base.random_start) == (5, 0.03, 0.75)
+        assert base.expert.solver.time_limit == 2.5
+
+
+@pytest.fixture(scope="module")
+def standing_walk():
+    """A finished walk record on a 0.3 s standing reference: a calm episode (no noise, from the
+    start) and one with noise and random starts, each truncated at the reference's end."""
+    from demos.walk import WalkRecord, make_env, rollout
+    from envs.default_reference import standing_reference
+    reference = standing_reference(0.3)
+    calm = GenerationConfig(n_walks=1, noise_std=0.0, random_start=0.0)
+    noisy = GenerationConfig(n_walks=1, noise_std=0.2, random_start=1.0)
+    episodes = [rollout(make_env(reference, calm), seed=3),
+                rollout(make_env(reference, noisy), seed=4)]
+    gait = WalkDistribution(**SHORT).sample(0, 0)
+    return WalkRecord(4, gait, WALK_OK, "", reference, episodes, 1.25, 2.5)
+
+
+def test_dataset_rollout_arrays_and_summaries(standing_walk):
+    """A rollout's arrays as the glossary gives them (shapes, dtypes, last-step flags, the
+    reference contacts read from the observations, both soles on the floor while standing) and
+    the episode's and walk's summaries computed from those arrays."""
+    from envs.hrp2_walk import OBS_SLICES
+    for ep in standing_walk.episodes:
+        T = len(ep.rewards)
+        assert T >= 2 and ep.n_steps == T and ep.observations.shape == (T + 1, OBS_DIM)
+        assert ep.actions.shape == (T, 12) and ep.actions.dtype == np.float32
+        assert ep.rewards.dtype == np.float64 and np.all((ep.rewards >= 0) & (ep.rewards <= 1))
+        assert ep.truncations.dtype == ep.terminations.dtype == bool
+        assert ep.truncations[-1] and not ep.truncations[:-1].any() and not ep.terminations.any()
+        assert list(ep.infos) == list(INFO_FIELDS)
+        assert all(len(v) == T + 1 for v in ep.infos.values())
+        assert ep.infos["expert_action"].dtype == np.float32
+        assert ep.infos["expert_action"].shape == (T + 1, 12)
+        assert ep.infos["expert_status"].dtype == np.int8
+        assert set(ep.infos["expert_status"]) <= {1, 2}  # optimal or relaxed, never none/failed
+        assert ep.infos["expert_slack"].dtype == np.float64 and (ep.infos["expert_slack"] >= 0).all()
+        assert ep.infos["fell"].dtype == bool and not ep.infos["fell"].any()
+        for key in ("reference_contacts", "sole_contacts"):
+            assert ep.infos[key].dtype == bool and ep.infos[key].shape == (T + 1, 2)
+        assert ep.infos["reference_contacts"].all()  # standing: both soles in contact
+        np.testing.assert_array_equal(ep.infos["reference_contacts"],
+                                      ep.observations[:, OBS_SLICES["contacts"]] > 0.5)
+        np.testing.assert_allclose(np.diff(ep.infos["time"]), 0.02, atol=1e-9)
+        assert ep.fell is False and ep.start_time == ep.infos["time"][0]
+        assert ep.summary() == {"seed": ep.seed, "steps": T, "start_time": ep.infos["time"][0],
+                                "fell": False, "return": pytest.approx(ep.rewards.sum())}
+    calm, noisy = standing_walk.episodes
+    assert calm.seed == 3 and noisy.seed == 4 and calm.start_time == 0.0
+    np.testing.assert_array_equal(calm.actions, calm.infos["expert_action"][:-1])  # no noise
+    # without noise both soles are on the floor once the reset's joint noise has settled (a
+    # sole may start a hair above it); the noisy episode's torques lift one
+    assert calm.infos["sole_contacts"][1:].all() and not noisy.infos["sole_contacts"].all()
+    assert np.std(noisy.actions - noisy.infos["expert_action"][:-1]) > 0.1
+    summary = standing_walk.summary()
+    assert summary == {"index": 4, "gait": standing_walk.gait.to_dict(), "status": WALK_OK,
+                       "reason": "", "reference_sha256": reference_sha256(standing_walk.reference),
+                       "episodes": [calm.summary(), noisy.summary()],
+                       "plan_seconds": 1.25, "rollout_seconds": 2.5}
+
+
+def test_dataset_sole_contacts_are_floor_contacts_of_each_sole():
+    """_sole_contacts: both soles on the floor standing; lifting the left sole's foot (its
+    ankle roll turned) or the whole robot clears that sole or both, in [left, right] order."""
+    import mujoco
+
+    from demos.walk import _sole_contacts, make_env
+    from envs.default_reference import standing_reference
+    env = make_env(standing_reference(0.2), GenerationConfig(n_walks=1, random_start=0.0),
+                   noise=False)
+    env.reset(seed=0)
+    assert _sole_contacts(env).tolist() == [True, True]
+    qpos = env.data.qpos.copy()
+    env.data.qpos[2] += 0.2
+    mujoco.mj_forward(env.model, env.data)
+    assert _sole_contacts(env).tolist() == [False, False]
+    for side, name in ((0, "LLEG_JOINT3"), (1, "RLEG_JOINT3")):  # bend one knee: that sole lifts
+        env.data.qpos[:] = qpos
+        joint = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        env.data.qpos[env.model.jnt_qposadr[joint]] += 0.6
+        mujoco.mj_forward(env.model, env.data)
+        expected = [True, True]
+        expected[side] = False
+        assert _sole_contacts(env).tolist() == expected, name
+
+
+def test_dataset_leg_length_is_hip_to_sole():
+    """_leg_length: the right sole frame's distance to the right hip (RLEG_JOINT0's origin) at
+    the neutral configuration, computed here by name."""
+    import pinocchio as pin
+
+    from demos.walk import _gait_bounds, _leg_length
+    from envs import robot
+    model = robot.load_pinocchio_model()
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    hip = data.oMi[model.getJointId("RLEG_JOINT0")].translation
+    sole = data.oMf[model.getFrameId(robot.RIGHT_SOLE)].translation
+    assert _leg_length(model) == pytest.approx(np.linalg.norm(sole - hip), abs=1e-12)
+    assert 0.5 < _leg_length(model) < 0.9
+    assert _gait_bounds() == {"leg_length": _leg_length(model),
+                              "sole_half_size": robot.SOLE_HALF_SIZE}
+
+
+def test_dataset_plan_passes_the_admm_cap(monkeypatch):
+    """plan: plan_walk with the HRP-2 legs and ADMM capped at max_admm_iterations (the
+    planner's default settings when None), its reference returned."""
+    import planner.admm
+    from envs import robot
+    calls = []
+
+    class Result:
+        reference = "the reference"
+
+    def plan_walk(**kwargs):
+        calls.append(kwargs)
+        return Result()
+
+    monkeypatch.setattr(planner.admm, "plan_walk", plan_walk)
+    from demos.walk import plan
+    gait = GaitParameters(n_steps=1)
+    assert plan(gait, GenerationConfig(n_walks=1, max_admm_iterations=3)) == "the reference"
+    assert plan(gait, GenerationConfig(n_walks=1)) == "the reference"
+    capped, default = calls
+    assert capped["settings"].admm.max_iterations == 3
+    assert default["settings"] == planner.admm.PlannerSettings()
+    assert capped["settings"].wholebody == default["settings"].wholebody
+    for call in calls:
+        assert call["gait"] == gait
+        assert call["left_sole"] == robot.LEFT_SOLE and call["right_sole"] == robot.RIGHT_SOLE
+        assert call["sole_half_size"] == robot.SOLE_HALF_SIZE
+        np.testing.assert_array_equal(call["q0"], robot.half_sitting_configuration())
+        assert call["robot_meta"] == {"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()}
+        assert call["model"].nq == robot.load_pinocchio_model().nq
+
+
+def test_dataset_run_walk_records_each_outcome(monkeypatch):
+    """run_walk without planning (plan replaced): the sampled gait; K episodes seeded by
+    episode_seed on the planned reference; an invalid gait and a PlanningError recorded with
+    their reasons and no reference; timings measured."""
+    import demos.walk
+    from envs.default_reference import standing_reference
+    reference = standing_reference(0.1)
+    config = GenerationConfig(n_walks=3, seed=2, episodes_per_walk=2, random_start=0.0,
+                              distribution=WalkDistribution(**SHORT))
+
+    def plan(gait, cfg):
+        assert cfg is config
+        if gait == config.distribution.sample(config.seed, 1):
+            raise PlanningError("injected", subproblem="wholebody", iteration=2)
+        time.sleep(0.01)
+        return reference
+
+    monkeypatch.setattr(demos.walk, "plan", plan)
+    begin = time.perf_counter()
+    ok = run_walk(config, 2)
+    wall = time.perf_counter() - begin
+    assert ok.index == 2 and ok.status == WALK_OK and ok.reason == "" and ok.reference is reference
+    assert ok.gait == config.distribution.sample(2, 2)
+    assert [e.seed for e in ok.episodes] == [config.episode_seed(2, j) for j in range(2)]
+    assert all(e.truncations[-1] and e.n_steps == 5 for e in ok.episodes)
+    assert ok.plan_seconds >= 0.01 and ok.rollout_seconds > 0
+    assert ok.plan_seconds + ok.rollout_seconds <= wall  # the durations of the call's parts
+    begin = time.perf_counter()
+    failed = run_walk(config, 1)
+    wall = time.perf_counter() - begin
+    assert failed.gait == config.distribution.sample(2, 1)
+    assert (failed.index, failed.status, failed.reference, failed.episodes) == (
+        1, "planning_failed", None, [])
+    assert failed.reason.startswith("PlanningError: ") and "injected" in failed.reason
+    assert 0 < failed.plan_seconds <= wall and failed.rollout_seconds == 0
+    long_steps = GenerationConfig(n_walks=1, distribution=WalkDistribution(step_length=(1.5, 1.6)))
+    begin = time.perf_counter()
+    invalid = run_walk(long_steps, 0)
+    wall = time.perf_counter() - begin
+    assert invalid.gait == long_steps.distribution.sample(0, 0) and invalid.status == WALK_INVALID_GAIT
+    assert invalid.plan_seconds <= wall
+    assert invalid.reason.startswith("ValueError: ") and "step_length" in invalid.reason
+    assert invalid.plan_seconds > 0 and invalid.index == 0 and invalid.episodes == []
+
+
+def test_dataset_walk_files_round_trip_with_checksums(tmp_path, standing_walk):
+    """write_walk then read_walk gives the record back (every array with its dtype, the seeds,
+    the outcome); walk.json lists each file's SHA-256 (hashlib over the bytes read here); a
+    failed walk stores walk.json alone; a walk already there is not written again; nothing
+    temporary is left."""
+    import hashlib
+
+    from demos.walk import WalkRecord, file_sha256, read_walk, walk_damage, write_walk
+    walks = tmp_path / "walks"
+    path = write_walk(walks, standing_walk)
+    assert path == walks / "walk_000004" and walk_damage(path) is None
+    summary = json.loads((path / "walk.json").read_text())
+    assert summary["files"] == {name: hashlib.sha256((path / name).read_bytes()).hexdigest()
+                                for name in ("reference.npz", "episodes.npz")}
+    assert summary["files"]["episodes.npz"] == file_sha256(path / "episodes.npz")
+    assert {k: v for k, v in summary.items() if k != "files"} == json.loads(
+        json.dumps(standing_walk.summary()))
+    back = read_walk(path)
+    assert (back.index, back.gait, back.status, back.reason) == (4, standing_walk.gait, WALK_OK, "")
+    assert (back.plan_seconds, back.rollout_seconds) == (1.25, 2.5)
+    assert reference_sha256(back.reference) == reference_sha256(standing_walk.reference)
+    assert len(back.episodes) == 2
+    for ours, theirs in zip(back.episodes, standing_walk.episodes):
+        assert ours.seed == theirs.seed and type(ours.seed) is int
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            a, b = getattr(ours, name), getattr(theirs, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        assert list(ours.infos) == list(INFO_FIELDS)
+        for key in INFO_FIELDS:
+            assert ours.infos[key].dtype == theirs.infos[key].dtype
+            np.testing.assert_array_equal(ours.infos[key], theirs.infos[key])
+    assert back.summary() == standing_walk.summary()
+    # written once: a second record with the same index leaves the first as it is
+    stamp = (path / "walk.json").stat().st_mtime_ns
+    assert write_walk(walks, WalkRecord(4, standing_walk.gait, "planning_failed", "x")) == path
+    assert (path / "walk.json").stat().st_mtime_ns == stamp and read_walk(path).status == WALK_OK
+    # a failed walk: walk.json alone, no checksums to list
+    failed = WalkRecord(7, standing_walk.gait, WALK_INVALID_GAIT, "ValueError: too long",
+                        plan_seconds=0.5)
+    path = write_walk(walks, failed)
+    assert sorted(p.name for p in path.iterdir()) == ["walk.json"]
+    assert json.loads((path / "walk.json").read_text())["files"] == {}
+    assert walk_damage(path) is None
+    back = read_walk(path)
+    assert (back.index, back.status, back.reason, back.reference, back.episodes,
+            back.plan_seconds) == (7, WALK_INVALID_GAIT, "ValueError: too long", None, [], 0.5)
+    assert sorted(p.name for p in walks.iterdir()) == ["walk_000004", "walk_000007"]
+
+
+def test_dataset_walk_write_interrupted_leaves_nothing(tmp_path, standing_walk, monkeypatch):
+    """The walk is filled in ``walks/.tmp-walk_<index>-*``; an exception while writing (here
+    KeyboardInterrupt, as SIGINT raises, or an OSError) removes that folder and propagates: no
+    walk is recorded; a rename that loses the race to another writer of the same walk keeps
+    that writer's folder."""
+    import demos.walk
+    from demos.walk import finished_walks, write_walk
+    walks = tmp_path / "walks"
+
+    real_savez = np.savez
+
+    def interrupted(f, **arrays):  # np.savez(file, **arrays): the reference's, then episodes.npz
+        if "ep0_seed" not in arrays:
+            return real_savez(f, **arrays)
+        folder = Path(f.name).parent  # filled under a temporary name beside the walks, which
+        assert folder.parent == walks  # remove_partial_walks finds after a kill
+        assert folder.name.startswith(".tmp-walk_000004-") and folder.is_dir()
+        assert sorted(p.name for p in folder.iterdir()) == ["episodes.npz", "reference.npz"]
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(np, "savez", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            write_walk(walks, standing_walk)
+    assert list(walks.iterdir()) == []
+    real_rename = os.rename
+
+    def disk_full(src, dst):
+        raise OSError(28, "No space left on device")
+
+    with monkeypatch.context() as m:
+        m.setattr(demos.walk.os, "rename", disk_full)
+        with pytest.raises(OSError, match="No space left"):
+            write_walk(walks, standing_walk)
+    assert list(walks.iterdir()) == []
+
+    def raced(src, dst):  # another writer renames its copy first
+        (Path(dst) / "walk.json").parent.mkdir()
+        (Path(dst) / "walk.json").write_text("{}")
+        real_rename(src, Path(dst) / "inner")  # what rename onto a non-empty folder refuses
+        raise OSError(39, "Directory not empty")
+
+    with monkeypatch.context() as m:
+        m.setattr(demos.walk.os, "rename", raced)
+        assert write_walk(walks, standing_walk) == walks / "walk_000004"
+    assert (walks / "walk_000004" / "walk.json").read_text() == "{}"
+    assert not list(walks.glob(".tmp-*")) and list(finished_walks(walks)) == [4]
+
+
+def test_dataset_walk_damage_names_each_cause(tmp_path, standing_walk):
+    """walk_damage: None for a whole walk; otherwise the cause, for each way a folder can be
+    unusable (walk.json missing or not JSON, no checksums, the wrong files listed for its
+    status, a file missing, a byte changed)."""
+    from demos.walk import walk_damage, write_walk
+    source = write_walk(tmp_path / "walks", standing_walk)
+    summary = json.loads((source / "walk.json").read_text())
+
+    def damaged(edit):
+        path = tmp_path / f"case{len(list(tmp_path.glob('case*')))}"
+        shutil.copytree(source, path)
+        edit(path)
+        return walk_damage(path)
+
+    assert damaged(lambda p: None) is None
+    assert damaged(lambda p: (p / "walk.json").unlink()).startswith("walk.json unreadable")
+    assert damaged(lambda p: (p / "walk.json").write_text("{")).startswith("walk.json unreadable")
+    no_files = {k: v for k, v in summary.items() if k != "files"}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(no_files))) == \
+        "walk.json has no file checksums"
+    listed = {**summary, "files": list(summary["files"])}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(listed))) == \
+        "walk.json has no file checksums"
+    one = {**summary, "files": {"reference.npz": summary["files"]["reference.npz"]}}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(one))) == \
+        "walk.json lists files ['reference.npz'], expected ['episodes.npz', 'reference.npz']"
+    failed_with_files = {**summary, "status": "planning_failed"}
+    assert damaged(lambda p: (p / "walk.json").write_text(json.dumps(failed_with_files))) == \
+        "walk.json lists files ['episodes.npz', 'reference.npz'], expected []"
+    assert damaged(lambda p: (p / "reference.npz").unlink()) == "reference.npz is missing"
+    assert damaged(lambda p: (p / "episodes.npz").mkdir() if (p / "episodes.npz").unlink() is None
+                   else None) == "episodes.npz is missing"
+
+    def flip_last_byte(p):
+        data = bytearray((p / "episodes.npz").read_bytes())
+        data[-1] ^= 1
+        (p / "episodes.npz").write_bytes(bytes(data))
+
+    assert damaged(flip_last_byte) == \
+        "episodes.npz does not match its SHA-256 in walk.json (damaged or truncated)"
+
+
+def test_dataset_finished_and_damaged_walks_are_found_and_removed(tmp_path, standing_walk, caplog):
+    """finished_walks lists the walk folders with a walk.json by index (not temporary folders,
+    files or folders without one); remove_damaged_walks deletes and logs the damaged ones,
+    keeps the whole ones, and returns index → cause; remove_partial_walks deletes the
+    temporary folders and counts them."""
+    import logging
+
+    from demos.walk import (WalkRecord, finished_walks, remove_damaged_walks,
+                            remove_partial_walks, write_walk)
+    walks = tmp_path / "walks"
+    assert finished_walks(walks) == {} and remove_partial_walks(walks) == 0
+    assert remove_damaged_walks(walks) == {}
+    paths = {i: write_walk(walks, WalkRecord(i, standing_walk.gait, WALK_INVALID_GAIT, "r"))
+             for i in (0, 3, 12)}
+    good = write_walk(walks, standing_walk)
+    (walks / "walk_000005").mkdir()  # no walk.json: not finished
+    (walks / "walk_000006").write_text("a file")
+    for name in (".tmp-walk_000008-abc", ".tmp-walk_000009-killed"):
+        (walks / name).mkdir()
+        (walks / name / "walk.json").write_text("{}")
+    (walks / "other").mkdir()
+    assert finished_walks(walks) == {0: paths[0], 3: paths[3], 4: good, 12: paths[12]}
+    (paths[3] / "walk.json").write_text("not json")
+    stale = walks / ".tmp-walk_000003-damaged"  # what a removal killed midway leaves
+    (stale / "sub").mkdir(parents=True)
+    (good / "reference.npz").unlink()
+    log = logging.getLogger("test.walks")
+    with caplog.at_level("WARNING", logger="test.walks"):
+        damaged = remove_damaged_walks(walks, log)
+    assert set(damaged) == {3, 4} and damaged[4] == "reference.npz is missing"
+    assert damaged[3].startswith("walk.json unreadable")
+    messages = [r.getMessage() for r in caplog.records]
+    assert len(messages) == 2 and all(r.levelname == "WARNING" for r in caplog.records)
+    assert messages[0].startswith(f"walk 3 ({paths[3]}) is damaged: walk.json unreadable")
+    assert messages[1] == f"walk 4 ({good}) is damaged: reference.npz is missing; it is run again"
+    assert finished_walks(walks) == {0: paths[0], 12: paths[12]}
+    assert not paths[3].exists() and not good.exists() and not list(walks.glob("*damaged*"))
+    assert remove_damaged_walks(walks, log) == {}
+    assert remove_partial_walks(walks) == 2 and not list(walks.glob(".tmp-*"))
+    assert sorted(p.name for p in walks.iterdir()) == ["other", "walk_000000", "walk_000005",
+                                                       "walk_000006", "walk_000012"]
+
+
+def test_dataset_hashes_are_of_the_bytes_and_the_arrays():
+    """file_sha256 is hashlib's SHA-256 of the whole file (larger than its 1 MiB blocks);
+    reference_sha256 changes with any array's values, dtype or shape, not with meta."""
+    import dataclasses
+    import hashlib
+
+    from demos.walk import file_sha256
+    from envs.default_reference import standing_reference
+    path = Path(tempfile.mkdtemp()) / "blob"
+    data = np.random.default_rng(0).bytes(int(2.5 * (1 << 20)))
+    path.write_bytes(data)
+    assert file_sha256(path) == hashlib.sha256(data).hexdigest()
+    path.write_bytes(b"")
+    assert file_sha256(path) == hashlib.sha256(b"").hexdigest()
+    shutil.rmtree(path.parent)
+    reference = standing_reference(0.2)
+    digest = reference_sha256(reference)
+    assert len(digest) == 64 and reference_sha256(standing_reference(0.2)) == digest
+    assert reference_sha256(dataclasses.replace(reference, meta={"other": 1})) == digest
+    for key in ("t", "q", "tau", "com", "sole_rotations", "footstep_yaws"):
+        changed = getattr(reference, key).copy()
+        changed.flat[-1] += 1e-12 if key != "footstep_yaws" else 0.5
+        assert reference_sha256(dataclasses.replace(reference, **{key: changed})) != digest, key
+    contacts = reference.contacts
+    other_dtype = contacts.astype(np.uint8) if contacts.dtype == bool else contacts.astype(bool)
+    assert reference_sha256(dataclasses.replace(reference, contacts=other_dtype)) != digest
+    assert reference_sha256(standing_reference(0.24)) != digest
+
+
+# ---------------------------------------------------------------------- assembly (demos.export), fast
+def _outcome(index, status, fells=(), steps=10):
+    """A walk.json-like outcome: ``fells`` gives each episode's fall flag."""
+    return {"index": index, "status": status,
+            "gait": WalkDistribution(**SHORT).sample(0, index).to_dict(),
+            "reason": "" if status == WALK_OK else "why", "reference_sha256": None,
+            "episodes": [{"seed": j, "steps": steps + j, "start_time": 0.0, "fell": f,
+                          "return": 1.0} for j, f in enumerate(fells)],
+            "plan_seconds": 1.0, "rollout_seconds": 2.0}
+
+
+def test_export_summary_counts_and_rates_by_hand():
+    """summarise on five hand-made outcomes (3 planned with 2 + 3 + 1 episodes, 2 of them
+    fallen; a planning failure; an invalid gait) and status counts: every count and rate
+    recomputed here."""
+    from demos.export import summarise
+    walks = [_outcome(0, WALK_OK, (False, True), steps=10), _outcome(1, "planning_failed"),
+             _outcome(2, WALK_OK, (False, False, False), steps=20),
+             _outcome(3, WALK_INVALID_GAIT), _outcome(4, WALK_OK, (True,), steps=5)]
+    config = GenerationConfig(n_walks=5, frame_skip=4)
+    s = summarise(walks, config, {1: 6, 2: 3, 3: 1})
+    steps = [10, 11, 20, 21, 22, 5]
+    assert s == {"walks": 5, "walks_planned": 3, "walks_planning_failed": 1,
+                 "walks_invalid_gait": 1, "planning_success_rate": 3 / 5, "episodes": 6,
+                 "episodes_fallen": 2, "episode_success_rate": pytest.approx(1 - 2 / 6),
+                 "walks_all_episodes_walked": 1, "steps": sum(steps),
+                 "episode_steps": {"min": 5, "mean": pytest.approx(sum(steps) / 6), "max": 22},
+                 "control_step_s": pytest.approx(0.008),
+                 "expert_status_fractions": {"optimal": 0.6, "relaxed": 0.3, "failed": 0.1}}
+    assert type(s["steps"]) is int and type(s["episodes_fallen"]) is int
+    assert type(s["episode_steps"]["min"]) is int and type(s["episode_steps"]["max"]) is int
+    json.dumps(s)  # JSON-able
+    none = summarise([_outcome(0, "planning_failed")], config)
+    assert none["episodes"] == 0 and none["episode_steps"] is None and none["steps"] == 0
+    assert none["planning_success_rate"] == 0.0 and none["episode_success_rate"] == 0.0
+    assert none["expert_status_fractions"] == {"optimal": 0.0, "relaxed": 0.0, "failed": 0.0}
+    assert summarise([], config)["planning_success_rate"] == 0.0
+
+
+def test_export_dataset_env_and_its_spec(tmp_path, monkeypatch):
+    """dataset_env_spec: HRP2Walk-v0 by dataset_env, no TimeLimit, the run's env keywords and
+    the dataset's id; dataset_env finds references/ under MINARI_DATASETS_PATH or dataset_dir,
+    and refuses a folder without them or no dataset named."""
+    from demos.export import DATASET_ENV_ENTRY_POINT, dataset_env, dataset_env_spec
+    from envs.default_reference import standing_reference
+    config = GenerationConfig(n_walks=1, frame_skip=5, reset_noise_scale=0.02)
+    spec = dataset_env_spec("ns/name-v1", config)
+    assert (spec.id, spec.entry_point, spec.max_episode_steps) == (
+        "HRP2Walk-v0", DATASET_ENV_ENTRY_POINT, None)
+    assert spec.disable_env_checker is True
+    assert spec.kwargs == {"dataset_id": "ns/name-v1", **config.env_kwargs()}
+    folder = tmp_path / "ns" / "name-v1"
+    reference = standing_reference(0.2)
+    reference.save(folder / "references" / "a.npz")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    for env in (dataset_env("ns/name-v1", frame_skip=5),
+                dataset_env(dataset_dir=folder, frame_skip=5)):
+        env.reset(seed=0)
+        assert env.frame_skip == 5
+        assert reference_sha256(env.reference) == reference_sha256(reference)
+    with pytest.raises(ValueError, match="needs dataset_id or dataset_dir"):
+        dataset_env()
+    with pytest.raises(FileNotFoundError, match="no references/ folder in .*'ns/other-v0'"):
+        dataset_env("ns/other-v0")
+
+
+def _write_walks(out, dataset_id, records):
+    from demos.generate import work_dir
+    from demos.walk import write_walk
+    for record in records:
+        write_walk(work_dir(out, dataset_id) / "walks", record)
+
+
+def test_export_assembly_from_walk_files(tmp_path, standing_walk, monkeypatch):
+    """assemble_dataset on two written walks (walk 0 failed, walk 1 the standing walk): the
+    Minari episodes are walk 1's arrays with their metadata, the reference is copied under its
+    hash, walks.jsonl holds the outcomes without timings or checksums, generation.json the
+    config, summary.json the counts with the expert-status fractions counted here, the card and
+    the figure exist; a second assembly replaces the first, and stale temporary roots go; the
+    caller's MINARI_DATASETS_PATH is kept."""
+    import dataclasses
+
+    import minari
+
+    from demos.export import assemble_dataset, episode_env
+    from demos.walk import WalkRecord
+    dataset_id = "fast/standing-v0"
+    config = GenerationConfig(n_walks=2, episodes_per_walk=2, distribution=WalkDistribution(**SHORT))
+    failed = WalkRecord(0, standing_walk.gait, "planning_failed", "PlanningError: x")
+    walk = dataclasses.replace(standing_walk, index=1)
+    _write_walks(tmp_path, dataset_id, [failed, walk])
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "/somewhere/else")
+    (tmp_path / ".assembly-stale").mkdir()
+    (tmp_path / ".old-stale").mkdir()
+    summary = assemble_dataset(tmp_path, dataset_id, config, run={"note": 1})
+    assert os.environ["MINARI_DATASETS_PATH"] == "/somewhere/else"
+    assert not list(tmp_path.glob(".assembly-*")) and not list(tmp_path.glob(".old-*"))
+    folder = tmp_path / dataset_id
+    statuses = np.concatenate([e.infos["expert_status"] for e in walk.episodes])
+    n = len(statuses)
+    assert summary["expert_status_fractions"] == {
+        name: pytest.approx(np.sum(statuses == code) / n) for name, code in
+        (("optimal", 1), ("relaxed", 2), ("failed", 3))}
+    assert summary["dataset_id"] == dataset_id and summary["run"] == {"note": 1}
+    assert (summary["walks"], summary["walks_planned"], summary["episodes"]) == (2, 1, 2)
+    assert summary["steps"] == sum(e.n_steps for e in walk.episodes)
+    assert summary["versions"]["env"] == "HRP2Walk-v0"
+    assert json.loads((folder / "summary.json").read_text()) == json.loads(json.dumps(summary))
+    lines = [json.loads(x) for x in (folder / "walks.jsonl").read_text().splitlines()]
+    assert [w["index"] for w in lines] == [0, 1] and [w["status"] for w in lines] == [
+        "planning_failed", WALK_OK]
+    assert all(not {"plan_seconds", "rollout_seconds", "files"} & set(w) for w in lines)
+    assert lines[1]["episodes"] == json.loads(json.dumps([e.summary() for e in walk.episodes]))
+    generation = json.loads((folder / "generation.json").read_text())
+    assert GenerationConfig.from_dict(generation["config"]) == config
+    assert generation["env_kwargs"] == json.loads(json.dumps(config.env_kwargs()))
+    assert generation["info_fields"] == INFO_FIELDS
+    sha = reference_sha256(walk.reference)
+    assert sorted(p.name for p in (folder / "references").iterdir()) == [f"{sha}.npz"]
+    assert "planning success rate | 0.500" in (folder / "README.md").read_text()
+    assert (folder / "walks.png").stat().st_size > 5_000
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset = minari.load_dataset(dataset_id)
+    assert dataset.total_episodes == 2
+    metas = list(dataset.storage.get_episode_metadata([0, 1]))
+    for j, (ep, meta, ours) in enumerate(zip(dataset.iterate_episodes([0, 1]), metas,
+                                             walk.episodes)):
+        assert meta["seed"] == ours.seed and ep.id == j
+        assert (meta["walk_index"], meta["episode_in_walk"]) == (1, j)
+        assert meta["reference_sha256"] == sha and meta["reference_file"] == f"references/{sha}.npz"
+        assert meta["start_time"] == ours.start_time and bool(meta["fell"]) is False
+        for name in ("observations", "actions", "rewards", "terminations", "truncations"):
+            np.testing.assert_array_equal(getattr(ep, name), getattr(ours, name))
+        assert set(ep.infos) == set(INFO_FIELDS)
+        np.testing.assert_array_equal(ep.infos["expert_action"], ours.infos["expert_action"])
+        env = episode_env(folder, meta)
+        assert reference_sha256(env.reference) == sha and env.frame_skip == config.frame_skip
+    spec = dataset.storage.metadata["env_spec"]
+    assert json.loads(spec)["kwargs"]["dataset_id"] == dataset_id
+    # a second assembly (another run's note) replaces the first
+    assert assemble_dataset(tmp_path, dataset_id, config, run={"note": 2})["run"] == {"note": 2}
+    assert json.loads((folder / "summary.json").read_text())["run"] == {"note": 2}
+    assert not list(tmp_path.glob(".old-*")) and not list(tmp_path.glob(".assembly-*"))
+    assert (tmp_path / "fast" / "namespace_metadata.json").is_file()
+
+
+def test_export_assembly_refuses_missing_damaged_or_unplanned_walks(tmp_path, standing_walk):
+    """assemble_dataset names the unfinished walks, a damaged one, or a run with nothing
+    planned, and writes no dataset."""
+    from demos.export import assemble_dataset
+    from demos.generate import work_dir
+    from demos.walk import WalkRecord
+    dataset_id = "fast/refused-v0"
+    config = GenerationConfig(n_walks=12)
+    _write_walks(tmp_path, dataset_id, [WalkRecord(i, standing_walk.gait, "planning_failed", "x")
+                                        for i in (0, 2)])
+    with pytest.raises(RuntimeError, match=r"walks \[1, 3, 4, 5, 6, 7, 8, 9, 10, 11\] are not finished"):
+        assemble_dataset(tmp_path, dataset_id, config)
+    with pytest.raises(RuntimeError, match=r"walks \[1, 3, 4, 5, 6, 7, 8, 9, 10, 11\] \.\.\.are not"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=13))
+    with pytest.raises(RuntimeError, match=r"walks \[1\] are not finished"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    _write_walks(tmp_path, dataset_id, [WalkRecord(1, standing_walk.gait, WALK_INVALID_GAIT, "y")])
+    with pytest.raises(RuntimeError, match="none of the 3 walks was planned"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    (work_dir(tmp_path, dataset_id) / "walks" / "walk_000002" / "walk.json").write_text("{")
+    with pytest.raises(RuntimeError, match=r"walk 2 \(.*walk_000002\) is damaged: walk.json"):
+        assemble_dataset(tmp_path, dataset_id, GenerationConfig(n_walks=3))
+    assert not (tmp_path / dataset_id).exists() and not list(tmp_path.glob(".assembly-*"))
+
+
+def test_export_card_names_the_settings_and_counts():
+    """dataset_card: the distribution's ranges, the settings and each count of the summary."""
+    from demos.export import dataset_card, summarise
+    config = GenerationConfig(n_walks=2, seed=3, noise_std=0.07, episodes_per_walk=3,
+                              max_admm_iterations=4, push=True,
+                              distribution=WalkDistribution(**SHORT))
+    walks = [_outcome(0, WALK_OK, (False, True, False), steps=8), _outcome(1, WALK_INVALID_GAIT)]
+    summary = {"dataset_id": "a/b-v0", **summarise(walks, config, {1: 3, 2: 1}),
+               "versions": {"minari": "9.9"}}
+    card = dataset_card(summary, config)
+    assert card.startswith("# a/b-v0\n")
+    assert "rolled out 3 times" in card and "N(0, 0.07²)" in card
+    for name, (low, high) in config.distribution.ranges().items():
+        assert f"| `{name}` | {low} | {high} |" in card
+    assert f"| `dt` | {config.distribution.dt} | {config.distribution.dt} |" in card
+    assert "Seed 3;" in card and "ADMM iteration cap 4;" in card
+    assert "domain randomisation off; pushes on." in card
+    for row in ("| walks sampled | 2 |", "| walks planned | 1 |", "| invalid gait (ValueError) | 1 |",
+                "| planning success rate | 0.500 |", "| episodes | 3 |",
+                "| episodes fallen (kept, flagged) | 1 |",
+                "| episode success rate (walked to the end) | 0.667 |", "| steps | 27 |",
+                "| episode length min / mean / max [steps] | 8 / 9.0 / 10 |",
+                "| expert QP optimal / relaxed / failed | 0.750 / 0.250 / 0.000 |",
+                "| minari | 9.9 |"):
+        assert row in card, row
+    assert all(f"`{k}`: {v}" in card for k, v in INFO_FIELDS.items())
+    default = dataset_card(summary, GenerationConfig(n_walks=2))
+    assert "ADMM iteration cap planner default;" in default and "pushes off." in default
+
+
+def test_dataset_sole_contacts_count_the_floor_only():
+    """_sole_contacts on contact lists made here: a sole touching another geom (the other leg)
+    is not on the floor, the floor touching another geom (a shin) is not a sole contact."""
+    from types import SimpleNamespace
+
+    import mujoco
+
+    from demos.walk import _sole_contacts, make_env
+    from envs.default_reference import standing_reference
+    from envs.robot import FLOOR_GEOM, SOLE_GEOMS
+    env = make_env(standing_reference(0.2), GenerationConfig(n_walks=1), noise=False)
+    gid = lambda name: mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, name)  # noqa: E731
+    left, right, floor = gid(SOLE_GEOMS[0]), gid(SOLE_GEOMS[1]), gid(FLOOR_GEOM)
+    other = next(g for g in range(env.model.ngeom) if g not in (left, right, floor))
+
+    def contacts(pairs, ncon=None):
+        pairs = np.array(pairs + [[left, floor]], dtype=np.int32)  # a last row past ncon
+        data = SimpleNamespace(contact=SimpleNamespace(geom=pairs),
+                               ncon=len(pairs) - 1 if ncon is None else ncon)
+        return _sole_contacts(SimpleNamespace(model=env.model, data=data)).tolist()
+
+    assert contacts([[left, right], [floor, other]]) == [False, False]
+    assert contacts([[right, floor], [left, other]]) == [False, True]
+    assert contacts([[floor, left], [right, other], [other, floor]]) == [True, False]
+    assert contacts([[floor, right], [floor, left]]) == [True, True]
+    assert contacts([]) == [False, False]
+
+
+def test_dataset_walk_files_with_pickles_are_refused(tmp_path, standing_walk):
+    """read_walk loads episodes.npz without pickles: an object array there is refused, not
+    unpickled."""
+    from demos.walk import read_walk, write_walk
+    path = write_walk(tmp_path / "walks", standing_walk)
+    with np.load(path / "episodes.npz") as data:
+        arrays = dict(data)
+    arrays["ep0_seed"] = np.array([{"a": 1}], dtype=object)
+    np.savez(path / "episodes.npz", **arrays)
+    with pytest.raises(ValueError, match="allow_pickle"):
+        read_walk(path)
+
+
+def test_export_versions_are_the_installed_ones(monkeypatch):
+    """The summary's versions: each distribution's installed version (None where it is not
+    installed: crocoddyl made missing here), the planner's, the env id and the robot file's
+    SHA-256."""
+    from importlib import metadata
+
+    import planner
+    from demos.export import _versions
+    from envs.robot import robot_sha256
+
+    def installed(dist):
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return None
+
+    versions = _versions()
+    assert versions == {"planner": planner.__version__,
+                        **{d: installed(d) for d in ("hrp2-consensus-walk", "minari", "mujoco",
+                                                     "crocoddyl", "gymnasium")},
+                        "env": "HRP2Walk-v0", "robot_sha256": robot_sha256()}
+    assert versions["minari"] and versions["mujoco"] and len(versions["robot_sha256"]) == 64
+    real_version = metadata.version
+
+    def version(dist):
+        if dist == "crocoddyl":
+            raise metadata.PackageNotFoundError(dist)
+        return real_version(dist)
+
+    monkeypatch.setattr(metadata, "version", version)
+    missing = _versions()
+    assert missing["crocoddyl"] is None and missing["minari"] == versions["minari"]
+
+
+def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
+    """plot_walks: in each parameter's panel, each walk at (index, its value) in the series of
+    its outcome (all walked / some fell / planning failed, worked out here), and the last
+    panel's bars the fraction of each walk's episodes fallen."""
+    import planner.plots
+    from demos.export import plot_walks
+    figures = []
+    monkeypatch.setattr(planner.plots, "save_figure", lambda fig, path, dpi: figures.append(fig))
+    walks = [_outcome(0, WALK_OK, (False, True)), _outcome(1, "planning_failed"),
+             _outcome(2, WALK_OK, (False, False, False)), _outcome(3, WALK_OK, (True, True)),
+             _outcome(4, WALK_INVALID_GAIT)]
+    expected = {"some episodes fell": [0, 3], "planning failed": [1, 4],
+                "all episodes walked": [2]}
+    config = GenerationConfig(n_walks=5, distribution=WalkDistribution(**SHORT))
+    plot_walks(walks, config, tmp_path / "walks.png")
+    (fig,) = figures
+    names = list(config.distribution.ranges())
+    shown = [ax for ax in fig.axes if ax.axison]
+    assert len(shown) == len(names) + 1
+    for ax, name in zip(fig.axes, names):
+        series = {c.get_label(): c.get_offsets() for c in ax.collections}
+        assert {k: sorted(v[:, 0].astype(int).tolist()) for k, v in series.items()} == expected
+        for points in series.values():
+            for i, value in points:
+                assert value == pytest.approx(float(walks[int(i)]["gait"][name]))
+    bars = [p.get_height() for p in shown[-1].patches]
+    np.testing.assert_allclose(bars, [0.5, np.nan, 0.0, 1.0, np.nan])
