@@ -70,6 +70,21 @@ CONDITIONS: dict[str, dict] = {
 """Evaluation conditions: extra ``HRP2WalkEnv`` keywords (defaults of
 :class:`envs.robustness.DomainRandomization` and :class:`envs.robustness.PushSettings`, but
 the hard pushes' force range)."""
+
+
+def condition_name(domain_randomization: bool, push: bool,
+                   push_force: tuple[float, float] | None = None) -> str | None:
+    """The :data:`CONDITIONS` key whose env keywords the flags ``--domain-randomization``,
+    ``--push`` and ``--push-force LOW HIGH`` [N] give, or None where no condition has them
+    (pushes without randomisation, a push range no condition names)."""
+    kwargs: dict = {}
+    if domain_randomization:
+        kwargs["domain_randomization"] = True
+    if push:
+        kwargs["push"] = True if push_force is None else {"force": tuple(map(float, push_force))}
+    return next((name for name, value in CONDITIONS.items() if value == kwargs), None)
+
+
 FAMILIES = ("straight", "turning", "sideways", "out_of_distribution")
 
 
@@ -382,5 +397,5 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
 
 
 __all__ = ["BASELINES", "CONDITIONS", "Controller", "FAMILIES", "METRICS", "SuccessCriteria",
-           "evaluate", "load_policy", "markdown_table", "plot_results", "run_episode",
+           "condition_name", "evaluate", "load_policy", "markdown_table", "plot_results", "run_episode",
            "summarise", "walk_family", "wilson_interval"]

@@ -27,8 +27,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policies.evaluation import (BASELINES, evaluate, markdown_table,  # noqa: E402
-                                 plot_results)
+from policies.evaluation import (BASELINES, condition_name, evaluate,  # noqa: E402
+                                 markdown_table, plot_results)
 from policies.suites import SUITES, suite_references  # noqa: E402
 
 
@@ -55,7 +55,9 @@ def main(argv=None) -> dict:
                              "'randomized_push')")
     parser.add_argument("--push-force", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
                         help="push magnitudes [N] instead of the default range "
-                             "(envs.robustness.PushSettings.force, 50-150 N); needs --push")
+                             "(envs.robustness.PushSettings.force, 50-150 N); needs --push. "
+                             "150 250 is the condition randomized_hard_push; another range is "
+                             "labelled 'randomized_push (LOW-HIGH N)'")
     parser.add_argument("--baselines", action="store_true",
                         help=f"also evaluate {', '.join(BASELINES)} on the same walks and seeds")
     parser.add_argument("--family", default=None,
@@ -64,12 +66,12 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.push and not args.domain_randomization:
         parser.error("--push is evaluated with --domain-randomization (condition randomized_push)")
-    condition = ("randomized_push" if args.push else
-                 "randomized" if args.domain_randomization else "nominal")
+    if args.push_force is not None and not args.push:
+        parser.error("--push-force needs --push")
+    condition = condition_name(args.domain_randomization, args.push, args.push_force)
     env_kwargs = None
-    if args.push_force is not None:
-        if not args.push:
-            parser.error("--push-force needs --push")
+    if condition is None:  # a push range no condition names: the default pushes' condition
+        condition = "randomized_push"
         from envs.robustness import PushSettings
         try:
             env_kwargs = {"push": PushSettings(force=tuple(args.push_force))}
@@ -102,7 +104,7 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
                   families=families, env_kwargs=env_kwargs, progress=True)
-    label = (None if args.push_force is None else
+    label = (None if env_kwargs is None else
              f"{condition} ({args.push_force[0]:g}-{args.push_force[1]:g} N)")
 
     def run(policy, **kwargs):

@@ -33,8 +33,7 @@ def _family_counts(result: dict, family: str) -> tuple[int, int]:
         s = result["families"][family]
     else:
         return 0, 0
-    n = int(s["episodes"])
-    return int(round(s["success_rate"] * n)), n
+    return int(s["success_count"]), int(s["episodes"])
 
 
 def seed_rows(name: str, results: list[dict], families) -> list[str]:

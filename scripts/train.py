@@ -212,9 +212,10 @@ def main(argv=None) -> dict:
                               beta0=args.beta0, beta_decay=args.beta_decay, seed=args.seed)
         refit = BCConfig(**{**asdict(bc_config), "max_epochs": args.refit_epochs})
         env = HRP2WalkEnv(reference=reference, expert_solver={"time_limit": 1e6}, **robustness)
-        condition = args.validation_condition or (
-            "randomized_push" if args.domain_randomization and args.push else
-            "randomized" if args.domain_randomization else "nominal")
+        from policies.evaluation import condition_name
+        # (the default pushes' condition also for --push-force; pushes alone: nominal)
+        condition = (args.validation_condition
+                     or condition_name(args.domain_randomization, args.push) or "nominal")
         extra["validation_condition"] = metrics["validation_condition"] = condition
         result = run_dagger(env, args.init, out / "rounds", config, refit, initial=initial,
                             progress=True, extra_config=extra, validation_references=validation,

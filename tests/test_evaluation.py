@@ -238,10 +238,10 @@ def test_seed_table_gives_each_seed_its_mean_minimum_and_pooled_interval(tmp_pat
     from policies.evaluation import wilson_interval
 
     def result(k_straight, k_turning, condition="nominal"):
-        fam = {"straight": {"episodes": 4, "success_rate": k_straight / 4},
-               "turning": {"episodes": 4, "success_rate": k_turning / 4}}
+        fam = {"straight": {"episodes": 4, "success_count": k_straight},
+               "turning": {"episodes": 4, "success_count": k_turning}}
         return {"policy": "p", "condition": condition, "families": fam,
-                "summary": {"episodes": 8, "success_rate": (k_straight + k_turning) / 8}}
+                "summary": {"episodes": 8, "success_count": k_straight + k_turning}}
 
     for i, (a, b) in enumerate(((4, 4), (3, 4), (4, 2))):
         (tmp_path / f"s{i}.json").write_text(json.dumps(result(a, b)))
@@ -259,6 +259,16 @@ def test_seed_table_gives_each_seed_its_mean_minimum_and_pooled_interval(tmp_pat
         seed_table.main(["--method", "m", str(tmp_path / "s*.json")])
     with pytest.raises(SystemExit, match="no file matches"):
         seed_table.main(["--method", "m", str(tmp_path / "none*.json")])
+
+
+def test_condition_name_maps_the_flags_to_the_conditions():
+    from policies.evaluation import condition_name
+    assert condition_name(False, False) == "nominal"
+    assert condition_name(True, False) == "randomized"
+    assert condition_name(True, True) == "randomized_push"
+    assert condition_name(True, True, (150, 250)) == "randomized_hard_push"
+    assert condition_name(True, True, (200, 260)) is None
+    assert condition_name(False, True) is None
 
 
 def test_hard_push_condition_pushes_with_its_own_force_range(monkeypatch):
