@@ -51,7 +51,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterator
 
-from demos.walk import (WALK_OK, GenerationConfig, WalkRecord, finished_walks,
+from demos.walk import (WALK_OK, GenerationConfig, WalkRecord, finished_walks, planning_order,
                         remove_damaged_walks, remove_partial_walks, run_walk, write_walk)
 
 BACKENDS = ("process", "ray")
@@ -147,6 +147,7 @@ class RunStats:
     backend: str = "process"
     workers: int = 1
     failed_walks: list[dict] = field(default_factory=list)
+    """Index, status, reason and gait of each walk this run could not plan (index order)."""
     worker_code: dict = field(default_factory=dict)
     """Ray: the workers' ``code_sha256`` (:func:`code_digest`) and package folders, and the
     session folder of the local instance the run started (all of whose processes it stops)."""
@@ -157,6 +158,8 @@ class RunStats:
 
     def to_dict(self) -> dict:
         out = {k: v for k, v in self.__dict__.items()}
+        # in index order, whatever order the workers finished them in
+        out["failed_walks"] = sorted(self.failed_walks, key=lambda w: w["index"])
         out["walks_per_minute"] = self.walks_per_minute
         return out
 
@@ -410,10 +413,13 @@ def run_walks(config: GenerationConfig, indices: list[int], backend: str = "proc
               workers: int = 1, ray_address: str | None = None,
               info: dict | None = None) -> Iterator[WalkRecord]:
     """Run walks ``indices`` on ``backend``; yields each record as it finishes (any order).
+    With several workers the walks are started longest first (:func:`demos.walk.planning_order`).
     ``info`` (Ray): filled with the workers' code digest and package folders once they run."""
     _check_backend(backend, workers, ray_address)
     if not indices:
         return iter(())
+    if workers > 1:
+        indices = planning_order(config, indices)
     if backend == "ray":
         return _run_ray(config, indices, workers, ray_address, info)
     if workers == 1:

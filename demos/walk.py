@@ -278,6 +278,27 @@ def check_gait(gait: GaitParameters) -> None:
         raise InvalidGait(str(exc)) from exc
 
 
+def planning_cost(gait: GaitParameters) -> float:
+    """A walk's expected planning time in arbitrary units, for scheduling only: its duration
+    in time steps (the knots of both problems; a walk's planning time grows with them), 0 for
+    a gait :func:`check_gait` refuses (refused in milliseconds)."""
+    try:
+        check_gait(gait)
+    except InvalidGait:
+        return 0.0
+    duration = (gait.initial_double_support + gait.n_steps * gait.single_support
+                + (gait.n_steps - 1) * gait.double_support + gait.final_double_support)
+    return duration / gait.dt
+
+
+def planning_order(config: GenerationConfig, indices) -> list[int]:
+    """``indices`` longest expected walk first (:func:`planning_cost`; ties by index), the
+    order a pool of workers is fed in so that no long walk starts last while the other workers
+    idle (the longest-processing-time rule). The walks themselves do not depend on it."""
+    cost = {int(i): planning_cost(config.distribution.sample(config.seed, int(i))) for i in indices}
+    return sorted(cost, key=lambda i: (-cost[i], i))
+
+
 def plan(gait: GaitParameters, config: GenerationConfig) -> WalkingReference:
     """Plan ``gait`` with ADMM (``config.max_admm_iterations`` caps it); raises
     ``PlanningError`` when a subproblem fails."""

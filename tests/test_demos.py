@@ -1517,3 +1517,31 @@ def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
                 assert value == pytest.approx(float(walks[int(i)]["gait"][name]))
     bars = [p.get_height() for p in shown[-1].patches]
     np.testing.assert_allclose(bars, [0.5, np.nan, 0.0, 1.0, np.nan])
+
+
+def test_pools_start_the_longest_walks_first_and_refused_gaits_last():
+    """The longest-processing-time rule: a permutation of the walks, by decreasing duration,
+    refused gaits (planned in milliseconds) at the end; the walks themselves do not change."""
+    from demos.walk import InvalidGait, check_gait, planning_cost, planning_order
+    dist = WalkDistribution(n_steps=(1, 4), step_width=(0.18, 0.22), turn=(-15.0, 15.0))
+    config = GenerationConfig(n_walks=40, seed=3, distribution=dist)
+    order = planning_order(config, range(40))
+    assert sorted(order) == list(range(40))
+    gaits = {i: dist.sample(3, i) for i in range(40)}
+
+    def refused(gait):
+        try:
+            check_gait(gait)
+        except InvalidGait:
+            return True
+        return False
+    flags = [refused(gaits[i]) for i in order]
+    assert any(flags) and not all(flags)
+    assert flags == sorted(flags)  # every refused gait after every plannable one
+    durations = [gaits[i].initial_double_support + gaits[i].n_steps * gaits[i].single_support
+                 + (gaits[i].n_steps - 1) * gaits[i].double_support
+                 + gaits[i].final_double_support for i, bad in zip(order, flags) if not bad]
+    assert durations == sorted(durations, reverse=True)
+    assert len(set(durations)) > 5
+    assert planning_cost(gaits[order[0]]) == pytest.approx(durations[0] / 0.02)
+    assert planning_order(config, [5, 2]) == sorted([5, 2], key=lambda i: -planning_cost(gaits[i]))
