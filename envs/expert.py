@@ -106,6 +106,7 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg import lapack
 
+from envs._expert_kernels import feasible, mujoco_to_pinocchio
 from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
@@ -113,9 +114,6 @@ _BIG = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
-_MJ_TO_PIN = np.r_[0:3, 4:7, 3, 7:19]
-"""MuJoCo qpos -> Pinocchio q: the quaternion (w, x, y, z) -> (x, y, z, w)."""
-_max = np.maximum.reduce
 # the state part z of the task targets and equality right-hand sides (InverseDynamicsController
 # ._rhs_map): ⊖(q_ref, q) (18), v (18), c, J_c v, J̇_c v (3 each), J_i v (12), sole positions (6),
 # log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (18)
@@ -595,18 +593,9 @@ class InverseDynamicsController:
 
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
         """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
-        # MuJoCo -> Pinocchio (envs.robot.mj_to_pin, inlined for speed)
-        qpos = np.asarray(qpos, dtype=float)
-        q = qpos.take(_MJ_TO_PIN)
-        w, x, y, z = qpos[3:7].tolist()
-        norm = math.sqrt(w * w + x * x + y * y + z * z)
-        w, x, y, z = w / norm, x / norm, y / norm, z / norm
-        # Rᵀ (world linear velocity): base-frame linear velocity
-        v = np.array(qvel, dtype=float)
-        vx, vy, vz = v[:3].tolist()
-        v[0] = (1 - 2 * (y * y + z * z)) * vx + 2 * (x * y + w * z) * vy + 2 * (x * z - w * y) * vz
-        v[1] = 2 * (x * y - w * z) * vx + (1 - 2 * (x * x + z * z)) * vy + 2 * (y * z + w * x) * vz
-        v[2] = 2 * (x * z + w * y) * vx + 2 * (y * z - w * x) * vy + (1 - 2 * (x * x + y * y)) * vz
+        # MuJoCo -> Pinocchio (what envs.robot.mj_to_pin returns, compiled)
+        q, v = np.empty(self.model.nq), np.empty(self.nv)
+        mujoco_to_pinocchio(np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float), q, v)
         return self.torques_pin(q, v, t)
 
     def _set_mode(self, contacts) -> None:
@@ -703,13 +692,10 @@ class InverseDynamicsController:
         return np.minimum(np.maximum(tau, -self.tau_max, out=tau), self.tau_max, out=tau)
 
     def _feasible(self, x: np.ndarray, tau: np.ndarray, contacts, tol: float = 1e-9) -> bool:
-        """Whether the KKT solution satisfies the torque limits and the stance soles' cones."""
-        if _max(np.abs(tau) - self.tau_max) > 0.0:
-            return False
-        # [f; τ] of each sole in its own frame (Rᵀ f = fᵀ R), then its signed cone rows
-        local = np.matmul(x[self.nv:].reshape(2, 2, 3), self._sole_R).reshape(2, 6)
-        worst = _max(local @ self._cone_signed_t, axis=1).tolist()
-        return not ((contacts[0] and worst[0] > tol) or (contacts[1] and worst[1] > tol))
+        """Whether the KKT solution satisfies the torque limits and the stance soles' cones
+        (:func:`envs._expert_kernels.feasible`)."""
+        return feasible(x, tau, self.tau_max, self._sole_R, self._cone_signed_t,
+                        bool(contacts[0]), bool(contacts[1]), tol)
 
     def _solve_qp(self, x_y, T, t0, contacts) -> tuple[np.ndarray, ExpertStatus]:
         """The full QP (inequalities, slack on the stance rows) with proxsuite, warm-started

@@ -17,6 +17,8 @@ from gymnasium import spaces
 from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
                         SOLE_HALF_SIZE, build_mujoco_model, pin_to_mj, robot_sha256,
                         torque_limits)
+from envs._observation_kernel import N_OUT as N_KERNEL_OUT
+from envs._observation_kernel import observe as observe_kernel
 from envs.reference_checks import check_reference
 from envs.robustness import DomainRandomization, ModelRandomizer, PushSettings, as_settings
 from planner.errors import ReferenceFileError
@@ -81,6 +83,7 @@ OBS_SLICES: dict[str, slice] = _layout_slices()
 """``OBS_SLICES[name]``: where each part of :data:`OBS_LAYOUT` lies in the observation."""
 OBS_DIM = OBS_SLICES["preview_sole_headings"].stop
 _HEADINGS = OBS_SLICES["preview_sole_headings"]
+_HEADING_INDEX = np.arange(_HEADINGS.start, _HEADINGS.stop)
 _PREVIEW = OBS_SLICES["preview"]
 
 
@@ -266,9 +269,7 @@ def _has_display() -> tuple[bool, str]:
 
 
 _VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_pos", "_sole_xmat",
-              "_sole_quat_rows", "_src_parts", "_src", "_y", "_y_vel", "_y_preview", "_offset",
-              "_offset_points", "_rotated", "_rotated_obs", "_heading_x", "_heading_y",
-              "_headings", "_qvel_lin", "_base_pos", "_joints", "_w", "_w_rows", "_e")
+              "_sole_quat_rows", "_src_parts", "_src", "_kernel_out")
 """HRP2WalkEnv attributes that are views of its MjData or scratch buffers (not pickled: rebuilt
 by ``_views``)."""
 
@@ -507,8 +508,9 @@ class HRP2WalkEnv(gym.Env):
         self.reward_weights = reward_weights
         self._k_sole_orientation = float(reward_weights.k_sole_orientation)
         self._sole_quat = np.zeros((2, 4))
-        self._terms = tuple((getattr(reward_weights, t), getattr(reward_weights, "k_" + t))
-                            for t in RewardWeights.TERMS)
+        # (w, k) of each reward term, in RewardWeights.TERMS order (the kernel's table)
+        self._term_table = np.array([(getattr(reward_weights, t), getattr(reward_weights, "k_" + t))
+                                     for t in RewardWeights.TERMS], dtype=float)
         self.domain_randomization = as_settings(DomainRandomization, domain_randomization,
                                                 "domain_randomization")
         self.push_settings = as_settings(PushSettings, push, "push")
@@ -801,66 +803,35 @@ class HRP2WalkEnv(gym.Env):
         self._sole_pos = (d.site_xpos[left], d.site_xpos[right])
         self._src_parts = (d.qpos, d.qvel, self._com_row, *self._sole_pos, *quats)
         self._src = np.empty(19 + 18 + 3 + 6 + 8)
-        # rows of Y (rotated into the base frame as Y @ R): −e_z (gravity), the base's linear
-        # velocity (world), then the preview knots' CoM and soles minus the base position, then
-        # their sole x axes (_Track.preview_rows minus _offset)
-        n_rows = 2 + 3 * N_PREVIEW + 2 * N_PREVIEW
-        self._y = np.zeros((n_rows, 3))
-        self._y[0, 2] = -1.0
-        self._y_vel = self._y[1]
-        self._y_preview = self._y[2:]
-        self._offset = np.zeros((n_rows - 2, 3))
-        self._offset_points = self._offset[:3 * N_PREVIEW]
-        self._rotated = np.zeros((n_rows, 3))
-        self._rotated_obs = self._rotated[:2 + 3 * N_PREVIEW]
-        self._heading_x = self._rotated[2 + 3 * N_PREVIEW:, 0]
-        self._heading_y = self._rotated[2 + 3 * N_PREVIEW:, 1]
-        self._headings = np.zeros(2 * N_PREVIEW)
-        self._qvel_lin = d.qvel[:3]
-        self._base_pos = d.qpos[:3]
-        self._joints = d.qpos[7:]
-        # e², cur · ref and ref · ref of the packed reward vector (one reduceat for all sums)
-        self._w = np.empty((3, _N_PACKED))
-        self._w_rows = (self._w[0], self._w[1], self._w[2])
-        self._e = np.empty(_N_PACKED)
+        # the kernel's scalar outputs (rewards, errors, tilt), read back as a list each step
+        self._kernel_out = np.empty(N_KERNEL_OUT)
 
     def _observe(self) -> tuple[np.ndarray, float, dict[str, Any]]:
-        """Observation, reward and info of the current state (one reference lookup, one read
-        of the state, the errors of all reward terms from one vector difference, every
-        base-frame quantity from one product with the base rotation)."""
+        """Observation, reward and info of the current state: one reference lookup, one read of
+        the state, then one call of the compiled kernel (:func:`envs._observation_kernel.observe`:
+        the reward errors of all parts from one pass over the packed vectors, every base-frame
+        quantity from one product with the base rotation)."""
         tr, t = self.track, self.time
         k = kc = int(t * tr.inv_dt + 1e-9)  # (t >= 0)
         if k > tr.n - 1:
             k = tr.n - 1
             kc = min(kc, tr.n)
         s = min(max((t - tr.t[k]) * tr.inv_dt, 0.0), 1.0)
-        ref = tr.packed[k] + s * tr.packed_diff[k]
-        rot = self._rot
-        # the state, read once: src (see _gather_indices), then the packed reward layout
+        # the state, read once: src (see _gather_indices)
         for quat, xmat in zip(self._sole_quat_rows, self._sole_xmat):
             mujoco.mju_mat2Quat(quat, xmat)
         src = np.concatenate(self._src_parts, out=self._src)
-        cur = src.take(_CUR_INDEX)
-        # reward errors: squared differences, and the quaternions' products, summed per part
-        sq_row, dot_row, norm_row = self._w_rows
-        e = np.subtract(cur, ref, out=self._e)
-        np.multiply(e, e, out=sq_row)
-        np.multiply(cur, ref, out=dot_row)
-        np.multiply(ref, ref, out=norm_row)
-        sq, dots, norms = np.add.reduceat(self._w, _SEGMENTS, axis=1).tolist()
-        com2, left2, right2, _, joint2, vel2, base2, _, _ = sq
-        angle = 2.0 * math.acos(min(abs(dots[3]) / math.sqrt(norms[3]), 1.0))
-        left_angle = 2.0 * math.acos(min(abs(dots[7]) / math.sqrt(norms[7]), 1.0))
-        right_angle = 2.0 * math.acos(min(abs(dots[8]) / math.sqrt(norms[8]), 1.0))
-        (w0, k0), (w1, k1), (w2, k2), (w3, k3), (w4, k4) = self._terms
-        r0 = w0 * math.exp(-k0 * joint2)
-        r1 = w1 * math.exp(-k1 * vel2)
-        r2 = w2 * math.exp(-k2 * com2)
-        r3 = w3 * math.exp(-k3 * (left2 + right2) - self._k_sole_orientation
-                           * (left_angle ** 2 + right_angle ** 2))
-        r4 = w4 * math.exp(-k4 * angle * angle)
+        obs, cur, ref = np.empty(OBS_DIM), np.empty(_N_PACKED), np.empty(_N_PACKED)
+        contact_left, contact_right = tr.contacts_list[kc]
+        out = self._kernel_out
+        observe_kernel(src, _CUR_INDEX, _OBS_INDEX, _SEGMENTS, _ROTATED_INDEX,
+                       _PREVIEW_JOINT_INDEX, _HEADING_INDEX, tr.packed[k], tr.packed_diff[k], s,
+                       self._rot, tr.preview_rows[k], tr.preview_joints[k + 1:k + 1 + N_PREVIEW],
+                       t, tr.duration, contact_left, contact_right, self._term_table,
+                       self._k_sole_orientation, obs, cur, ref, out)
+        (r0, r1, r2, r3, r4, com2, left2, right2, joint2, base2, angle, left_angle, right_angle,
+         tilt) = out.tolist()
         z = float(src[2])
-        tilt = math.acos(min(max(float(rot[2, 2]), -1.0), 1.0))
         info: dict[str, Any] = {
             "time": t, "start_time": self.start_time,
             "reward_joint_pos": r0, "reward_joint_vel": r1, "reward_com": r2, "reward_soles": r3,
@@ -880,21 +851,6 @@ class HRP2WalkEnv(gym.Env):
         if self._dr_info:  # (copies: infos must not share objects)
             info.update({key: (value.copy() if isinstance(value, np.ndarray) else value)
                          for key, value in self._dr_info.items()})
-        # observation (see OBS_LAYOUT): the state's entries, then the base-frame vectors
-        obs = src.take(_OBS_INDEX)
-        np.copyto(self._y_vel, self._qvel_lin)
-        np.copyto(self._offset_points, self._base_pos)
-        np.subtract(tr.preview_rows[k], self._offset, out=self._y_preview)
-        np.matmul(self._y, rot, out=self._rotated)
-        obs[_ROTATED_INDEX] = self._rotated_obs
-        # reference sole headings in the base frame: the heading of each sole's x axis there
-        obs[_HEADINGS] = np.arctan2(self._heading_y, self._heading_x, out=self._headings)
-        obs[_PREVIEW_JOINT_INDEX] = tr.preview_joints[k + 1:k + 1 + N_PREVIEW] - self._joints
-        phase = 2.0 * math.pi * t / tr.duration
-        obs[34] = math.sin(phase)
-        obs[35] = math.cos(phase)
-        obs[36] = tr.duration - t
-        obs[37], obs[38] = tr.contacts_list[kc]
         return obs, r0 + r1 + r2 + r3 + r4, info
 
     def _contacts(self) -> tuple[bool, bool]:
