@@ -1,7 +1,14 @@
 """Compiled (Numba) pieces of the expert's control step (:mod:`envs.expert`): the state
-conversion at its start and the feasibility test of its KKT solution at its end,
-each a few dozen numpy calls of ~0.5 µs otherwise (issue 15: the expert in the loop at ≥ 50 %
-of the ``mj_step`` rate). ``tests/test_expert.py`` checks both against numpy computations."""
+conversion at its start, the assembly of its KKT system from Pinocchio's terms and the
+feasibility test of its solution, each otherwise a few dozen numpy calls of ~0.5 µs (issue 15:
+the expert in the loop at ≥ 50 % of the ``mj_step`` rate). ``tests/test_expert.py`` checks them
+against numpy computations of the same quantities.
+
+The layout of the KKT system (the names of ``InverseDynamicsController``): variables
+x = [a (NV); f (12)], the wrenches [f_L, τ_L, f_R, τ_R] in world axes; the task stack S
+(rows: posture NV, wrench 12, CoM 3, swing left 6, swing right 6, torque NJ); z the state part
+of the task targets and equality right-hand sides, [r; b] = w ⊙ ρ − G z.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +16,24 @@ import math
 
 import numba
 import numpy as np
+
+from envs.robot import NJ, NV
+
+Z_DIFF, Z_V, Z_COM, Z_JCOMV, Z_ACOM, Z_JV, Z_P, Z_LOG, Z_DRIFT, Z_H, NZ = (
+    np.cumsum([0, NV, NV, 3, 3, 3, 12, 6, 6, 12, NV]).tolist())
+"""Where each part of z starts: ⊖(q_ref, q) (NV), v (NV), c, J_c v, J̇_c v (3 each), J_i v (12),
+sole positions (6), log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (NV); NZ its length."""
+N_DIAG = NV + 12
+"""The first rows of S (posture, wrench): a constant diagonal d, one per variable."""
+ROW_COM = N_DIAG
+ROW_SWING = ROW_COM + 3
+ROW_TAU = ROW_SWING + 12
+N_R = ROW_TAU + NJ
+"""Rows of the task stack S."""
+N_RB = N_R + 18
+"""Rows of [r; b] (b: 6 floating-base rows, then 6 rows per sole)."""
+N_X = NV + 12
+"""Variables x = [a; f]."""
 
 
 @numba.njit(cache=True, nogil=True)
@@ -60,3 +85,110 @@ def feasible(x, tau, tau_max, sole_R, cone_signed_t, left, right, tol):
             if value > tol:
                 return False
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_k, rb_dk, s,
+                 w, g_ptr, g_col, g_val, left, right, s_com, s_sw, s_tau, d, d2, z, S, T, K, rhs):
+    """Write the expert's KKT system [H Aᵀ; A 0] [x; y] = [Sᵀr; b] into ``K``, ``rhs`` (and
+    the state rows of ``S``, the torque map ``T`` = [M_j, −J_f,jᵀ] (τ = T x + h_j) and ``z``)
+    from Pinocchio's terms at the state: ``M`` (its upper triangle, as CRBA fills it; the lower
+    one is filled in place), ``h`` = nle(q, v), ``J_com``, ``com``, ``acom`` (J̇_c v), ``v``,
+    ``diff`` = ⊖(q_ref, q), ``jac_f`` (12, NV) the soles' Jacobians (LOCAL_WORLD_ALIGNED),
+    ``sole_p`` (2, 3), ``log`` (2, 3), ``drift`` (2, 6) J̇_i v.
+
+    [r; b] = w ⊙ (rb_k + s rb_dk) − G z with G in CSR form (``g_ptr``, ``g_col``, ``g_val``)
+    for the contact flags ``left``, ``right``; H = SᵀS = diag(d²) + UᵀU (U the rows of S after
+    the diagonal ones), Sᵀr = d ⊙ r_diag + Uᵀ r_U. A: floating-base rows [M_b, −J_f,bᵀ] and per
+    stance sole its Jacobian rows (a swinging sole's rows f_i = 0 are the constant ones written
+    by ``InverseDynamicsController._set_mode``, as are the zeroed rows of S)."""
+    nv = M.shape[0]
+    n = N_X
+    for i in range(1, nv):  # CRBA fills the upper triangle only
+        for j in range(i):
+            M[i, j] = M[j, i]
+    # z, the state part
+    for i in range(nv):
+        z[Z_DIFF + i] = diff[i]
+        z[Z_V + i] = v[i]
+        z[Z_H + i] = h[i]
+    for i in range(3):
+        z[Z_COM + i] = com[i]
+        z[Z_ACOM + i] = acom[i]
+        acc = 0.0
+        for j in range(nv):
+            acc += J_com[i, j] * v[j]
+        z[Z_JCOMV + i] = acc
+    for i in range(12):
+        acc = 0.0
+        for j in range(nv):
+            acc += jac_f[i, j] * v[j]
+        z[Z_JV + i] = acc
+        z[Z_DRIFT + i] = drift[i // 6, i % 6]
+    for i in range(6):
+        z[Z_P + i] = sole_p[i // 3, i % 3]
+        z[Z_LOG + i] = log[i // 3, i % 3]
+    # [r; b]: r the task targets, b into rhs[n:]
+    r = np.empty(N_R)
+    for i in range(N_RB):
+        acc = w[i] * (rb_k[i] + s * rb_dk[i])
+        for p in range(g_ptr[i], g_ptr[i + 1]):
+            acc -= g_val[p] * z[g_col[p]]
+        if i < N_R:
+            r[i] = acc
+        else:
+            rhs[n + i - N_R] = acc
+    # the state rows of S and A, and T
+    for i in range(3):
+        for j in range(nv):
+            S[ROW_COM + i, j] = J_com[i, j] * s_com
+    A0 = n  # A = K[n:, :n]
+    for i in range(6):
+        for j in range(nv):
+            K[A0 + i, j] = M[i, j]
+        for c in range(12):
+            K[A0 + i, nv + c] = -jac_f[c, i]
+    for side in range(2):
+        stance = left if side == 0 else right
+        for i in range(6):
+            for j in range(nv):
+                if stance:
+                    K[A0 + 6 + 6 * side + i, j] = jac_f[6 * side + i, j]
+                else:
+                    S[ROW_SWING + 6 * side + i, j] = jac_f[6 * side + i, j] * s_sw
+    n_tau = T.shape[0]
+    for a in range(n_tau):
+        for j in range(nv):
+            T[a, j] = M[6 + a, j]
+        for c in range(12):
+            T[a, nv + c] = -jac_f[c, 6 + a]
+        for j in range(n):
+            S[ROW_TAU + a, j] = T[a, j] * s_tau
+    # H = diag(d²) + UᵀU and Sᵀr; rows of U that are zero (a stance sole's swing rows) or zero
+    # beyond the first nv columns (CoM, swing) are summed over their nonzero part only
+    for i in range(n):
+        for j in range(i, n):
+            K[i, j] = 0.0
+        rhs[i] = d[i] * r[i]
+    for row in range(N_DIAG, N_R):
+        if ROW_SWING <= row < ROW_TAU:
+            side = (row - ROW_SWING) // 6
+            if (side == 0 and left) or (side == 1 and right):
+                continue
+        width = n if row >= ROW_TAU else nv
+        r_row = r[row]
+        for i in range(width):
+            u = S[row, i]
+            if u == 0.0:
+                continue
+            rhs[i] += u * r_row
+            for j in range(i, width):
+                K[i, j] += u * S[row, j]
+    for i in range(n):
+        K[i, i] += d2[i]
+        for j in range(i + 1, n):
+            K[j, i] = K[i, j]
+    # Aᵀ in the upper right block
+    for i in range(n, K.shape[0]):
+        for j in range(n):
+            K[j, i] = K[i, j]

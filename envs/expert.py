@@ -106,7 +106,9 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg import lapack
 
-from envs._expert_kernels import feasible, mujoco_to_pinocchio
+from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, Z_ACOM, Z_COM, Z_DIFF, Z_DRIFT, Z_H,
+                                  Z_JCOMV, Z_JV, Z_LOG, Z_P, Z_V, assemble_kkt, feasible,
+                                  mujoco_to_pinocchio)
 from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
@@ -114,17 +116,17 @@ _BIG = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
-# the state part z of the task targets and equality right-hand sides (InverseDynamicsController
-# ._rhs_map): ⊖(q_ref, q) (18), v (18), c, J_c v, J̇_c v (3 each), J_i v (12), sole positions (6),
-# log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (18)
+# the layout of z, S and [r; b] (envs._expert_kernels)
 _Z_DIFF, _Z_V, _Z_COM, _Z_JCOMV, _Z_ACOM, _Z_JV, _Z_P, _Z_LOG, _Z_DRIFT, _Z_H, _NZ = (
-    np.cumsum([0, NV, NV, 3, 3, 3, 12, 6, 6, 12, NV]).tolist())
-_N_R = NV + 12 + 3 + 12 + NJ
-"""Rows of the task stack S (posture, wrench, CoM, swing left, swing right, torque)."""
-_N_RB = _N_R + 18
-"""Rows of [r; b]."""
-_N_DIAG = NV + 12
-"""The first rows of S (posture, wrench): a constant diagonal, one per variable."""
+    Z_DIFF, Z_V, Z_COM, Z_JCOMV, Z_ACOM, Z_JV, Z_P, Z_LOG, Z_DRIFT, Z_H, NZ)
+_N_R, _N_RB, _N_DIAG = N_R, N_RB, N_DIAG
+
+
+def _csr(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(row pointers, column indices, values) of the dense matrix ``G``'s nonzero entries."""
+    rows, cols = np.nonzero(G)
+    ptr = np.searchsorted(rows, np.arange(G.shape[0] + 1)).astype(np.int64)
+    return ptr, cols.astype(np.int64), G[rows, cols].copy()
 
 
 def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -282,9 +284,6 @@ class InverseDynamicsController:
         self.last_status: ExpertStatus | None = None
         self.counts = dict.fromkeys(EXPERT_STATUSES, 0)
         self._zeros = np.zeros(nv)
-        il = np.tril_indices(nv, -1)
-        self._lower = np.ravel_multi_index(il, (nv, nv))
-        self._upper = np.ravel_multi_index(il[::-1], (nv, nv))
         kp = np.full(nv, g.kp_joint)
         kp[:6] = g.kp_base
         self._kp, self._kd = kp, 2.0 * np.sqrt(kp)
@@ -347,6 +346,7 @@ class InverseDynamicsController:
         self._views()
         self._rhs_maps = {mode: self._rhs_map(mode) for mode in
                           ((True, True), (True, False), (False, True), (False, False))}
+        self._rhs_csr = {mode: (w, *_csr(G)) for mode, (w, G) in self._rhs_maps.items()}
         self._z = np.zeros(_NZ)
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
@@ -397,35 +397,19 @@ class InverseDynamicsController:
         G[_N_R + six, _Z_H + six] = 1.0
         return w, G
 
-    _VIEW_KEYS = ("_A", "_b", "_H_view", "_g_view", "_K_AT", "_A_fb_a", "_A_fb_f", "_b_fb",
-                  "_A_rows", "_A_rows_f", "_S_com", "_S_sw", "_S_tau", "_T_a", "_T_f",
-                  "_jac_rows", "_jac_fb_t", "_jac_j_t", "_sole_R", "_sole_p", "_drift_flat",
-                  "_log_flat", "_S_dense", "_H_diag")
+    _VIEW_KEYS = ("_A", "_b", "_A_rows_f", "_S_sw", "_jac_rows", "_sole_R", "_sole_p")
 
     def _views(self) -> None:
         """Views of the KKT buffers written every call (rebuilt after unpickling)."""
         n, nv = self.n, self.nv
-        K, rhs, S, T = self._K, self._rhs, self._S, self._T
+        K, rhs, S = self._K, self._rhs, self._S
         self._A = K[n:, :n]
         self._b = rhs[n:]
-        self._H_view = K[:n, :n]
-        self._g_view = rhs[:n]
-        self._K_AT = K[:n, n:]
-        self._A_fb_a, self._A_fb_f, self._b_fb = self._A[:6, :nv], self._A[:6, nv:], self._b[:6]
-        self._A_rows = [self._A[6 + 6 * i:12 + 6 * i, :nv] for i in range(2)]
         self._A_rows_f = [self._A[6 + 6 * i:12 + 6 * i, nv:] for i in range(2)]
-        self._S_com = S[self._r_com, :nv]
         self._S_sw = [S[sw, :nv] for sw in self._r_sw]
-        self._S_tau = S[self._r_tau]
-        self._T_a, self._T_f = T[:, :nv], T[:, nv:]
-        self._S_dense = S[_N_DIAG:]
-        self._H_diag = K.reshape(-1)[:n * (n + self.n_eq) + n:n + self.n_eq + 1][:n]
         self._jac_rows = [self._jac_f[6 * i:6 * i + 6] for i in range(2)]
-        self._jac_fb_t, self._jac_j_t = self._jac_f[:, :6].T, self._jac_f[:, 6:].T
         self._sole_R = self._sole_placements[:, :3, :3]  # the soles' rotations
         self._sole_p = self._sole_placements[:, :3, 3]  # and positions
-        self._drift_flat = self._drift.reshape(-1)
-        self._log_flat = self._log.reshape(-1)
 
     def _new_qp(self):
         st = self.solver
@@ -619,8 +603,8 @@ class InverseDynamicsController:
         quat /= math.sqrt(quat @ quat)
         contacts = self._contact_list[k + 1] if s >= 1.0 else self._contact_list[k]
 
-        pin.computeJointJacobians(model, data, q)
         pin.forwardKinematics(model, data, q, v, self._zeros)
+        pin.computeJointJacobians(model, data)  # (from the placements just computed)
         pin.updateFramePlacements(model, data)
         # (from the kinematics above: the same values as centerOfMass(q, v, 0), jacobianCenterOfMass(q))
         com = pin.centerOfMass(model, data, pin.KinematicLevel.ACCELERATION, False)
@@ -632,50 +616,24 @@ class InverseDynamicsController:
             drift[i] = pin.getFrameClassicalAcceleration(model, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
             placements[i] = data.oMf[fid].homogeneous
         M = pin.crba(model, data, q)
-        Mf = M.reshape(-1)
-        Mf[self._lower] = Mf[self._upper]  # crba fills the upper triangle only
         h = pin.nonLinearEffects(model, data, q, v)
 
         if contacts != self._mode:
             self._set_mode(contacts)
-        # [r; b] = w ⊙ ρ − G z (see _rhs_map): z the state part, ρ the reference part
         log = self._log
         for i in range(2):
             if not contacts[i]:  # swinging sole: orientation error to the planned placement
                 R_ref = self._sole_rot[k, i] @ pin.exp3(s * self._sole_omega[k, i])
                 log[i] = pin.log3(R_ref @ sole_R[i].T)
-        z = np.concatenate((pin.difference(model, q, q_ref), v, com, J_com @ v, data.acom[0],
-                            jac_f @ v, self._sole_p.ravel(), self._log_flat, self._drift_flat, h),
-                           out=self._z)
-        w, G = self._rhs_maps[contacts]
-        rb = w * (self._rb_table[k] + s * self._rb_diff[k])
-        rb -= G @ z
-        r = rb[:_N_R]
-        self._b[:] = rb[_N_R:]
-        # task rows and equality rows that depend on the state
-        np.multiply(J_com, self._s_com, out=self._S_com)
-        self._A_fb_a[:] = M[:6]
-        np.negative(self._jac_fb_t, out=self._A_fb_f)
-        for i in range(2):
-            if contacts[i]:
-                self._A_rows[i][:] = self._jac_rows[i]
-            else:
-                np.multiply(self._jac_rows[i], self._s_sw, out=self._S_sw[i])
-
-        # torques tau = T x + t0 with T = [M_j, -J_f,jᵀ]
+        # [r; b] = w ⊙ ρ − G z (see _rhs_map), the state rows of S and A, T, H = SᵀS and Sᵀr
+        # (envs._expert_kernels.assemble_kkt)
+        w, ptr, col, val = self._rhs_csr[contacts]
         T = self._T
-        self._T_a[:] = M[6:]
-        np.negative(self._jac_j_t, out=self._T_f)
-        np.multiply(T, self._s_tau, out=self._S_tau)
+        assemble_kkt(M, h, J_com, com, data.acom[0], v, pin.difference(model, q, q_ref), jac_f,
+                     self._sole_p, log, drift, self._rb_table[k], self._rb_diff[k], s, w, ptr,
+                     col, val, contacts[0], contacts[1], self._s_com, self._s_sw, self._s_tau,
+                     self._d, self._d2, self._z, self._S, T, self._K, self._rhs)
         t0 = h[6:]
-
-        # H = SᵀS, g = Sᵀr: the posture and wrench rows of S are a constant diagonal D
-        U = self._S_dense
-        np.matmul(U.T, U, out=self._H_view)
-        self._H_diag += self._d2
-        self._K_AT[:] = self._A.T
-        g = np.matmul(U.T, r[_N_DIAG:], out=self._g_view)
-        g += self._d * r[:_N_DIAG]
         _, _, x_y, info = lapack.dgesv(self._K, self._rhs)
         x = x_y[:self.n]
         tau = T @ x + t0

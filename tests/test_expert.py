@@ -572,3 +572,96 @@ def test_expert_status_in_residual_mode_is_the_steps_own_expert_call():
         assert info["expert_status"] == status.status != "none"
         assert (info["expert_slack"], info["expert_iterations"]) == (status.slack, status.iterations)
         assert not terminated and not truncated
+
+
+def test_compiled_state_conversion_is_mj_to_pin():
+    """The expert's compiled MuJoCo -> Pinocchio conversion is :func:`envs.robot.mj_to_pin`,
+    also for a quaternion that is not of unit norm (its rotation is the normalised one's)."""
+    from envs._expert_kernels import mujoco_to_pinocchio
+    from envs.robot import mj_to_pin
+    rng = np.random.default_rng(3)
+    for scale in (1.0, 0.7, 1.3):
+        qpos, qvel = rng.normal(size=19), rng.normal(size=18)
+        qpos[3:7] *= scale / np.linalg.norm(qpos[3:7])
+        q, v = np.empty(19), np.empty(18)
+        mujoco_to_pinocchio(qpos, qvel, q, v)
+        q_ref, v_ref = mj_to_pin(qpos, qvel)
+        np.testing.assert_array_equal(q, q_ref)
+        np.testing.assert_allclose(v, v_ref, rtol=0, atol=1e-14)
+
+
+def test_compiled_kkt_assembly_is_the_task_stack_of_the_state():
+    """After a call, the KKT system the compiled assembly wrote is the one of the docstring,
+    rebuilt here with numpy from Pinocchio's terms at the same state: H = SᵀS (S with its state
+    rows: CoM J_c, swing J_i, torque T, all weighted), Aᵀ beside it, the right-hand side
+    [Sᵀr; b] with [r; b] = w ⊙ ρ − G z (the dense G of ``_rhs_map``, z from Pinocchio), and
+    T = [M_j, −J_f,jᵀ]; in single and double support."""
+    import math
+
+    import pinocchio as pin
+
+    from envs.robot import mj_to_pin
+    reference, states = _off_plan_states(n_episodes=4, steps=6, std=0.3)
+    expert = InverseDynamicsController(reference, solver=SolverSettings(time_limit=1e6))
+    model, data = expert.model, expert.model.createData()
+    n, nv = expert.n, expert.nv
+    modes = set()
+    for qpos, qvel, t in states:
+        expert.torques(qpos, qvel, t)
+        q, v = mj_to_pin(qpos, qvel)
+        tt = min(max(float(t), expert._t_first), expert._t_last)
+        k, s = expert._knot(tt)
+        q_ref = expert._q[k] + s * expert._q_diff[k]
+        q_ref[3:7] /= math.sqrt(q_ref[3:7] @ q_ref[3:7])
+        contacts = expert._contact_list[k + 1] if s >= 1.0 else expert._contact_list[k]
+        modes.add(contacts)
+        pin.forwardKinematics(model, data, q, v, np.zeros(nv))
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J_com = pin.jacobianCenterOfMass(model, data, q).copy()
+        pin.centerOfMass(model, data, q, v, np.zeros(nv))
+        com, acom = data.com[0].copy(), data.acom[0].copy()  # c and J̇_c v
+        J = np.vstack([pin.computeFrameJacobian(model, data, q, f, pin.LOCAL_WORLD_ALIGNED)
+                       for f in expert.sole_ids])
+        pin.forwardKinematics(model, data, q, v, np.zeros(nv))
+        pin.updateFramePlacements(model, data)
+        drift = np.concatenate([pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED).vector
+                                for f in expert.sole_ids])
+        p = np.concatenate([data.oMf[f].translation for f in expert.sole_ids])
+        log = np.zeros(6)
+        for i, f in enumerate(expert.sole_ids):
+            if not contacts[i]:
+                R_ref = expert._sole_rot[k, i] @ pin.exp3(s * expert._sole_omega[k, i])
+                log[3 * i:3 * i + 3] = pin.log3(R_ref @ data.oMf[f].rotation.T)
+        M = pin.crba(model, data, q).copy()
+        M = np.triu(M) + np.triu(M, 1).T
+        h = pin.nonLinearEffects(model, data, q, v).copy()
+        z = np.concatenate([pin.difference(model, q, q_ref), v, com, J_com @ v, acom, J @ v, p,
+                            log, drift, h])
+        w, G = expert._rhs_maps[contacts]
+        rb = w * (expert._rb_table[k] + s * expert._rb_diff[k]) - G @ z
+        n_r = expert._S.shape[0]
+        r, b = rb[:n_r], rb[n_r:]
+        T = np.hstack([M[6:], -J[:, 6:].T])
+        S = expert._S.copy()
+        S[nv + 12:nv + 15, :nv] = expert._s_com * J_com
+        for i in range(2):
+            rows = slice(nv + 15 + 6 * i, nv + 21 + 6 * i)
+            S[rows, :nv] = 0.0 if contacts[i] else expert._s_sw * J[6 * i:6 * i + 6]
+        S[nv + 27:] = expert._s_tau * T
+        A = np.zeros((18, n))
+        A[:6, :nv], A[:6, nv:] = M[:6], -J[:, :6].T
+        for i in range(2):
+            rows = slice(6 + 6 * i, 12 + 6 * i)
+            if contacts[i]:
+                A[rows, :nv] = J[6 * i:6 * i + 6]
+            else:
+                A[rows, nv + 6 * i:nv + 6 * i + 6] = np.eye(6)
+        K = np.block([[S.T @ S, A.T], [A, np.zeros((18, 18))]])
+        scale = np.abs(K).max()
+        np.testing.assert_allclose(expert._K, K, rtol=0, atol=1e-10 * scale)
+        np.testing.assert_allclose(expert._rhs, np.r_[S.T @ r, b], rtol=0,
+                                   atol=1e-10 * max(np.abs(np.r_[S.T @ r, b]).max(), 1.0))
+        np.testing.assert_allclose(expert._T, T, rtol=0, atol=1e-10 * np.abs(T).max())
+        np.testing.assert_allclose(expert._S, S, rtol=0, atol=1e-10 * np.abs(S).max())
+    assert (True, True) in modes and modes & {(True, False), (False, True)}, modes
