@@ -11,7 +11,7 @@ the workers), the speed-up over 1 worker, and the summed per-walk planning and r
 minute per core, 2 workers >= 1.8x one. The 1-minute load average before and after each
 configuration is recorded: on a shared machine other jobs take cores from the workers.
 
-    python scripts/bench_dataset.py --walks 8 --out bench_dataset.json
+    python scripts/bench_dataset.py --walks 16 --out bench_dataset.json
 
 ``--assembly-memory 8 32`` instead measures the Minari assembly's peak memory at each number of
 walks: synthetic walks (the shipped default reference, K episodes of ``--steps`` random steps:
@@ -44,7 +44,9 @@ DATASET_ID = "bench/admm-expert-v0"
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--walks", type=int, default=8, help="walks per configuration")
+    p.add_argument("--walks", type=int, default=16,
+                   help="walks per configuration (the more walks, the less the pool's start-up "
+                        "and its last walk weigh)")
     p.add_argument("--episodes", type=int, default=4, help="episodes per walk (K)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--distribution", type=Path, default=None,
