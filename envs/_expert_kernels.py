@@ -1,6 +1,7 @@
 """Compiled (Numba) pieces of the expert's control step (:mod:`envs.expert`): the state
-conversion at its start, the assembly of its KKT system from Pinocchio's terms and the
-feasibility test of its solution, each otherwise a few dozen numpy calls of ~0.5 µs (issue 15:
+conversion and the reference configuration at its start, the assembly of its KKT system from
+Pinocchio's terms, and the torques and feasibility test of its solution, each otherwise up to a
+few dozen numpy calls of ~0.5 µs (issue 15:
 the expert in the loop at ≥ 50 % of the ``mj_step`` rate). ``tests/test_expert.py`` checks them
 against numpy computations of the same quantities.
 
@@ -192,3 +193,27 @@ def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_
     for i in range(n, K.shape[0]):
         for j in range(n):
             K[j, i] = K[i, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def interpolate_configuration(q_k, dq_k, s, q):
+    """q = q_k + s dq_k with its quaternion (entries 3:7) renormalised (normalised linear
+    interpolation between knots, the reference's hemisphere continuity made beforehand)."""
+    for i in range(q.shape[0]):
+        q[i] = q_k[i] + s * dq_k[i]
+    norm = math.sqrt(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6])
+    for i in range(3, 7):
+        q[i] /= norm
+
+
+@numba.njit(cache=True, nogil=True)
+def joint_torques(T, x, t0, tau):
+    """τ = T x + t0 into ``tau``; returns whether every entry is finite."""
+    finite = True
+    for i in range(T.shape[0]):
+        acc = t0[i]
+        for j in range(T.shape[1]):
+            acc += T[i, j] * x[j]
+        tau[i] = acc
+        finite = finite and math.isfinite(acc)
+    return finite

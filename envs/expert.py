@@ -108,7 +108,7 @@ from scipy.linalg import lapack
 
 from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, Z_ACOM, Z_COM, Z_DIFF, Z_DRIFT, Z_H,
                                   Z_JCOMV, Z_JV, Z_LOG, Z_P, Z_V, assemble_kkt, feasible,
-                                  mujoco_to_pinocchio)
+                                  interpolate_configuration, joint_torques, mujoco_to_pinocchio)
 from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
@@ -598,9 +598,8 @@ class InverseDynamicsController:
         model, data = self.model, self.data
         t = min(max(float(t), self._t_first), self._t_last)
         k, s = self._knot(t)
-        q_ref = self._q[k] + s * self._q_diff[k]
-        quat = q_ref[3:7]
-        quat /= math.sqrt(quat @ quat)
+        q_ref = np.empty(model.nq)
+        interpolate_configuration(self._q[k], self._q_diff[k], s, q_ref)
         contacts = self._contact_list[k + 1] if s >= 1.0 else self._contact_list[k]
 
         pin.forwardKinematics(model, data, q, v, self._zeros)
@@ -636,15 +635,16 @@ class InverseDynamicsController:
         t0 = h[6:]
         _, _, x_y, info = lapack.dgesv(self._K, self._rhs)
         x = x_y[:self.n]
-        tau = T @ x + t0
-        if info == 0 and math.isfinite(np.add.reduce(tau)) and self._feasible(x, tau, contacts):
+        tau = np.empty(self.nj)
+        finite = joint_torques(T, x, t0, tau)  # τ = T x + t0
+        if info == 0 and finite and self._feasible(x, tau, contacts):
             status = _KKT_STATUS
         else:
             x, status = self._solve_qp(x_y, T, t0, contacts)
-            tau = T @ x + t0
+            finite = joint_torques(T, x, t0, tau)
         self.last_status = status
         self.counts[status.status] += 1
-        if not math.isfinite(np.add.reduce(tau)):
+        if not finite:
             return self._tau[k].clip(-self.tau_max, self.tau_max)
         self.last_solution = x
         return np.minimum(np.maximum(tau, -self.tau_max, out=tau), self.tau_max, out=tau)
