@@ -239,12 +239,17 @@ def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Ite
         pending = set(index)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
+            while done:
+                # a finished future holds its walk until it is dropped: drop it before the walk
+                # is handed on, so that the driver's memory does not grow with the run
+                future = done.pop()
+                walk = index.pop(future)
                 try:
                     record = future.result()
                 except Exception as exc:
-                    _note_walk(exc, index[future])
+                    _note_walk(exc, walk)
                     raise
+                del future
                 yield record
         finished = True
     finally:

@@ -130,6 +130,17 @@ def assembly_memory(sizes: list[int], episodes: int, steps: int) -> list[dict]:
     return results
 
 
+def _rss_mb() -> float:
+    """This process's resident memory now [MB] (Linux; NaN elsewhere)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
 def _assemble_child(root: Path, n_walks: int, episodes: int) -> None:
     import resource
 
@@ -137,12 +148,7 @@ def _assemble_child(root: Path, n_walks: int, episodes: int) -> None:
     import minari  # noqa: F401  (imports counted in the baseline, not the assembly)
     import matplotlib.pyplot  # noqa: F401
 
-    def rss_mb() -> float:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024
-        return float("nan")
-    before = rss_mb()
+    before = _rss_mb()
     t0 = time.perf_counter()
     assemble_dataset(root, DATASET_ID, fake_config(n_walks, episodes))
     print(json.dumps({"peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -152,10 +158,12 @@ def _assemble_child(root: Path, n_walks: int, episodes: int) -> None:
 def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
     root = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
     load_before = os.getloadavg()[0]
+    rss = []  # the driver's memory after each walk it wrote
     try:
         start = time.perf_counter()
         result = generate(config, root, DATASET_ID, backend=backend, workers=workers,
-                          progress=False, assemble=False)["run"]
+                          progress=False, assemble=False,
+                          on_walk=lambda record: rss.append(_rss_mb()))["run"]
         wall = time.perf_counter() - start
         records = [read_walk(p) for p in finished_walks(work_dir(root, DATASET_ID) / "walks").values()]
         assembly = None
@@ -181,6 +189,7 @@ def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
         "rollout_steps_per_s": steps / result["rollout_seconds"] if result["rollout_seconds"] else None,
         "overhead_s": wall - (result["plan_seconds"] + result["rollout_seconds"]) / workers,
         "assembly_s": assembly,
+        "driver_rss_mb_first_last_walk": [rss[0], rss[-1]] if rss else None,
         "loadavg_1min_before_after": [load_before, os.getloadavg()[0]],
     }
 

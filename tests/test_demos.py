@@ -1545,3 +1545,24 @@ def test_pools_start_the_longest_walks_first_and_refused_gaits_last():
     assert len(set(durations)) > 5
     assert planning_cost(gaits[order[0]]) == pytest.approx(durations[0] / 0.02)
     assert planning_order(config, [5, 2]) == sorted([5, 2], key=lambda i: -planning_cost(gaits[i]))
+
+
+def test_a_pool_drops_each_walk_once_it_is_handed_on():
+    """The driver keeps no finished walk: once the consumer drops a yielded record, nothing
+    else holds it (a finished future held its walk until the run's end: 0.76 MB a walk, 570 MB
+    over the 751 planned walks of a 1,000-walk run)."""
+    import gc
+    import weakref
+
+    from demos.generate import run_walks
+    config = GenerationConfig(n_walks=4, distribution=WalkDistribution(step_length=(1.5, 1.6)))
+    walks = run_walks(config, [0, 1, 2, 3], backend="process", workers=2)
+    refs = []
+    for _ in range(4):
+        record = next(walks)
+        assert record.status == WALK_INVALID_GAIT
+        refs.append(weakref.ref(record))
+        del record
+    gc.collect()
+    assert [ref() is None for ref in refs[:3]] == [True, True, True]
+    walks.close()
