@@ -352,7 +352,8 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
 
 def plot_walks(walks: list[dict], config: GenerationConfig, path: Path) -> Path:
     """PNG: each sampled parameter against the walk index, coloured by outcome (all episodes
-    walked / some fell / planning failed), and each walk's fraction of fallen episodes."""
+    walked / some fell / planning failed / gait refused by the validator), and each walk's
+    fraction of fallen episodes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -367,13 +368,15 @@ def plot_walks(walks: list[dict], config: GenerationConfig, path: Path) -> Path:
     index = np.array([w["index"] for w in walks])
 
     def outcome(w: dict) -> str:
+        if w["status"] == WALK_INVALID_GAIT:
+            return "gait refused"
         if w["status"] != WALK_OK:
             return "planning failed"
         return ("some episodes fell" if any(e["fell"] for e in w["episodes"])
                 else "all episodes walked")
 
     colours = {"all episodes walked": "tab:green", "some episodes fell": "tab:orange",
-               "planning failed": "tab:red"}
+               "planning failed": "tab:red", "gait refused": "tab:gray"}
     kinds = np.array([outcome(w) for w in walks])
     for ax, name in zip(axes.flat, names):
         values = np.array([w["gait"][name] for w in walks], dtype=float)
@@ -381,7 +384,8 @@ def plot_walks(walks: list[dict], config: GenerationConfig, path: Path) -> Path:
             sel = kinds == kind
             if sel.any():
                 ax.scatter(index[sel], values[sel], s=12, c=colour, label=kind)
-        unit = "" if name == "n_steps" else (" [s]" if name in DURATION_FIELDS else " [m]")
+        unit = ("" if name == "n_steps" else " [s]" if name in DURATION_FIELDS
+                else " [deg]" if name == "turn" else " [m]")
         ax.set_title(name + unit, fontsize=9)
         ax.set_xlabel("walk index", fontsize=8)
     ax = axes.flat[len(names)]

@@ -8,8 +8,11 @@ configuration: the wall time of the walk phase (worker start-up included: spawni
 importing the planner, starting Ray), walks per minute, walks per minute per core (divided by
 the workers), the speed-up over 1 worker, and the summed per-walk planning and rollout times
 (measured inside each walk, so they exclude scheduling). Goals (issue 10): >= 30 walks per
-minute per core, 2 workers >= 1.8x one. The 1-minute load average before and after each
-configuration is recorded: on a shared machine other jobs take cores from the workers.
+minute per core, 2 workers >= 1.8x one. The configurations run in ``--rounds`` interleaved
+rounds and the speed-up is the median of the rounds' (this machine's speed drifts: the same
+walks have planned 25 % faster or slower from one minute to the next); the 1-minute load
+average before and after each configuration and the fraction of CPU time the hypervisor
+gave to others meanwhile (``steal_fraction``, /proc/stat) are recorded.
 
     python scripts/bench_dataset.py --walks 16 --out bench_dataset.json
 
@@ -27,6 +30,7 @@ import json
 import os
 import platform
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -54,6 +58,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--max-admm-iterations", type=int, default=None,
                    help="cap on ADMM iterations (default: the planner's, 30 with Boyd's test)")
     p.add_argument("--no-ray", action="store_true", help="skip the Ray configuration")
+    p.add_argument("--rounds", type=int, default=3,
+                   help="rounds of the configurations, interleaved (the speed-up reported is "
+                        "the median of the rounds': this machine's speed drifts with its host)")
     p.add_argument("--out", type=Path, default=None, help="JSON file for the results")
     p.add_argument("--assembly-memory", type=int, nargs="+", default=None, metavar="N",
                    help="measure the assembly's peak RSS at each N synthetic walks instead")
@@ -155,9 +162,20 @@ def _assemble_child(root: Path, n_walks: int, episodes: int) -> None:
                       "rss_before_mb": before, "assembly_s": time.perf_counter() - t0}))
 
 
+def _cpu_jiffies() -> tuple[int, int]:
+    """(all, stolen) CPU time of this machine so far, in clock ticks (/proc/stat's steal: time
+    the hypervisor gave this machine's CPUs to others; (0, 0) where it is not readable)."""
+    try:
+        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return 0, 0
+    return sum(fields[:8]), fields[7] if len(fields) > 7 else 0
+
+
 def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
     root = Path(tempfile.mkdtemp(prefix="bench_dataset_"))
     load_before = os.getloadavg()[0]
+    cpu_before = _cpu_jiffies()
     rss = []  # the driver's memory after each walk it wrote
     try:
         start = time.perf_counter()
@@ -165,6 +183,7 @@ def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
                           progress=False, assemble=False,
                           on_walk=lambda record: rss.append(_rss_mb()))["run"]
         wall = time.perf_counter() - start
+        cpu_after = _cpu_jiffies()
         records = [read_walk(p) for p in finished_walks(work_dir(root, DATASET_ID) / "walks").values()]
         assembly = None
         if backend == "process" and workers == 1:
@@ -191,6 +210,8 @@ def measure(config: GenerationConfig, backend: str, workers: int) -> dict:
         "assembly_s": assembly,
         "driver_rss_mb_first_last_walk": [rss[0], rss[-1]] if rss else None,
         "loadavg_1min_before_after": [load_before, os.getloadavg()[0]],
+        "steal_fraction": ((cpu_after[1] - cpu_before[1]) / (cpu_after[0] - cpu_before[0])
+                           if cpu_after[0] > cpu_before[0] else 0.0),
     }
 
 
@@ -215,28 +236,39 @@ def main(argv=None) -> int:
                               episodes_per_walk=args.episodes, distribution=distribution,
                               max_admm_iterations=args.max_admm_iterations)
     runs = [("process", 1), ("process", 2)] + ([] if args.no_ray else [("ray", 2)])
-    results = []
-    for backend, workers in runs:
-        r = measure(config, backend, workers)
-        results.append(r)
-        print(f"{backend:8s} x{workers}: {r['walks_per_min']:6.2f} walks/min "
-              f"({r['walks_per_min_per_core']:5.2f} per core), wall {r['wall_s']:.1f} s; "
-              f"per walk: plan {r['plan_s_per_walk']:.2f} s, rollouts {r['rollout_s_per_walk']:.2f} s "
-              f"({r['episodes']} episodes, {r['env_steps']} steps); overhead {r['overhead_s']:.1f} s",
-              flush=True)
-    one = results[0]["walks_per_min"]
+    results, rounds = [], []
+    for round_index in range(args.rounds):
+        this_round = []
+        for backend, workers in runs:
+            r = measure(config, backend, workers)
+            r["round"] = round_index
+            this_round.append(r)
+            print(f"round {round_index} {backend:8s} x{workers}: {r['walks_per_min']:6.2f} walks/min "
+                  f"({r['walks_per_min_per_core']:5.2f} per core), wall {r['wall_s']:.1f} s; "
+                  f"per walk: plan {r['plan_s_per_walk']:.2f} s, rollouts "
+                  f"{r['rollout_s_per_walk']:.2f} s ({r['episodes']} episodes, {r['env_steps']} "
+                  f"steps); overhead {r['overhead_s']:.1f} s; stolen {r['steal_fraction']:.1%}",
+                  flush=True)
+        one = this_round[0]["walks_per_min"]
+        rounds.append({"speedup_2_workers": this_round[1]["walks_per_min"] / one,
+                       "speedup_ray_2": this_round[2]["walks_per_min"] / one if len(runs) > 2 else None})
+        results += this_round
+    speedups = [r["speedup_2_workers"] for r in rounds]
+    ray_speedups = [r["speedup_ray_2"] for r in rounds if r["speedup_ray_2"] is not None]
+    median = float(statistics.median(speedups))
     out = {
         "machine": {"platform": platform.platform(), "python": platform.python_version(),
                     "cpus": os.cpu_count()},
-        "config": config.to_dict(), "results": results,
-        "speedup_2_workers": results[1]["walks_per_min"] / one,
-        "speedup_ray_2": results[2]["walks_per_min"] / one if len(results) > 2 else None,
+        "config": config.to_dict(), "results": results, "rounds": rounds,
+        "speedup_2_workers": median,
+        "speedup_2_workers_rounds": speedups,
+        "speedup_ray_2": float(statistics.median(ray_speedups)) if ray_speedups else None,
         "goals": {"walks_per_min_per_core": 30.0, "speedup_2_workers": 1.8},
         "goal_met_per_core": max(r["walks_per_min_per_core"] for r in results) >= 30.0,
-        "goal_met_speedup": results[1]["walks_per_min"] / one >= 1.8,
+        "goal_met_speedup": median >= 1.8,
     }
-    print(json.dumps({k: out[k] for k in ("speedup_2_workers", "speedup_ray_2", "goal_met_per_core",
-                                          "goal_met_speedup")}))
+    print(json.dumps({k: out[k] for k in ("speedup_2_workers", "speedup_2_workers_rounds",
+                                          "speedup_ray_2", "goal_met_per_core", "goal_met_speedup")}))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1))

@@ -1492,8 +1492,9 @@ def test_export_versions_are_the_installed_ones(monkeypatch):
 
 def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
     """plot_walks: in each parameter's panel, each walk at (index, its value) in the series of
-    its outcome (all walked / some fell / planning failed, worked out here), and the last
-    panel's bars the fraction of each walk's episodes fallen."""
+    its outcome (all walked / some fell / planning failed / gait refused, worked out here), the
+    panel titles with their units (the turn in degrees), and the last panel's bars the fraction
+    of each walk's episodes fallen."""
     import planner.plots
     from demos.export import plot_walks
     figures = []
@@ -1501,7 +1502,7 @@ def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
     walks = [_outcome(0, WALK_OK, (False, True)), _outcome(1, "planning_failed"),
              _outcome(2, WALK_OK, (False, False, False)), _outcome(3, WALK_OK, (True, True)),
              _outcome(4, WALK_INVALID_GAIT)]
-    expected = {"some episodes fell": [0, 3], "planning failed": [1, 4],
+    expected = {"some episodes fell": [0, 3], "planning failed": [1], "gait refused": [4],
                 "all episodes walked": [2]}
     config = GenerationConfig(n_walks=5, distribution=WalkDistribution(**SHORT))
     plot_walks(walks, config, tmp_path / "walks.png")
@@ -1509,7 +1510,11 @@ def test_export_figure_colours_each_walk_by_its_outcome(tmp_path, monkeypatch):
     names = list(config.distribution.ranges())
     shown = [ax for ax in fig.axes if ax.axison]
     assert len(shown) == len(names) + 1
+    units = {"n_steps": "", "step_length": " [m]", "turn": " [deg]", "lateral": " [m]",
+             "single_support": " [s]", "step_width": " [m]"}
     for ax, name in zip(fig.axes, names):
+        if name in units:
+            assert ax.get_title() == name + units[name]
         series = {c.get_label(): c.get_offsets() for c in ax.collections}
         assert {k: sorted(v[:, 0].astype(int).tolist()) for k, v in series.items()} == expected
         for points in series.values():
