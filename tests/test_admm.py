@@ -468,9 +468,12 @@ def test_admm_trades_objective_3a_for_its_own_fixed_point(planner, admm, hierarc
 @pytest.mark.slow
 @pytest.mark.parametrize("gait", [
     pytest.param(GaitParameters(step_length=0.8), marks=pytest.mark.xfail(
-        strict=True, raises=PlanningError, reason=(
-            "goal not met: no plan (the strong-tracking whole-body solve does not converge in "
-            "100 FDDP iterations under the joint and torque barriers)")), id="step0.8"),
+        strict=True, raises=(PlanningError, AssertionError), reason=(
+            "goal not met: the strong-tracking whole-body solve sits at the edge of FDDP's "
+            "100-iteration cap under the joint and torque barriers, and which side of it depends "
+            "on the machine's floating-point rounding: no plan on one machine (PlanningError), on "
+            "another (AVX-512 EPYC) a plan with the knees at 0.14 rad (bound 0.3) and 2.9 mm of "
+            "stance drift (bound 0.5 mm)")), id="step0.8"),
     pytest.param(GaitParameters(n_steps=4, step_length=0.30), id="4x0.30m"),
     pytest.param(GaitParameters(step_length=0.50, single_support=0.6, double_support=0.1),
                  marks=pytest.mark.xfail(strict=True, raises=AssertionError,
