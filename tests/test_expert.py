@@ -463,7 +463,10 @@ def test_expert_qp_after_a_non_finite_kkt_solve_starts_from_zero(monkeypatch):
     """Where the KKT system gives no finite solution (a singular system: LAPACK's ``info`` > 0
     with NaNs, or NaNs in the primal part alone), the QP is warm-started from zero instead and
     returns the same torques as after a finite KKT solve (to the 10⁻³ · max|τ| of the
-    KKT-versus-QP comparison above), on the off-plan states where the QP was needed."""
+    KKT-versus-QP comparison above), on the off-plan states where the QP was needed. From zero
+    the soft QP needs more iterations than from the KKT point: it gets 10× the default cap
+    (with the default's 100 it stopped at the cap on one of these states in 2 of 6 full runs
+    of the suite, not reproduced alone), as what is tested is where it starts."""
     import envs.expert as expert_module
     reference, states = _off_plan_states()
     st = SolverSettings(time_limit=1e6)
@@ -482,7 +485,7 @@ def test_expert_qp_after_a_non_finite_kkt_solve_starts_from_zero(monkeypatch):
             x_y[:K.shape[0] if broken == "all" else plain.n] = np.nan
             return lu, piv, x_y, (1 if broken == "all" else info)
         monkeypatch.setattr(expert_module.lapack, "dgesv", nan_dgesv)
-        cold = InverseDynamicsController(reference, solver=st)
+        cold = InverseDynamicsController(reference, solver=SolverSettings(time_limit=1e6, max_iter=1000))
         for k, (qpos, qvel, t, tau) in enumerate(wanted):
             got = cold.torques(qpos, qvel, t)
             assert cold.last_status.qp and cold.last_status.status != "failed", (broken, k)
