@@ -106,9 +106,10 @@ import pinocchio as pin
 import proxsuite
 from scipy.linalg import lapack
 
-from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, Z_ACOM, Z_COM, Z_DIFF, Z_DRIFT, Z_H,
-                                  Z_JCOMV, Z_JV, Z_LOG, Z_P, Z_V, assemble_kkt, feasible,
-                                  interpolate_configuration, joint_torques, mujoco_to_pinocchio)
+from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, ROW_COM, ROW_SWING, ROW_TAU, Z_ACOM, Z_COM,
+                                  Z_DIFF, Z_DRIFT, Z_H, Z_JCOMV, Z_JV, Z_LOG, Z_P, Z_V,
+                                  assemble_kkt, feasible, interpolate_configuration,
+                                  joint_torques, mujoco_to_pinocchio)
 from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
 from planner.reference import WalkingReference
 
@@ -116,10 +117,6 @@ _BIG = 1e20
 _SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
 _MAX_ITER = proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED
 _GUESS = proxsuite.proxqp.InitialGuess
-# the layout of z, S and [r; b] (envs._expert_kernels)
-_Z_DIFF, _Z_V, _Z_COM, _Z_JCOMV, _Z_ACOM, _Z_JV, _Z_P, _Z_LOG, _Z_DRIFT, _Z_H, _NZ = (
-    Z_DIFF, Z_V, Z_COM, Z_JCOMV, Z_ACOM, Z_JV, Z_P, Z_LOG, Z_DRIFT, Z_H, NZ)
-_N_R, _N_RB, _N_DIAG = N_R, N_RB, N_DIAG
 
 
 def _csr(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -294,17 +291,13 @@ class InverseDynamicsController:
 
         # weighted task stack S x ≈ r: H = SᵀS, g = −Sᵀr (rows: posture, wrench, CoM, swing L,
         # swing R, torque)
-        self._r_post = slice(0, nv)
-        self._r_wr = slice(nv, nv + 12)
-        self._r_com = slice(nv + 12, nv + 15)
-        self._r_sw = [slice(nv + 15, nv + 21), slice(nv + 21, nv + 27)]
-        self._r_tau = slice(nv + 27, nv + 27 + self.nj)
-        m = nv + 27 + self.nj
-        self._S = np.zeros((m, n))
+        # (the row layout is envs._expert_kernels': ROW_COM, ROW_SWING, ROW_TAU, N_R)
+        self._r_sw = [slice(ROW_SWING, ROW_SWING + 6), slice(ROW_SWING + 6, ROW_TAU)]
+        self._S = np.zeros((N_R, n))
         self._sw_post = np.sqrt(w)
         self._S[:nv, :nv] = np.diag(self._sw_post)
         self._S[nv:nv + 12, nv:] = np.sqrt(g.w_wrench) * np.eye(12)
-        # those rows are S[:_N_DIAG] = diag(d): SᵀS = diag(d²) + UᵀU, U the other rows
+        # those rows are S[:N_DIAG] = diag(d): SᵀS = diag(d²) + UᵀU, U the other rows
         self._d = np.concatenate([self._sw_post, np.full(12, np.sqrt(g.w_wrench))])
         self._d2 = self._d * self._d
         self._s_com = np.sqrt(g.w_com)
@@ -347,13 +340,13 @@ class InverseDynamicsController:
         self._rhs_maps = {mode: self._rhs_map(mode) for mode in
                           ((True, True), (True, False), (False, True), (False, False))}
         self._rhs_csr = {mode: (w, *_csr(G)) for mode, (w, G) in self._rhs_maps.items()}
-        self._z = np.zeros(_NZ)
+        self._z = np.zeros(NZ)
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
 
     def _rhs_map(self, contacts) -> tuple[np.ndarray, np.ndarray]:
         """(w, G) with [r; b] = w ⊙ ρ − G z for the contact flags: ρ the reference part (per
-        knot, interpolated: ``_rb_table``), z the state part (see the _Z_* slices), r the
+        knot, interpolated: ``_rb_table``), z the state part (see the Z_* offsets), r the
         weighted task targets (rows of S) and b the equality right-hand sides. Row by row:
 
         - posture: r = √w_q (a_k + K_d v_ref − (K_d v − K_p ⊖(q_ref, q)));
@@ -365,36 +358,36 @@ class InverseDynamicsController:
         - b: −h_b (floating base), −(J̇_i v + K_c J_i v) (stance sole i), 0 (swinging).
         """
         g, nv, nj = self.gains, self.nv, self.nj
-        w = np.zeros(_N_RB)
-        G = np.zeros((_N_RB, _NZ))
+        w = np.zeros(N_RB)
+        G = np.zeros((N_RB, NZ))
         j = np.arange(nv)
         w[:nv] = self._sw_post
-        G[j, _Z_DIFF + j] = -self._sw_post * self._kp
-        G[j, _Z_V + j] = self._sw_post * self._kd
+        G[j, Z_DIFF + j] = -self._sw_post * self._kp
+        G[j, Z_V + j] = self._sw_post * self._kd
         w[nv:nv + 12] = self._s_wr
         c = np.arange(3)
-        rows = nv + 12 + c
+        rows = ROW_COM + c
         w[rows] = self._s_com
-        G[rows, _Z_COM + c] = self._s_com * g.kp_com
-        G[rows, _Z_JCOMV + c] = self._s_com * self._kd_com
-        G[rows, _Z_ACOM + c] = self._s_com
+        G[rows, Z_COM + c] = self._s_com * g.kp_com
+        G[rows, Z_JCOMV + c] = self._s_com * self._kd_com
+        G[rows, Z_ACOM + c] = self._s_com
         six = np.arange(6)
         for i in range(2):
             if not contacts[i]:
-                rows = nv + 15 + 6 * i + six
+                rows = ROW_SWING + 6 * i + six
                 w[rows] = self._s_sw
-                G[rows, _Z_JV + 6 * i + six] = self._s_sw * self._kd_swing
-                G[rows, _Z_DRIFT + 6 * i + six] = self._s_sw
-                G[rows[:3], _Z_P + 3 * i + c] = self._s_sw * g.kp_swing
-                G[rows[3:], _Z_LOG + 3 * i + c] = -self._s_sw * g.kp_swing
+                G[rows, Z_JV + 6 * i + six] = self._s_sw * self._kd_swing
+                G[rows, Z_DRIFT + 6 * i + six] = self._s_sw
+                G[rows[:3], Z_P + 3 * i + c] = self._s_sw * g.kp_swing
+                G[rows[3:], Z_LOG + 3 * i + c] = -self._s_sw * g.kp_swing
             else:
-                rows = _N_R + 6 + 6 * i + six
-                G[rows, _Z_DRIFT + 6 * i + six] = 1.0
-                G[rows, _Z_JV + 6 * i + six] = g.kd_contact
-        rows = nv + 27 + np.arange(nj)
+                rows = N_R + 6 + 6 * i + six
+                G[rows, Z_DRIFT + 6 * i + six] = 1.0
+                G[rows, Z_JV + 6 * i + six] = g.kd_contact
+        rows = ROW_TAU + np.arange(nj)
         w[rows] = self._s_tau
-        G[rows, _Z_H + 6 + np.arange(nj)] = self._s_tau
-        G[_N_R + six, _Z_H + six] = 1.0
+        G[rows, Z_H + 6 + np.arange(nj)] = self._s_tau
+        G[N_R + six, Z_H + six] = 1.0
         return w, G
 
     _VIEW_KEYS = ("_A", "_b", "_A_rows_f", "_S_sw", "_jac_rows", "_sole_R", "_sole_p")
@@ -537,21 +530,21 @@ class InverseDynamicsController:
         # the reference part of [r; b] (see _rhs_map), unweighted, and its change per knot
         g, nv = self.gains, model.nv
         kd, kd_com, kd_sw = self._kd, self._kd_com, self._kd_swing
-        rt = np.zeros((n1, _N_RB))
-        rd = np.zeros((n1, _N_RB))
+        rt = np.zeros((n1, N_RB))
+        rd = np.zeros((n1, N_RB))
         dv, dcom, dvcom, dpos, dvel = diff(v), diff(com), diff(vcom), diff(pos), diff(vel)
         rt[:, :nv] = a + kd * v
         rd[:, :nv] = kd * dv
         rt[:len(self._wrenches), nv:nv + 12] = self._wrenches  # (per interval: k < n)
-        rt[:, nv + 12:nv + 15] = self._acom + g.kp_com * com + kd_com * vcom
-        rd[:, nv + 12:nv + 15] = g.kp_com * dcom + kd_com * dvcom
+        rt[:, ROW_COM:ROW_SWING] = self._acom + g.kp_com * com + kd_com * vcom
+        rd[:, ROW_COM:ROW_SWING] = g.kp_com * dcom + kd_com * dvcom
         for i in range(2):
-            rows = slice(nv + 15 + 6 * i, nv + 21 + 6 * i)
+            rows = slice(ROW_SWING + 6 * i, ROW_SWING + 6 + 6 * i)
             rt[:, rows] = acc[:, i] + kd_sw * vel[:, i]
             rd[:, rows] = kd_sw * dvel[:, i]
             rt[:, rows.start:rows.start + 3] += g.kp_swing * pos[:, i]
             rd[:, rows.start:rows.start + 3] += g.kp_swing * dpos[:, i]
-        rt[:len(self._tau), nv + 27:nv + 27 + self.nj] = self._tau
+        rt[:len(self._tau), ROW_TAU:N_R] = self._tau
         self._rb_table, self._rb_diff = rt, rd
 
     def reset(self) -> None:
