@@ -188,7 +188,7 @@ def _check_config(directory: Path, config: GenerationConfig) -> None:
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
-def _worker_init(parent: int, pid_file: str | None) -> None:
+def worker_init(parent: int, pid_file: str | None) -> None:
     """Process-pool worker start-up: die with the driver. ``PR_SET_PDEATHSIG`` (Linux) has the
     kernel send SIGKILL to this worker when its parent dies, whatever killed it (SIGKILL
     included); the parent check after it closes the race of a parent that died before. SIGINT
@@ -231,7 +231,7 @@ def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRe
 def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Iterator[WalkRecord]:
     import multiprocessing
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_worker_init,
+                               initializer=worker_init,
                                initargs=(os.getpid(), os.environ.get("DEMOS_WORKER_PID_FILE")))
     finished = False
     try:

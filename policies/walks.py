@@ -43,29 +43,68 @@ def sample_gaits(n: int, seed: int, distribution: WalkDistribution = TRAINING_DI
     return [distribution.sample(seed, i) for i in range(n)]
 
 
-def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: bool = False
-               ) -> list[Path]:
-    """Plan each gait with ADMM and save ``folder/<name>.npz`` atomically (existing files are
-    kept: a killed run resumes)."""
+def _plan_and_save(name: str, gait: GaitParameters, folder: Path) -> Path:
+    """Plan ``gait`` with ADMM and save it as ``folder/<name>.npz`` (written under a temporary
+    name, then renamed: a file that exists is whole)."""
     from envs.robot import planner_arguments
     from planner.admm import plan_walk
+    result = plan_walk(**planner_arguments(), gait=gait)
+    path, tmp = folder / f"{name}.npz", folder / f".{name}.tmp.npz"
+    result.reference.save(tmp)
+    tmp.replace(path)
+    return path
+
+
+def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: bool = False,
+               workers: int = 1) -> list[Path]:
+    """Plan each gait with ADMM and save ``folder/<name>.npz`` atomically (existing files are
+    kept: a killed run resumes). ``workers`` > 1 plans that many walks at once in worker
+    processes (which die with this one); the files do not depend on it (planning is
+    deterministic). Returns the paths in the order of ``gaits``."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    arguments = planner_arguments()
-    items = list(gaits.items())
+    todo = [(name, gait) for name, gait in gaits.items() if not (folder / f"{name}.npz").exists()]
+    bar = None
     if progress:
         from tqdm import tqdm
-        items = tqdm(items, desc=f"planning {folder.name}")
-    paths = []
-    for name, gait in items:
-        path = folder / f"{name}.npz"
-        if not path.exists():
-            result = plan_walk(**arguments, gait=gait)
-            tmp = folder / f".{name}.tmp.npz"
-            result.reference.save(tmp)
-            tmp.replace(path)
-        paths.append(path)
-    return paths
+        bar = tqdm(total=len(gaits), initial=len(gaits) - len(todo), desc=f"planning {folder.name}")
+    try:
+        if workers == 1 or len(todo) < 2:
+            for name, gait in todo:
+                _plan_and_save(name, gait, folder)
+                if bar is not None:
+                    bar.update()
+        else:
+            _plan_in_pool(todo, folder, min(workers, len(todo)), bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    return [folder / f"{name}.npz" for name in gaits]
+
+
+def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers: int, bar) -> None:
+    """:func:`_plan_and_save` of each walk on a pool of spawned processes (``demos.generate``'s
+    worker start-up: they die with this process); the first failure is raised once the walks
+    in flight are saved, and no walk is started after it."""
+    import multiprocessing
+    import os
+    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+    from demos.generate import worker_init
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=worker_init, initargs=(os.getpid(), None))
+    try:
+        pending = {pool.submit(_plan_and_save, name, gait, folder) for name, gait in todo}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_EXCEPTION)
+            for future in done:
+                future.result()
+                if bar is not None:
+                    bar.update()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 __all__ = ["OUT_OF_DISTRIBUTION", "TRAINING_DISTRIBUTION", "WHOLE_DISTRIBUTION",

@@ -61,7 +61,12 @@ def main(argv=None) -> dict:
                         help="JSON file of WalkDistribution fields to override (as "
                              "generate_dataset.py's); default: the straight defaults")
     parser.add_argument("--out", type=Path, default=Path("walks"))
+    parser.add_argument("--workers", type=int, default=1,
+                        help="walks planned at once, in worker processes (the files do not "
+                             "depend on it)")
     args = parser.parse_args(argv)
+    if args.workers < 1:
+        raise SystemExit(f"--workers must be a positive integer, got {args.workers}")
     try:
         distribution = (WalkDistribution() if args.distribution is None
                         else WalkDistribution.from_file(args.distribution))
@@ -91,12 +96,12 @@ def main(argv=None) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "gaits.json").write_text(json.dumps(gaits, indent=2) + "\n")
     if train:
-        plan_walks(train, args.out / "train", progress=True)
+        plan_walks(train, args.out / "train", progress=True, workers=args.workers)
     if val:
-        plan_walks(val, args.out / "val", progress=True)
+        plan_walks(val, args.out / "val", progress=True, workers=args.workers)
     if evaluation:
-        plan_walks(evaluation, args.out / "eval", progress=True)
-    plan_walks(OUT_OF_DISTRIBUTION, args.out / "ood", progress=True)
+        plan_walks(evaluation, args.out / "eval", progress=True, workers=args.workers)
+    plan_walks(OUT_OF_DISTRIBUTION, args.out / "ood", progress=True, workers=args.workers)
     return gaits
 
 

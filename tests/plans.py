@@ -1,20 +1,47 @@
 """ADMM plans shared by the test modules (planned once per test session, on first use).
 
 ``tests/test_walk_physics.py`` audits and ``tests/test_expert.py`` walks several of the same
-gaits; planning each once saves about a minute of ``make test`` on two cores. Planning is
-deterministic, so sharing changes no result.
+gaits; planning each once saves about a minute of ``make test`` on two cores, and
+:func:`admm_plans` plans a fixture's gaits two at a time (spawned worker processes: the
+suite's tests run one at a time, so the second core is otherwise idle). Planning is
+deterministic, so neither sharing nor the workers change a result.
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 from planner.admm import PlannerSettings, PlanResult, plan_walk
 from planner.gait import GaitParameters
 
+_PLANS: dict[GaitParameters, PlanResult] = {}
 
-@lru_cache(maxsize=None)
-def admm_plan(gait: GaitParameters) -> PlanResult:
-    """The ADMM plan of ``gait`` for HRP-2 with the default settings (cached)."""
+
+def _plan(gait: GaitParameters) -> PlanResult:
     from scripts._hrp2 import hrp2_planner_arguments
     return plan_walk(**hrp2_planner_arguments(), gait=gait, method="admm", settings=PlannerSettings())
+
+
+def admm_plans(gaits, workers: int = 2) -> list[PlanResult]:
+    """The ADMM plans of ``gaits`` for HRP-2 with the default settings (cached); those not yet
+    planned are planned ``workers`` at a time."""
+    gaits = list(gaits)
+    missing = [g for g in dict.fromkeys(gaits) if g not in _PLANS]
+    if len(missing) > 1 and workers > 1:
+        import multiprocessing
+        import os
+        from concurrent.futures import ProcessPoolExecutor
+
+        from demos.generate import worker_init
+        with ProcessPoolExecutor(max_workers=min(workers, len(missing)), initializer=worker_init,
+                                 initargs=(os.getpid(), None),
+                                 mp_context=multiprocessing.get_context("spawn")) as pool:
+            for gait, result in zip(missing, pool.map(_plan, missing)):
+                _PLANS[gait] = result
+    for gait in missing:
+        if gait not in _PLANS:
+            _PLANS[gait] = _plan(gait)
+    return [_PLANS[g] for g in gaits]
+
+
+def admm_plan(gait: GaitParameters) -> PlanResult:
+    """The ADMM plan of ``gait`` for HRP-2 with the default settings (cached)."""
+    return admm_plans([gait])[0]

@@ -662,8 +662,14 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
             assert head.poll() is None, log.read_text()[-3000:]
             assert time.monotonic() < deadline, "the head node did not start in 180 s"
             time.sleep(0.5)
-        _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
-                             f"ray://127.0.0.1:{client}"), timeout=400, env=auth)
+        try:
+            _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
+                                 f"ray://127.0.0.1:{client}"), timeout=400, env=auth)
+        except pytest.fail.Exception as exc:  # the head node's client-server logs say why
+            logs = sorted(temp.glob("session_*/logs/ray_client_server*"))
+            pytest.fail(f"{exc}\n" + "\n".join(
+                f"== {path.name}:\n{path.read_text(errors='replace')[-2000:]}" for path in logs),
+                pytrace=False)
         run = json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]
         assert run["backend"] == "ray"
         assert run["worker_code"]["code_sha256"] == code_digest()

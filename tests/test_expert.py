@@ -67,11 +67,10 @@ def run_episode(env, seed):
 def planned_walks():
     """The ADMM plans of the other gaits (a few seconds of planning each, shared)."""
     from planner.gait import GaitParameters
-    from tests.plans import admm_plan  # shared with tests/test_walk_physics.py
-    walks = {"default": load_default_reference()}
-    for name, params in {**OTHER_WALKS, **TURNING_WALKS}.items():
-        walks[name] = admm_plan(GaitParameters(**params)).reference
-    return walks
+    from tests.plans import admm_plans  # shared with tests/test_walk_physics.py
+    gaits = {name: GaitParameters(**params) for name, params in {**OTHER_WALKS, **TURNING_WALKS}.items()}
+    plans = admm_plans(gaits.values())
+    return {"default": load_default_reference(), **{name: plan.reference for name, plan in zip(gaits, plans)}}
 
 
 def test_wrench_cone_matches_crocoddyl():

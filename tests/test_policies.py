@@ -17,6 +17,7 @@ import pytest
 import torch
 
 from envs.hrp2_walk import HRP2WalkEnv
+from planner.gait import GaitParameters
 from policies.bc import BCConfig, NormalizedFeatures, train_bc
 from policies.data import Demonstrations, collect_demonstrations, from_episodes
 
@@ -280,10 +281,34 @@ def test_shipped_policy_walks_evaluation_walks(tmp_path):
         except InvalidGait:
             continue
         gaits[f"walk_{i:03d}"] = gait
-    walks = plan_walks(dict(list(gaits.items())[:4]), tmp_path / "eval")
+    walks = plan_walks(dict(list(gaits.items())[:4]), tmp_path / "eval", workers=2)
     results = evaluate(shipped, walks, episodes=2, seed=100)
     assert results["summary"]["success_rate"] >= 0.9, results["summary"]
     assert results["summary"]["com_rms_m"] < 0.03
+
+
+@pytest.mark.slow
+def test_plan_walks_gives_the_same_files_with_two_workers(tmp_path):
+    """Two short walks planned by 2 worker processes equal, array for array, those planned in
+    this process; a walk whose gait the planner refuses raises, and the others are saved."""
+    from planner.reference import ARRAY_KEYS, WalkingReference
+    from policies.walks import plan_walks
+    short = dict(n_steps=1, single_support=0.6, double_support=0.1, initial_double_support=0.2,
+                 final_double_support=0.2)
+    gaits = {"a": GaitParameters(step_length=0.2, **short), "b": GaitParameters(step_length=0.3, **short)}
+    pooled = plan_walks(gaits, tmp_path / "pooled", workers=2)
+    alone = plan_walks(gaits, tmp_path / "alone")
+    assert [p.name for p in pooled] == ["a.npz", "b.npz"]
+    for p, q in zip(pooled, alone):
+        mine, theirs = WalkingReference.load(p), WalkingReference.load(q)
+        for key in ARRAY_KEYS:
+            np.testing.assert_array_equal(getattr(mine, key), getattr(theirs, key), err_msg=key)
+    bad = {"c": GaitParameters(step_length=0.25, **short), "bad": GaitParameters(step_length=2.0, **short)}
+    with pytest.raises(ValueError):
+        plan_walks(bad, tmp_path / "bad", workers=2)
+    assert (tmp_path / "bad" / "c.npz").exists() and not (tmp_path / "bad" / "bad.npz").exists()
+    with pytest.raises(ValueError, match="workers"):
+        plan_walks(gaits, tmp_path / "pooled", workers=0)
 
 
 def test_walk_samples_are_seeded_and_in_range():

@@ -73,7 +73,8 @@ def _goal(walk: str, goal: str, met: bool) -> None:
 
 @pytest.fixture(scope="module", params=list(WALKS))
 def planned(request):
-    from tests.plans import admm_plan
+    from tests.plans import admm_plan, admm_plans
+    admm_plans(WALKS.values())  # two at a time, on the first walk's setup
     result = admm_plan(WALKS[request.param])  # shared with tests/test_expert.py
     report = audit(robot.load_pinocchio_model(), result.reference, robot.SOLE_FRAMES, KNEES,
                    sole_half_size=robot.SOLE_HALF_SIZE)
@@ -200,7 +201,8 @@ def test_shipped_default_walk_keeps_the_soles_apart():
 def test_right_hand_extremes_keep_the_soles_apart_and_the_bounds(name):
     """The default width's right-hand extremes (a 90° right turn, 0.2 m to the right) plan,
     keep the soles 1 cm apart at every knot and meet the physics bounds."""
-    from tests.plans import admm_plan
+    from tests.plans import admm_plan, admm_plans
+    admm_plans(MIRRORED_WALKS.values())  # two at a time, on the first one
     result = admm_plan(MIRRORED_WALKS[name])
     assert kinematic_sole_clearance(result.reference.q).min() >= MIN_SOLE_CLEARANCE
     report = audit(robot.load_pinocchio_model(), result.reference, robot.SOLE_FRAMES, KNEES,
