@@ -296,17 +296,16 @@ def test_plan_walks_gives_the_same_files_with_two_workers(tmp_path):
     short = dict(n_steps=1, single_support=0.6, double_support=0.1, initial_double_support=0.2,
                  final_double_support=0.2)
     gaits = {"a": GaitParameters(step_length=0.2, **short), "b": GaitParameters(step_length=0.3, **short)}
-    pooled = plan_walks(gaits, tmp_path / "pooled", workers=2)
+    with pytest.raises(ValueError):  # the refused walk last: the other two are running by then
+        plan_walks({**gaits, "bad": GaitParameters(step_length=2.0, **short)}, tmp_path / "pooled", workers=2)
+    assert sorted(p.name for p in (tmp_path / "pooled").iterdir()) == ["a.npz", "b.npz"]
+    pooled = plan_walks(gaits, tmp_path / "pooled", workers=2)  # both there: nothing planned
     alone = plan_walks(gaits, tmp_path / "alone")
     assert [p.name for p in pooled] == ["a.npz", "b.npz"]
     for p, q in zip(pooled, alone):
         mine, theirs = WalkingReference.load(p), WalkingReference.load(q)
         for key in ARRAY_KEYS:
             np.testing.assert_array_equal(getattr(mine, key), getattr(theirs, key), err_msg=key)
-    bad = {"c": GaitParameters(step_length=0.25, **short), "bad": GaitParameters(step_length=2.0, **short)}
-    with pytest.raises(ValueError):
-        plan_walks(bad, tmp_path / "bad", workers=2)
-    assert (tmp_path / "bad" / "c.npz").exists() and not (tmp_path / "bad" / "bad.npz").exists()
     with pytest.raises(ValueError, match="workers"):
         plan_walks(gaits, tmp_path / "pooled", workers=0)
 
