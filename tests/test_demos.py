@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -637,7 +638,8 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
     dataset generated through ``ray://127.0.0.1:<client port>``: the same dataset as the
     process backend's; the workers ran this checkout's code (shipped as py_modules: their
     code digest is this checkout's, and the package folders are Ray's copies, not a
-    checkout); the head node is stopped by the process ids it started (~60 s)."""
+    checkout); the head node is stopped by the process ids it started (~60 s). A run whose
+    Ray client server does not start is resumed once (see below)."""
     pytest.importorskip("ray")
     from demos.generate import code_digest, package_dirs
     import secrets
@@ -662,14 +664,23 @@ def test_ray_cluster_through_ray_client_gives_the_same_dataset(tmp_path, referen
             assert head.poll() is None, log.read_text()[-3000:]
             assert time.monotonic() < deadline, "the head node did not start in 180 s"
             time.sleep(0.5)
-        try:
-            _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
-                                 f"ray://127.0.0.1:{client}"), timeout=400, env=auth)
-        except pytest.fail.Exception as exc:  # the head node's client-server logs say why
-            logs = sorted(temp.glob("session_*/logs/ray_client_server*"))
-            pytest.fail(f"{exc}\n" + "\n".join(
-                f"== {path.name}:\n{path.read_text(errors='replace')[-2000:]}" for path in logs),
-                pytrace=False)
+        for attempt in (1, 2):
+            try:
+                _run_script(_command(tmp_path, "--backend", "ray", "--ray-address",
+                                     f"ray://127.0.0.1:{client}"), timeout=400, env=auth)
+                break
+            except pytest.fail.Exception as exc:  # the head node's logs say why
+                logs = sorted(temp.glob("session_2*/logs/ray_client_server*")) + sorted(
+                    temp.glob("session_2*/logs/runtime_env_agent.*"))
+                message = f"{exc}\n" + "\n".join(
+                    f"== {path.name}:\n{path.read_text(errors='replace')[-2000:]}" for path in logs)
+                # Ray's per-client server sometimes exits at start-up inside the full suite
+                # (2 of 4 runs in one session, never alone): the run is resumed once, as a
+                # user would rerun it; a second failure, or any other, fails the test
+                if attempt == 1 and "Starting Ray client server failed" in str(exc):
+                    warnings.warn(f"retrying once: {message[-3000:]}")
+                    continue
+                pytest.fail(message, pytrace=False)
         run = json.loads((tmp_path / DATASET_ID / "summary.json").read_text())["run"]
         assert run["backend"] == "ray"
         assert run["worker_code"]["code_sha256"] == code_digest()
