@@ -188,7 +188,7 @@ def _check_config(directory: Path, config: GenerationConfig) -> None:
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
-def worker_init(parent: int, pid_file: str | None) -> None:
+def _worker_init(parent: int, pid_file: str | None) -> None:
     """Process-pool worker start-up: die with the driver. ``PR_SET_PDEATHSIG`` (Linux) has the
     kernel send SIGKILL to this worker when its parent dies, whatever killed it (SIGKILL
     included); the parent check after it closes the race of a parent that died before. SIGINT
@@ -212,6 +212,14 @@ def worker_init(parent: int, pid_file: str | None) -> None:
             f.write(f"{os.getpid()}\n")
 
 
+def worker_pool(workers: int, pid_file: str | None = None) -> ProcessPoolExecutor:
+    """A pool of ``workers`` spawned processes that die with this one (SIGKILL included) and
+    leave Ctrl-C to it (:func:`_worker_init`); ``pid_file``: each worker appends its pid."""
+    import multiprocessing
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_worker_init, initargs=(os.getpid(), pid_file))
+
+
 def _note_walk(exc: BaseException, index: int) -> None:
     if isinstance(exc, Exception):
         exc.add_note(f"(raised by walk {index}; the run stopped: a walk that cannot be planned "
@@ -229,10 +237,7 @@ def _run_serial(config: GenerationConfig, indices: list[int]) -> Iterator[WalkRe
 
 
 def _run_pool(config: GenerationConfig, indices: list[int], workers: int) -> Iterator[WalkRecord]:
-    import multiprocessing
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=worker_init,
-                               initargs=(os.getpid(), os.environ.get("DEMOS_WORKER_PID_FILE")))
+    pool = worker_pool(workers, os.environ.get("DEMOS_WORKER_PID_FILE"))
     finished = False
     try:
         index = {pool.submit(run_walk, config, i): i for i in indices}

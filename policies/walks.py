@@ -85,16 +85,13 @@ def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: b
 
 
 def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers: int, bar) -> None:
-    """:func:`_plan_and_save` of each walk on a pool of spawned processes (``demos.generate``'s
-    worker start-up: they die with this process); the first failure is raised once the walks
-    in flight are saved, and no walk is started after it."""
-    import multiprocessing
-    import os
-    from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+    """:func:`_plan_and_save` of each walk on ``demos.generate.worker_pool`` (spawned processes
+    that die with this one); the first failure is raised once the walks in flight are saved,
+    and no walk is started after it."""
+    from concurrent.futures import FIRST_EXCEPTION, wait
 
-    from demos.generate import worker_init
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=worker_init, initargs=(os.getpid(), None))
+    from demos.generate import worker_pool
+    pool = worker_pool(workers)
     try:
         pending = {pool.submit(_plan_and_save, name, gait, folder) for name, gait in todo}
         while pending:

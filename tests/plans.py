@@ -26,19 +26,11 @@ def admm_plans(gaits, workers: int = 2) -> list[PlanResult]:
     gaits = list(gaits)
     missing = [g for g in dict.fromkeys(gaits) if g not in _PLANS]
     if len(missing) > 1 and workers > 1:
-        import multiprocessing
-        import os
-        from concurrent.futures import ProcessPoolExecutor
-
-        from demos.generate import worker_init
-        with ProcessPoolExecutor(max_workers=min(workers, len(missing)), initializer=worker_init,
-                                 initargs=(os.getpid(), None),
-                                 mp_context=multiprocessing.get_context("spawn")) as pool:
-            for gait, result in zip(missing, pool.map(_plan, missing)):
-                _PLANS[gait] = result
-    for gait in missing:
-        if gait not in _PLANS:
-            _PLANS[gait] = _plan(gait)
+        from demos.generate import worker_pool
+        with worker_pool(min(workers, len(missing))) as pool:
+            _PLANS.update(zip(missing, pool.map(_plan, missing)))
+    else:
+        _PLANS.update((gait, _plan(gait)) for gait in missing)
     return [_PLANS[g] for g in gaits]
 
 
