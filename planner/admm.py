@@ -42,7 +42,7 @@ import numpy as np
 import pinocchio as pin
 
 from planner import __version__
-from planner.centroidal import CentroidalProblem, CentroidalSettings, CentroidalSolution
+from planner.centroidal import GRAVITY, CentroidalProblem, CentroidalSettings, CentroidalSolution
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
 from planner.gait import Gait, GaitParameters, build_gait
@@ -53,6 +53,10 @@ from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolu
 Method = Literal["admm", "hierarchical", "feedback", "first_iteration"]
 METHODS: tuple[str, ...] = ("admm", "hierarchical", "feedback", "first_iteration")
 DualInitialization = Literal["residual", "zero"]
+StoppingTest = Literal["physical", "boyd", "none"]
+STOPPING_TESTS: tuple[str, ...] = ("physical", "boyd", "none")
+GAP_PARTS = ("com", "linear_momentum", "angular_momentum", "wrench")
+"""The parts of :func:`consensus_gaps`, in its order."""
 
 
 @dataclass(frozen=True)
@@ -60,19 +64,59 @@ class ADMMSettings:
     """Settings of the consensus loop; defaults are the paper's (section V)."""
 
     max_iterations: int = 30
-    """Most ADMM iterations (section V-B shows 10); the loop stops earlier when Boyd's test
-    below is met."""
+    """Most ADMM iterations (section V-B shows 10); the loop stops earlier when its stopping
+    test (``stopping_test``) is met."""
+    stopping_test: StoppingTest = "physical"
+    """``physical`` (default): stop when every consensus part's primal gap and dual gap
+    (:func:`consensus_gaps`) is under its tolerance, each in its own unit: ``com_tolerance``,
+    ``momentum_tolerance``, ``wrench_tolerance`` (primal) and ``dual_com_tolerance``,
+    ``momentum_tolerance``, ``dual_wrench_tolerance`` (dual). ``boyd``: Boyd et al.'s test
+    (2011, section 3.3.1) with its textbook scaling (``absolute_tolerance``,
+    ``relative_tolerance``). ``none``: run ``max_iterations`` (for studies of the loop)."""
+    com_tolerance: float = 5e-5
+    """Primal CoM gap [m]: max_k ‖c_k − CoM(q_k)‖ (chosen here: 0.05 mm, a fiftieth of the
+    stance soles' allowed drift, 0.5 mm, and far below what a position-controlled robot
+    resolves; the two models then put the CoM at the same place to within the joints'
+    encoder resolution times the leg length, ~1e-4 m)."""
+    momentum_tolerance: float = 2e-3
+    """Primal and dual momentum gaps, as a fraction of the walk's peak of each part (chosen
+    here: 0.2 %): max_k ‖m ċ_k − (A_g v)_lin,k‖ ≤ 0.2 % of max_k ‖m ċ_k‖ and the same for the
+    angular momentum L, whose peak (2.3 kg m²/s on the default walk) is what the legs'
+    swing makes; at 0.2 % the angular-momentum gap is 5e-3 kg m²/s, a torque of 0.25 N m
+    over one 20 ms knot."""
+    wrench_tolerance: float = 0.05
+    """Primal wrench gap [N, N m]: the largest entry of λ_c − λ_l over knots and soles
+    (chosen here: 0.05 N, about 1e-4 of the robot's weight: the two models' contact forces are
+    the same to within a force sensor's resolution)."""
+    dual_com_tolerance: float = 5e-5
+    """Dual CoM gap [m]: max_k ‖σ_c (CoM(q_k)ᵏ − CoM(q_k)ᵏ⁻¹)‖, how far one iteration still
+    moves the whole-body CoM (chosen here: the primal CoM tolerance)."""
+    dual_wrench_tolerance: float = 2e-3
+    """Dual wrench gap, as a fraction of m g: the largest entry of σ_λ (λ_lᵏ − λ_lᵏ⁻¹), how far
+    one iteration still moves a contact force (chosen here: 0.2 %, the momentum tolerance's
+    fraction, 1.1 N on HRP-2). Not the primal 0.05 N: on the default walk this change is
+    concentrated on one normal force next to the last touch-down and shrinks by only ~5 % an
+    iteration (0.83 N at iteration 16, 0.36 N at 30, 0.21 N at 40), with the primal gaps
+    already under their tolerances from iteration 17; 0.05 N would take ~70 iterations for
+    a plan whose two models already agree."""
     absolute_tolerance: float = 1e-4
-    """ε_abs of Boyd et al.'s stopping test (2011, section 3.3.1), per consensus entry, in
-    the entry's own unit (m, kg m/s, N): the loop stops when r ≤ ε_pri and s ≤ ε_dual
-    (:func:`residuals`, :func:`tolerances`), with ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖_ρ⁰,
-    ‖Φ_l‖_ρ⁰) and ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖_ρ⁰, where √p = ‖1‖_ρ⁰, the norm of a
-    residual of 1 in every entry (so ε_abs is a per-entry tolerance) and σ Φ_d is the unscaled
-    dual y in the same variables."""
+    """ε_abs of Boyd et al.'s stopping test (2011, section 3.3.1; ``stopping_test="boyd"``),
+    in the scaled variables x̃ = sqrt(dt ρ⁰) x of the residuals: the loop stops when
+    r ≤ ε_pri and s ≤ ε_dual (:func:`residuals`, :func:`tolerances`), with
+    ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖_ρ⁰, ‖Φ_l‖_ρ⁰) and ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖_ρ⁰,
+    where p is the number of consensus entries (the textbook scaling) and σ Φ_d is the
+    unscaled dual y in the same variables."""
     relative_tolerance: float = 1e-3
     """ε_rel of the same test (Boyd et al. suggest 1e-3 or 1e-4)."""
-    weights: ConsensusWeights = ConsensusWeights()
-    """ρ_c = 1, ρ_m = 1e-2, ρ_λ = 1e-4 (section V-A)."""
+    weights: ConsensusWeights = ConsensusWeights(com=10.0)
+    """ρ_c = 10 [1/m²], ρ_m = 1e-2, ρ_λ = 1e-4: section V-A's penalties but for ρ_c, ten times
+    the paper's 1 (chosen here). The whole-body step's own CoM-height regularisation weighs
+    3e3 [1/m²] (``WholeBodySettings.com_height_weight``), so with ρ_c = 1 its CoM moves toward
+    the consensus target by ~1/6000 of the gap a step and the CoM gap closes last: measured
+    on the eight walks of tests/test_walk_physics.py, the physical stopping test is met at
+    iterations 16-35 with ρ_c = 1 (both 90° turns past the 30-iteration cap, CoM gap last) and
+    at 16-24 with ρ_c = 10 (CoM gap under 0.05 mm by iteration 9-14); ρ_c = 30 stops where 10
+    does. ρ only sets how fast ADMM approaches its fixed point, not the fixed point."""
     centroidal_objective_scale: float = 0.01
     """Each centroidal step minimises the centroidal problem's own objective (feasibility
     barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
@@ -132,6 +176,15 @@ class ADMMSettings:
     centroidal re-solve tracks the whole-body output itself: the effect the paper's section IV-D
     describes for its suggested Φ_d¹ ← Φ_c¹ ("the feedback from the first iteration equal to
     the output")."""
+    first_solve_iterations: int | None = 10
+    """FDDP iteration cap of ADMM's first whole-body solve (Algorithm 1, line 2; and of the
+    ``feedback`` baseline's): that solve only starts the loop, so it returns its iterate after
+    at most this many iterations, converged or not, as long as it is dynamically feasible
+    (else the step fails). None: solved to convergence (the ``hierarchical`` and
+    ``first_iteration`` baselines, whose output it is, always are). A first solve that is not
+    feasible at the cap goes on to convergence. Measured on the default walk: the converged
+    first solve takes 13 iterations, whose last three change the plan's final gaps by less
+    than their tolerances."""
     wholebody_step_iterations: int | None = 2
     """FDDP iteration cap of each whole-body step after the first (inexact ADMM): the step
     warm-starts from the previous whole-body solution and returns its iterate after at most
@@ -192,6 +245,55 @@ class IterationRecord:
     remainder_weight_fraction: float = float("nan")
     """The same as a fraction of m g (above ``CentroidalSettings.max_remainder_fraction``
     the centroidal step raises ``PlanningError``)."""
+    wrench: float = float("nan")
+    """Primal wrench gap: the largest entry of λ_c − λ_l [N, N m] (:func:`consensus_gaps`;
+    ``com``, ``linear_momentum`` and ``angular_momentum`` are the other primal gaps)."""
+    dual_com: float = float("nan")
+    """Dual CoM gap [m] (:func:`consensus_gaps` of σ (Φ_lᵏ − Φ_lᵏ⁻¹); NaN at iteration 1)."""
+    dual_linear_momentum: float = float("nan")
+    """Dual linear-momentum gap [kg m/s]."""
+    dual_angular_momentum: float = float("nan")
+    """Dual angular-momentum gap [kg m²/s]."""
+    dual_wrench: float = float("nan")
+    """Dual wrench gap [N, N m]."""
+    tolerance_com: float = float("nan")
+    """Tolerance of the primal CoM gap [m] (:func:`gap_tolerances`; NaN where no physical test
+    applies)."""
+    tolerance_linear_momentum: float = float("nan")
+    """Tolerance of the primal and dual linear-momentum gaps [kg m/s]."""
+    tolerance_angular_momentum: float = float("nan")
+    """Tolerance of the primal and dual angular-momentum gaps [kg m²/s]."""
+    tolerance_wrench: float = float("nan")
+    """Tolerance of the primal wrench gap [N]."""
+    dual_tolerance_com: float = float("nan")
+    """Tolerance of the dual CoM gap [m]."""
+    dual_tolerance_wrench: float = float("nan")
+    """Tolerance of the dual wrench gap [N]."""
+
+    def primal_gaps(self) -> np.ndarray:
+        """(4,) the primal gaps in the order of ``GAP_PARTS``."""
+        return np.array([self.com, self.linear_momentum, self.angular_momentum, self.wrench])
+
+    def dual_gaps(self) -> np.ndarray:
+        """(4,) the dual gaps in the order of ``GAP_PARTS``."""
+        return np.array([self.dual_com, self.dual_linear_momentum, self.dual_angular_momentum, self.dual_wrench])
+
+    def primal_gap_tolerances(self) -> np.ndarray:
+        return np.array([self.tolerance_com, self.tolerance_linear_momentum, self.tolerance_angular_momentum,
+                         self.tolerance_wrench])
+
+    def dual_gap_tolerances(self) -> np.ndarray:
+        return np.array([self.dual_tolerance_com, self.tolerance_linear_momentum, self.tolerance_angular_momentum,
+                         self.dual_tolerance_wrench])
+
+    def physical_test_met(self) -> bool:
+        """Every primal and dual gap under its tolerance (False where a value is NaN)."""
+        return bool(np.all(self.primal_gaps() <= self.primal_gap_tolerances())
+                    and np.all(self.dual_gaps() <= self.dual_gap_tolerances()))
+
+    def boyd_test_met(self) -> bool:
+        """Boyd's r ≤ ε_pri and s ≤ ε_dual (False where a value is NaN)."""
+        return bool(self.primal <= self.primal_tolerance and self.dual <= self.dual_tolerance)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -239,25 +341,61 @@ def tolerances(phi_c: Consensus, phi_l: Consensus, phi_d: Consensus, weights: Co
                sigma: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> tuple[float, float]:
     """(ε_pri, ε_dual) of Boyd et al. (2011), section 3.3.1, in ‖·‖_ρ⁰ (``weights`` = ρ⁰; see
     ``ADMMSettings.absolute_tolerance``): √p ε_abs + ε_rel max(‖Φ_c‖, ‖Φ_l‖) and
-    √p ε_abs + ε_rel ‖σ Φ_d‖, with √p = ‖1‖_ρ⁰."""
+    √p ε_abs + ε_rel ‖σ Φ_d‖, with p the number of consensus entries (the textbook scaling:
+    ε_abs is in the scaled variables x̃ = sqrt(dt ρ⁰) x)."""
     n = phi_c.n_knots
-    root_p = Consensus(np.ones((n + 1, 3)), np.ones((n + 1, 6)), np.ones((n, 2, 6))).scaled_norm(weights, dt)
+    root_p = np.sqrt(3 * (n + 1) + 6 * (n + 1) + 12 * n)
     eps_primal = root_p * absolute + relative * max(phi_c.scaled_norm(weights, dt), phi_l.scaled_norm(weights, dt))
     eps_dual = root_p * absolute + relative * _scaled(phi_d, sigma).scaled_norm(weights, dt)
     return float(eps_primal), float(eps_dual)
+
+
+def consensus_gaps(difference: Consensus) -> np.ndarray:
+    """(4,) the gaps of a consensus difference in physical units, in the order of ``GAP_PARTS``:
+    max_k ‖Δc_k‖ [m], max_k ‖Δ(m ċ)_k‖ [kg m/s], max_k ‖ΔL_k‖ [kg m²/s] and the largest
+    entry of Δλ over knots and soles [N, N m]. Of Φ_c − Φ_l it is the primal gap (how far the
+    two models disagree), of σ (Φ_lᵏ − Φ_lᵏ⁻¹) the dual gap (how far one iteration still moves
+    the whole-body side)."""
+    return np.array([np.linalg.norm(difference.com, axis=1).max(),
+                     np.linalg.norm(difference.momentum[:, :3], axis=1).max(),
+                     np.linalg.norm(difference.momentum[:, 3:], axis=1).max(),
+                     np.abs(difference.wrenches).max(initial=0.0)])
+
+
+def gap_tolerances(settings: ADMMSettings, phi_l: Consensus, weight: float) -> tuple[np.ndarray, np.ndarray]:
+    """(primal, dual) tolerances (4,) of the physical stopping test, in the units and order of
+    :func:`consensus_gaps`: the momentum ones are ``settings.momentum_tolerance`` times the peak
+    over the walk of ‖m ċ‖ and ‖L‖ of the whole-body iterate ``phi_l``; the dual wrench one is
+    ``settings.dual_wrench_tolerance`` times the robot's weight ``weight`` [N]."""
+    peaks = np.array([np.linalg.norm(phi_l.momentum[:, :3], axis=1).max(),
+                      np.linalg.norm(phi_l.momentum[:, 3:], axis=1).max()])
+    momentum = settings.momentum_tolerance * peaks
+    primal = np.r_[settings.com_tolerance, momentum, settings.wrench_tolerance]
+    dual = np.r_[settings.dual_com_tolerance, momentum, settings.dual_wrench_tolerance * weight]
+    return primal, dual
+
+
+def _gap_text(gaps: np.ndarray, tolerance: np.ndarray) -> str:
+    units = ("m", "kg m/s", "kg m^2/s", "N")
+    return ", ".join(f"{name} {g:.2e} <= {t:.2e} {u}" for name, g, t, u in zip(GAP_PARTS, gaps, tolerance, units))
 
 
 def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: Consensus | None,
             weights: ConsensusWeights, dt: float, centroidal: CentroidalSolution,
             wholebody: WholeBodySolution,
             thresholds: tuple[float, float] = (float("nan"), float("nan")),
-            penalty: ConsensusWeights | None = None) -> IterationRecord:
+            penalty: ConsensusWeights | None = None,
+            gap_thresholds: tuple[np.ndarray, np.ndarray] | None = None) -> IterationRecord:
     """The record of one iteration; ``weights`` = ρ⁰ (the norms), ``penalty`` = ρᵏ (the steps),
-    ``thresholds`` = Boyd's (ε_pri, ε_dual)."""
+    ``thresholds`` = Boyd's (ε_pri, ε_dual), ``gap_thresholds`` = :func:`gap_tolerances`."""
     penalty = weights if penalty is None else penalty
     sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
     parts = residuals(phi_c, phi_l, phi_l_previous, weights, dt, sigma)
     stats = (phi_c - phi_l).stats()
+    primal_gap = consensus_gaps(phi_c - phi_l)
+    dual_gap = (np.full(4, np.nan) if phi_l_previous is None
+                else consensus_gaps(_scaled(phi_l - phi_l_previous, sigma)))
+    gap_primal_tol, gap_dual_tol = (np.full(4, np.nan),) * 2 if gap_thresholds is None else gap_thresholds
     return IterationRecord(
         iteration=iteration, primal=float(np.linalg.norm(parts["primal"])),
         dual=float(np.linalg.norm(parts["dual"])),
@@ -272,6 +410,12 @@ def _record(iteration: int, phi_c: Consensus, phi_l: Consensus, phi_l_previous: 
         rho_com=float(penalty.com), rho_momentum=float(penalty.momentum), rho_wrench=float(penalty.wrench),
         remainder_force=centroidal.remainder_force,
         remainder_weight_fraction=centroidal.remainder_weight_fraction,
+        wrench=float(primal_gap[3]),
+        dual_com=float(dual_gap[0]), dual_linear_momentum=float(dual_gap[1]),
+        dual_angular_momentum=float(dual_gap[2]), dual_wrench=float(dual_gap[3]),
+        tolerance_com=float(gap_primal_tol[0]), tolerance_linear_momentum=float(gap_primal_tol[1]),
+        tolerance_angular_momentum=float(gap_primal_tol[2]), tolerance_wrench=float(gap_primal_tol[3]),
+        dual_tolerance_com=float(gap_dual_tol[0]), dual_tolerance_wrench=float(gap_dual_tol[3]),
     )
 
 
@@ -399,23 +543,35 @@ class ConsensusPlanner:
                                 history=[h.to_dict() for h in history]) from exc
 
     def _wholebody(self, iteration: int, history: list, reference: Consensus,
-                   weights: ConsensusWeights | None = None, first_solve: bool = False) -> WholeBodySolution:
+                   weights: ConsensusWeights | None = None, first_solve: bool = False,
+                   initial_cap: bool = False) -> WholeBodySolution:
         """The whole-body step toward ``reference`` with tracking weights ``weights`` (default
-        ρ⁰). ``first_solve``: Algorithm 1's d_l^0 (or a baseline's one pass), solved to
-        convergence with every wrench-cone barrier on; otherwise an inexact ADMM step
+        ρ⁰). ``first_solve``: Algorithm 1's d_l^0 (or a baseline's one pass) with every
+        wrench-cone barrier on, solved to convergence, or, with ``initial_cap``, to at most
+        ``ADMMSettings.first_solve_iterations`` iterations; otherwise an inexact ADMM step
         (``ADMMSettings.wholebody_step_iterations``, ``relax_wholebody_cones``)."""
         cap = self.settings.admm.wholebody_step_iterations
         weights = self.settings.admm.weights if weights is None else weights
         keep = self.settings.admm.relax_wholebody_cones
         self.wholebody.set_cones(first_solve or keep is None, keep or 0)
+        if first_solve:
+            cap = self.settings.admm.first_solve_iterations if initial_cap else None
         try:
-            if first_solve or cap is None:
+            if cap is None:
                 return self.wholebody.solve(reference, weights)
             # inexact step: at most ``cap`` FDDP iterations from the last solution; the iterate
             # must still be dynamically feasible (FDDP keeps a feasible warm start feasible)
             cap = min(int(cap), self.settings.wholebody.max_iterations)
             solution = self.wholebody.solve(reference, weights, max_iterations=cap, require_convergence=False)
-            if not solution.dynamics_defect <= self.settings.wholebody.feasibility_threshold:
+            feasible = solution.dynamics_defect <= self.settings.wholebody.feasibility_threshold
+            if first_solve and not feasible:
+                # the capped first solve is not feasible yet: it goes on to convergence from its
+                # iterate (the cap only shortens a solve that is already feasible)
+                more = self.wholebody.solve(reference, weights,
+                                            max_iterations=self.settings.wholebody.max_iterations - cap)
+                return dataclasses.replace(more, iterations=solution.iterations + more.iterations,
+                                           solve_time=solution.solve_time + more.solve_time)
+            if not feasible:
                 raise PlanningError(
                     f"whole-body step is not dynamically feasible after {solution.iterations} FDDP "
                     f"iterations: defect {solution.dynamics_defect:.3e}", subproblem="wholebody")
@@ -437,6 +593,9 @@ class ConsensusPlanner:
         if method not in METHODS:
             raise ValueError(f"unknown planning method {method!r}; choose one of {METHODS}")
         admm = self.settings.admm
+        if admm.stopping_test not in STOPPING_TESTS:
+            raise ValueError(f"ADMMSettings.stopping_test must be one of {STOPPING_TESTS}, "
+                             f"got {admm.stopping_test!r}")
         iterations = admm.max_iterations if max_iterations is None else int(max_iterations)
         if iterations < 1:
             raise ValueError(f"max_iterations must be at least 1, got {iterations}")
@@ -450,9 +609,9 @@ class ConsensusPlanner:
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
-        def log(iteration, d_c, d_l, phi_l_previous, thresholds=(float("nan"), float("nan"))):
+        def log(iteration, d_c, d_l, phi_l_previous, thresholds=(float("nan"), float("nan")), gap_thresholds=None):
             record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
-                             thresholds, penalty)
+                             thresholds, penalty, gap_thresholds)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
@@ -469,7 +628,8 @@ class ConsensusPlanner:
             log(1, d_c, d_l, None)
             return self._result(d_c, d_l, history, consensus_history, method, start, "one pass")
         d_c = self._centroidal(1, history, None)
-        d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True)
+        d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True,
+                              initial_cap=method != "first_iteration" and iterations > 1)
         log(1, d_c, d_l, None)
         if method == "first_iteration" or iterations == 1:
             return self._result(d_c, d_l, history, consensus_history, method, start,
@@ -500,10 +660,16 @@ class ConsensusPlanner:
                 sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
                 tolerance = tolerances(phi_c, phi_l, phi_d, weights, dt, admm.absolute_tolerance,
                                        admm.relative_tolerance, sigma)
+                gap_tolerance = gap_tolerances(admm, phi_l, self.mass * -GRAVITY[2])
             else:
-                tolerance = (float("nan"),) * 2
-            record = log(iteration, d_c, d_l, phi_l_previous, tolerance)
-            if record.primal <= record.primal_tolerance and record.dual <= record.dual_tolerance:
+                tolerance, gap_tolerance = (float("nan"),) * 2, None
+            record = log(iteration, d_c, d_l, phi_l_previous, tolerance, gap_tolerance)
+            if admm.stopping_test == "physical" and record.physical_test_met():
+                stop_reason = (f"converged: every consensus gap under its tolerance at iteration {iteration} "
+                               f"(primal {_gap_text(record.primal_gaps(), record.primal_gap_tolerances())}; "
+                               f"dual {_gap_text(record.dual_gaps(), record.dual_gap_tolerances())})")
+                break
+            if admm.stopping_test == "boyd" and record.boyd_test_met():
                 stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
                                f"{record.primal:.3e} <= {record.primal_tolerance:.3e}, dual {record.dual:.3e} "
                                f"<= {record.dual_tolerance:.3e})")
@@ -513,7 +679,9 @@ class ConsensusPlanner:
                 penalty, phi_d = balance_penalties(penalty, phi_d, parts["primal"], parts["dual"],
                                                    admm.balancing_ratio, admm.balancing_factor)
         else:
-            stop_reason = f"iteration limit ({iterations}) reached before Boyd's test was met"
+            test = {"physical": " before every consensus gap was under its tolerance",
+                    "boyd": " before Boyd's test was met", "none": " (no stopping test)"}[admm.stopping_test]
+            stop_reason = f"iteration limit ({iterations}) reached{test}"
         return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
 
     # ------------------------------------------------------------------ output

@@ -114,6 +114,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import crocoddyl
 import numpy as np
+from scipy import sparse
 
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
@@ -237,6 +238,14 @@ def normal_force_ceilings(gait: Gait, weight: float, switch_fraction: float) -> 
     arriving[1:] = contacts[1:n] & ~contacts[:n - 1]
     out[leaving | arriving] = switch_fraction * weight
     return out
+
+
+def _casadi_matrix(matrix: sparse.spmatrix) -> ca.DM:
+    """A scipy sparse matrix as a CasADi DM with the same structural nonzeros."""
+    csc = sparse.csc_matrix(matrix)
+    csc.sort_indices()
+    pattern = ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return ca.DM(pattern, csc.data.tolist())
 
 
 def _relaxed_log(s, delta: float):
@@ -377,185 +386,261 @@ class CentroidalProblem:
         self._R_rows = [r for r in finite if r not in chosen]
 
     def _build(self) -> None:
-        """The NLP: variables, parameters, dynamics and cone rows, costs, bounds, guess."""
-        sym = self._variables()
+        """The NLP: variables, parameters, dynamics and cone rows, costs, bounds, guess.
+
+        The NLP is a CasADi MX graph of a few dozen whole-horizon operations (sparse constant
+        matrices that select and map the decision variables, then element-wise operations on
+        whole trajectories), not a graph per knot: building it and its derivatives costs
+        milliseconds whatever the knot count, and IPOPT's callbacks evaluate a few sparse
+        products each."""
+        self._layout()
+        x = ca.MX.sym("x", self.nx)
         p, params = self._parameters()
-        g_dyn = self._dynamics(sym, params["delta"])
-        g_cone, lbg_cone, ubg_cone = self._cone_rows(sym)
-        self.ndyn = g_dyn.numel()
+        maps = self._maps()
+        g_dyn = self._dynamics(x, maps, params["delta"])
+        A_cone, lbg_cone, ubg_cone = self._cone_rows()
+        self.ndyn = 9 * self.n
         self.lbg = np.r_[np.zeros(self.ndyn), lbg_cone]
         self.ubg = np.r_[np.zeros(self.ndyn), ubg_cone]
-        J = params["s_init"] * self._own_objective(sym) + self._penalty(sym, params)
-        self._nlp = {"x": sym["x"], "p": p, "f": J, "g": ca.vertcat(g_dyn, g_cone)}
+        J = params["s_init"] * self._own_objective(x, maps) + self._penalty(x, maps, params)
+        g = ca.vertcat(g_dyn, self._product(A_cone, x)) if A_cone.shape[0] else g_dyn
+        self._nlp = {"x": x, "p": p, "f": J, "g": g}
         self._lbx, self._ubx = self._variable_bounds()
         self._x_guess = self._initial_guess()
 
-    def _variables(self) -> dict:
-        """Decision variables, in time order: c_k, h_k, L_k (k = 0..N) and each stance sole's
-        wrench variables on interval k (the wrench itself in the face form, y = T B(R)ᵀ w in
-        the mixed form, the edge intensities β in the span form).
+    def _layout(self) -> None:
+        """The decision variables' layout, in time order: c_k, h_k, L_k (k = 0..N) and each
+        stance sole's wrench variables on interval k (the wrench itself in the face form,
+        y = T B(R)ᵀ w in the mixed form, the edge intensities β in the span form).
 
         Sets ``nx``, the index arrays ``ic``, ``ih``, ``iL`` (N+1, 3) and ``iw`` {(k, i): idx},
-        ``stance`` (sorted (k, i) of every wrench variable) and ``_B`` {(k, i): diag(R, R)} of
-        every rotated stance sole. Returns the symbols: "x" (all), "c", "h", "L" (lists over
-        knots) and "w" {(k, i): the world-axes wrench as an expression}.
+        ``stance`` (sorted (k, i) of every wrench variable), ``_B`` {(k, i): diag(R, R)} of
+        every rotated stance sole and ``_M`` {(k, i): the matrix that maps the sole's
+        variables to its world-axes wrench}.
         """
         n, contacts = self.n, self.gait.contacts
-        blocks, offset = [], 0
-
-        def new(name: str, size: int):
-            nonlocal offset
-            block = ca.SX.sym(name, size)
-            blocks.append(block)
-            idx = np.arange(offset, offset + size)
-            offset += size
-            return block, idx
-
         self._B = {}
         for k in range(n):
             for i in range(2):
                 if contacts[k, i] and self.gait.sole_yaws[k, i] != 0.0:
                     R = self.gait.sole_rotation(k, i)
                     self._B[k, i] = np.block([[R, np.zeros((3, 3))], [np.zeros((3, 3)), R]])
-        c, h, L, w, iw = [], [], [], {}, {}
+        size = self.G.shape[1] if self.span else 6
+        base = self.G if self.span else self._T_inv if self.mixed else np.eye(6)
         ic, ih, iL = (np.zeros((n + 1, 3), int) for _ in range(3))
+        iw, M, offset = {}, {}, 0
         for k in range(n + 1):
-            ck, ic[k] = new(f"c{k}", 3)
-            hk, ih[k] = new(f"h{k}", 3)
-            Lk, iL[k] = new(f"L{k}", 3)
-            c.append(ck), h.append(hk), L.append(Lk)
+            ic[k], ih[k], iL[k] = (np.arange(offset + 3 * j, offset + 3 * j + 3) for j in range(3))
+            offset += 9
             if k == n:
                 break
             for i in range(2):
-                if not contacts[k, i]:
-                    continue
-                B = self._B.get((k, i))
-                if self.span:
-                    beta, iw[k, i] = new(f"b{k}_{i}", self.G.shape[1])
-                    w[k, i] = ca.mtimes(ca.DM(self.G if B is None else B @ self.G), beta)
-                elif self.mixed:
-                    y, iw[k, i] = new(f"y{k}_{i}", 6)
-                    w[k, i] = ca.mtimes(ca.DM(self._T_inv if B is None else B @ self._T_inv), y)
-                else:
-                    w[k, i], iw[k, i] = new(f"w{k}_{i}", 6)
-        x = ca.vertcat(*blocks)
+                if contacts[k, i]:
+                    iw[k, i] = np.arange(offset, offset + size)
+                    offset += size
+                    B = self._B.get((k, i))
+                    # the face form's variables are the world-axes wrench itself
+                    M[k, i] = base if B is None or not (self.span or self.mixed) else B @ base
         self.nx = offset
-        self.ic, self.ih, self.iL, self.iw = ic, ih, iL, iw
+        self.ic, self.ih, self.iL, self.iw, self._M = ic, ih, iL, iw, M
         self.stance = sorted(iw)
-        return {"x": x, "c": c, "h": h, "L": L, "w": w,
-                "var": {key: x[idx] for key, idx in iw.items()}}
 
     def _parameters(self) -> tuple:
         """The parameter vector p = [s_init, ρ_c, ρ_m, ρ_λ, c_ref (N+1)×3, m_ref (N+1)×6,
-        w_ref n_w×6, δ N×9] (packed by :meth:`_pack_reference`) and its parts by name."""
+        w_ref n_w×6, δ N×9] (packed by :meth:`_pack_reference`) and its parts by name, each
+        as a column-stacked matrix (one column per knot, stance or interval)."""
         n, nw = self.n, max(len(self.stance), 1)
-        params = {"s_init": ca.SX.sym("s_init"), "rho": ca.SX.sym("rho", 3),
-                  "c_ref": ca.SX.sym("c_ref", 3, n + 1), "m_ref": ca.SX.sym("m_ref", 6, n + 1),
-                  "w_ref": ca.SX.sym("w_ref", 6, nw),
-                  # δ: the whole-body integrator's remainder per interval, [δh; δc; δL]
-                  # (``discretisation_remainder``), 0 unless given
-                  "delta": ca.SX.sym("delta", 9, n)}
-        p = ca.vertcat(params["s_init"], params["rho"], ca.vec(params["c_ref"]),
-                       ca.vec(params["m_ref"]), ca.vec(params["w_ref"]), ca.vec(params["delta"]))
-        self.np_ = p.numel()
+        sizes = {"s_init": (1, 1), "rho": (3, 1), "c_ref": (3, n + 1), "m_ref": (6, n + 1),
+                 "w_ref": (6, nw),
+                 # δ: the whole-body integrator's remainder per interval, [δh; δc; δL]
+                 # (``discretisation_remainder``), 0 unless given
+                 "delta": (9, n)}
+        self.np_ = sum(r * c for r, c in sizes.values())
+        p = ca.MX.sym("p", self.np_)
+        params, offset = {}, 0
+        for name, (rows, cols) in sizes.items():
+            params[name] = ca.reshape(p[offset:offset + rows * cols], rows, cols)
+            offset += rows * cols
         return p, params
 
-    def _dynamics(self, sym: dict, delta) -> ca.SX:
-        """The 9 N equality rows of the semi-implicit Euler step of eq. (2), plus δ."""
-        n, dt, m = self.n, self.dt, self.mass
-        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
-        sole = self.gait.sole_positions
-        rows = []
-        for k in range(n):
-            ftot, torque = ca.DM(m * GRAVITY), ca.DM.zeros(3)
-            for i in range(2):
-                if (k, i) in w:
-                    f, tau = w[k, i][:3], w[k, i][3:]
-                    ftot = ftot + f
-                    torque = torque + ca.cross(ca.DM(sole[k, i]) - c[k], f) + tau
-            rows.append(h[k + 1] - h[k] - dt * ftot - delta[0:3, k])
-            rows.append(c[k + 1] - c[k] - dt * h[k + 1] / m - delta[3:6, k])
-            rows.append(L[k + 1] - L[k] - dt * torque - delta[6:9, k])
-        return ca.vertcat(*rows)
+    def _maps(self) -> dict:
+        """Sparse constant matrices (scipy CSR) from x to whole trajectories, row-stacked:
+        ``c``, ``h``, ``L`` (3 (N+1) rows, knot k's at 3k), ``momentum`` ([h; L], 6 (N+1)),
+        ``wrench`` (the world-axes wrench of every stance, 6 n_w, stance order), ``force_sum``
+        (Σ_i f_ik per interval, 3 N, from ``wrench``), ``torque_sum`` (Σ_i τ_ik, 3 N, from
+        ``wrench``), ``stance_com`` (c_k of each stance, 3 n_w), ``stance_force`` (f_ik of each
+        stance, 3 n_w, from ``wrench``), ``lever_sum`` (Σ_i over a knot's stances, 3 N from
+        3 n_w) and ``rate`` ((w_i,k+1 − w_ik) / dt, from ``wrench``, a swinging sole's wrench 0);
+        and the constant stance sole positions ``stance_sole`` (3 n_w)."""
+        n, nx, dt = self.n, self.nx, self.dt
+        stance, nw = self.stance, len(self.stance)
 
-    def _cone_rows(self, sym: dict) -> tuple[ca.SX, np.ndarray, np.ndarray]:
-        """Inequality rows of K for every stance wrench (face form: all finite rows of A; mixed
-        form: the rows that are not variable bounds), with the normal-force ceilings of the
-        unloading and loading ramps (:func:`normal_force_ceilings`) as the upper bound of
-        the f_z row; the span form has no cone rows, only a ceiling row f_z ≤ ub where one is
-        finite."""
+        def select(index: np.ndarray) -> sparse.csr_matrix:
+            index = np.asarray(index).ravel()
+            return sparse.csr_matrix((np.ones(index.size), (np.arange(index.size), index)),
+                                     shape=(index.size, nx))
+
+        rows, cols, vals = [], [], []
+        for s, key in enumerate(stance):
+            block = self._M[key]
+            r, c = np.nonzero(block)
+            rows.append(6 * s + r)
+            cols.append(self.iw[key][c])
+            vals.append(block[r, c])
+        wrench = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                   shape=(6 * nw, nx)) if nw else sparse.csr_matrix((0, nx))
+        knot = np.array([k for k, _ in stance], dtype=int)
+        side = np.array([i for _, i in stance], dtype=int)
+        s_index = np.arange(nw)
+        # Σ over the stances of each interval of a stance quantity (3 rows per stance)
+        lever_sum = sparse.csr_matrix(
+            (np.ones(3 * nw), ((3 * knot[:, None] + np.arange(3)).ravel(), np.arange(3 * nw))),
+            shape=(3 * n, 3 * nw))
+        force_rows = (6 * s_index[:, None] + np.arange(3)).ravel()
+        torque_rows = (6 * s_index[:, None] + 3 + np.arange(3)).ravel()
+        pick_force = sparse.csr_matrix((np.ones(3 * nw), (np.arange(3 * nw), force_rows)), shape=(3 * nw, 6 * nw))
+        pick_torque = sparse.csr_matrix((np.ones(3 * nw), (np.arange(3 * nw), torque_rows)), shape=(3 * nw, 6 * nw))
+        # rate terms: sole i, intervals k, k + 1 (k = 0..N-2) where either is a stance
+        position = {key: s for s, key in enumerate(stance)}
+        r_rows, r_cols, r_vals, n_rate = [], [], [], 0
+        for i in range(2):
+            for k in range(n - 1):
+                after, before = position.get((k + 1, i)), position.get((k, i))
+                if after is None and before is None:
+                    continue
+                for sign, s in ((1.0, after), (-1.0, before)):
+                    if s is not None:
+                        r_rows.append(6 * n_rate + np.arange(6))
+                        r_cols.append(6 * s + np.arange(6))
+                        r_vals.append(np.full(6, sign / dt))
+                n_rate += 1
+        rate = sparse.csr_matrix((np.concatenate(r_vals), (np.concatenate(r_rows), np.concatenate(r_cols))),
+                                 shape=(6 * n_rate, 6 * nw)) if n_rate else sparse.csr_matrix((0, 6 * nw))
+        momentum = np.concatenate([self.ih, self.iL], axis=1)
+        # the barrier's stances: every knot k = 0..N whose sole i is in contact (contacts[N]
+        # is the final stance)
+        bk, bi = np.nonzero(self.gait.contacts[:n + 1])
+        return {"c": select(self.ic), "h": select(self.ih), "L": select(self.iL),
+                "momentum": select(momentum), "wrench": wrench,
+                "force_sum": lever_sum @ pick_force, "torque_sum": lever_sum @ pick_torque,
+                "stance_com": select(self.ic[knot]), "stance_force": pick_force @ wrench,
+                "stance_sole": self.gait.sole_positions[knot, side].ravel() if nw else np.zeros(0),
+                "lever_sum": lever_sum, "rate": rate @ wrench,
+                "barrier_com": select(self.ic[bk]),
+                "barrier_sole": self.gait.sole_positions[bk, bi].ravel()}
+
+    @staticmethod
+    def _product(matrix: sparse.spmatrix, x) -> ca.MX:
+        """``matrix @ x`` in the graph (a sparse constant times an MX vector)."""
+        return ca.mtimes(_casadi_matrix(matrix), x)
+
+    def _dynamics(self, x, maps: dict, delta) -> ca.MX:
+        """The 9 N equality rows of the semi-implicit Euler step of eq. (2), plus δ: per
+        interval k, [h_{k+1} − h_k − dt (Σ_i f_ik + m g) − δh_k;
+        c_{k+1} − c_k − dt h_{k+1} / m − δc_k; L_{k+1} − L_k − dt Σ_i ((p_ik − c_k) × f_ik + τ_ik) − δL_k]."""
+        n, dt, m = self.n, self.dt, self.mass
+        mat = self._product
+        c = ca.reshape(mat(maps["c"], x), 3, n + 1)
+        h = ca.reshape(mat(maps["h"], x), 3, n + 1)
+        L = ca.reshape(mat(maps["L"], x), 3, n + 1)
+        nw = len(self.stance)
+        weight = ca.repmat(ca.DM(m * GRAVITY), 1, n)
+        if nw:
+            force = ca.reshape(mat(maps["force_sum"] @ maps["wrench"], x), 3, n)
+            lever = ca.reshape(ca.DM(maps["stance_sole"]) - mat(maps["stance_com"], x), 3, nw)
+            f = ca.reshape(mat(maps["stance_force"], x), 3, nw)
+            moment = ca.vec(ca.cross(lever, f, 1))
+            torque = ca.reshape(mat(maps["lever_sum"], moment) + mat(maps["torque_sum"] @ maps["wrench"], x), 3, n)
+        else:
+            force, torque = ca.DM.zeros(3, n), ca.DM.zeros(3, n)
+        rows_h = h[:, 1:] - h[:, :-1] - dt * (force + weight) - delta[0:3, :]
+        rows_c = c[:, 1:] - c[:, :-1] - dt * h[:, 1:] / m - delta[3:6, :]
+        rows_L = L[:, 1:] - L[:, :-1] - dt * torque - delta[6:9, :]
+        return ca.vec(ca.vertcat(rows_h, rows_c, rows_L))
+
+    def _cone_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Inequality rows of K for every stance wrench as a constant matrix on x (face form:
+        all finite rows of A; mixed form: the rows that are not variable bounds), with the
+        normal-force ceilings of the unloading and loading ramps (:func:`normal_force_ceilings`)
+        as the upper bound of the f_z row; the span form has no cone rows, only a ceiling row
+        f_z ≤ ub where one is finite. Returns (A (rows × nx, scipy CSR), lb, ub)."""
         finite = [r for r in range(self.cone_A.shape[0])
                   if np.isfinite(self.cone_lb[r]) or np.isfinite(self.cone_ub[r])]
         rows = self._R_rows if self.mixed else finite
         fz_row = self._normal_row
-        g, lbg, ubg = [], [], []
+        blocks, lbg, ubg = [], [], []
         for key in self.stance:
             ceiling = self.normal_force_ceiling.get(key, np.inf)
+            index = self.iw[key]
             if self.span:
                 if np.isfinite(ceiling):
-                    g.append(sym["w"][key][2])
+                    blocks.append((index, self._M[key][2:3]))
                     lbg.append([-np.inf])
                     ubg.append([ceiling])
                 continue
             if self.mixed:  # in y the polytope does not depend on the sole's rotation
-                g.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._T_inv), sym["var"][key]))
+                block = self.cone_A[rows] @ self._T_inv
             elif key in self._B:  # face form on a rotated sole: A B(R)ᵀ
-                g.append(ca.mtimes(ca.DM(self.cone_A[rows] @ self._B[key].T), sym["w"][key]))
+                block = self.cone_A[rows] @ self._B[key].T
             else:
-                g.append(ca.mtimes(ca.DM(self.cone_A[rows]), sym["w"][key]))
+                block = self.cone_A[rows]
+            blocks.append((index, block))
             ub = self.cone_ub[rows].copy()
             ub[rows.index(fz_row)] = min(ub[rows.index(fz_row)], ceiling)
             lbg.append(self.cone_lb[rows])
             ubg.append(ub)
-        if not g:
-            return ca.SX(0, 1), np.zeros(0), np.zeros(0)
-        return ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
+        if not blocks:
+            return sparse.csr_matrix((0, self.nx)), np.zeros(0), np.zeros(0)
+        r_all, c_all, v_all, offset = [], [], [], 0
+        for index, block in blocks:
+            r, c = np.nonzero(block)
+            r_all.append(offset + r)
+            c_all.append(index[c])
+            v_all.append(block[r, c])
+            offset += block.shape[0]
+        A = sparse.csr_matrix((np.concatenate(v_all), (np.concatenate(r_all), np.concatenate(c_all))),
+                              shape=(offset, self.nx))
+        return A, np.concatenate(lbg), np.concatenate(ubg)
 
-    def _own_objective(self, sym: dict):
+    def _own_objective(self, x, maps: dict):
         """The first solve's objective (module docstring, "Costs")."""
         n, dt, m, s = self.n, self.dt, self.mass, self.settings
-        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
-        contacts, sole = self.gait.contacts, self.gait.sole_positions
+        mat = self._product
+        c = ca.reshape(mat(maps["c"], x), 3, n + 1)
         z_lo, z_hi = self.z_band
         band = z_hi - z_lo
         delta = s.barrier_delta
         r_lo2, r_hi2 = self.reach[0] ** 2, self.reach[1] ** 2
         r_band = r_hi2 - r_lo2
-        J = 0
-        for k in range(n + 1):
-            bar = _relaxed_log((c[k][2] - z_lo) / band, delta) + _relaxed_log((z_hi - c[k][2]) / band, delta)
-            for i in range(2):
-                if contacts[k, i]:
-                    d2 = ca.sumsqr(c[k] - ca.DM(sole[k, i]))
-                    bar = bar + _relaxed_log((r_hi2 - d2) / r_band, delta) \
-                        + _relaxed_log((d2 - r_lo2) / r_band, delta)
-            J = J + dt * (s.com_velocity_weight * ca.sumsqr(h[k] / m)
-                          + s.com_height_weight * (c[k][2] - self.com0[2]) ** 2
-                          + s.angular_momentum_weight * ca.sumsqr(L[k])
-                          + s.barrier_weight * bar)
-        for key in self.stance:
-            J = J + dt * (s.force_weight * ca.sumsqr(w[key][:3]) + s.torque_weight * ca.sumsqr(w[key][3:]))
-        if s.force_rate_weight > 0 or s.torque_rate_weight > 0:
-            zero = ca.DM.zeros(6)
-            for i in range(2):
-                for k in range(n - 1):
-                    if (k, i) in w or (k + 1, i) in w:
-                        rate = ((w[k + 1, i] if (k + 1, i) in w else zero) - (w[k, i] if (k, i) in w else zero)) / dt
-                        J = J + dt * (s.force_rate_weight * ca.sumsqr(rate[:3])
-                                      + s.torque_rate_weight * ca.sumsqr(rate[3:]))
+        z = c[2, :].T
+        bar = ca.sum1(_relaxed_log((z - z_lo) / band, delta) + _relaxed_log((z_hi - z) / band, delta))
+        if maps["barrier_com"].shape[0]:
+            offset = ca.reshape(mat(maps["barrier_com"], x) - ca.DM(maps["barrier_sole"]), 3, maps["barrier_com"].shape[0] // 3)
+            d2 = ca.sum1(offset ** 2).T
+            bar = bar + ca.sum1(_relaxed_log((r_hi2 - d2) / r_band, delta) + _relaxed_log((d2 - r_lo2) / r_band, delta))
+        J = dt * (s.com_velocity_weight / m ** 2 * ca.sumsqr(mat(maps["h"], x))
+                  + s.com_height_weight * ca.sumsqr(z - self.com0[2])
+                  + s.angular_momentum_weight * ca.sumsqr(mat(maps["L"], x))
+                  + s.barrier_weight * bar)
+        for name, weight in (("wrench", (s.force_weight, s.torque_weight)),
+                             ("rate", (s.force_rate_weight, s.torque_rate_weight))):
+            blocks = maps[name].shape[0] // 6
+            weights = np.tile(np.repeat(weight, 3), blocks)
+            # rows of weight 0 left out of the graph (else they are structural nonzeros of the
+            # Hessian: with the default torque-rate weight 0, 57 % more entries)
+            keep = weights > 0
+            if np.any(keep):
+                J = J + dt * ca.dot(ca.DM(weights[keep]), mat(maps[name][keep], x) ** 2)
         return J
 
-    def _penalty(self, sym: dict, params: dict):
+    def _penalty(self, x, maps: dict, params: dict):
         """The augmented-Lagrangian terms of eq. (9) toward the reference parameters."""
-        n, dt = self.n, self.dt
-        c, h, L, w = sym["c"], sym["h"], sym["L"], sym["w"]
-        rho, c_ref, m_ref, w_ref = params["rho"], params["c_ref"], params["m_ref"], params["w_ref"]
-        J = 0
-        for k in range(n + 1):
-            J = J + dt / 2 * (rho[0] * ca.sumsqr(c[k] - c_ref[:, k])
-                              + rho[1] * ca.sumsqr(ca.vertcat(h[k], L[k]) - m_ref[:, k]))
-        for j, key in enumerate(self.stance):
-            J = J + dt / 2 * rho[2] * ca.sumsqr(w[key] - w_ref[:, j])
+        dt, mat = self.dt, self._product
+        rho = params["rho"]
+        J = dt / 2 * (rho[0] * ca.sumsqr(mat(maps["c"], x) - ca.vec(params["c_ref"]))
+                      + rho[1] * ca.sumsqr(mat(maps["momentum"], x) - ca.vec(params["m_ref"])))
+        if self.stance:
+            J = J + dt / 2 * rho[2] * ca.sumsqr(mat(maps["wrench"], x) - ca.vec(params["w_ref"]))
         return J
 
     def _variable_bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -212,6 +212,13 @@ class WholeBodySolution:
     (world-aligned, at the sole origins; 0 away from touch-downs)."""
 
 
+def fddp_iteration_count(solver, limit: int) -> int:
+    """FDDP iterations (derivative and backward passes) of the last ``solver.solve`` with
+    iteration limit ``limit``: Crocoddyl's ``iter`` is the 0-based index of the iteration the
+    solve stopped in, or the limit when it ran out, so the count is one more, at most ``limit``."""
+    return min(int(solver.iter) + 1, int(limit))
+
+
 @dataclass
 class _KnotCosts:
     """Handles to one knot's augmented-Lagrangian cost items (None where absent)."""
@@ -307,6 +314,7 @@ class WholeBodyProblem:
         self.solver = crocoddyl.SolverFDDP(self.problem)
         self.solver.th_stop = settings.stop_threshold
         self.solver.th_grad = settings.stop_threshold
+        self._smallest_step = float(min(self.solver.alphas))
         self._contact_names = [
             [self._contact_name(side) if gait.contacts[k, side] else None for side in (LEFT, RIGHT)]
             for k in range(self.n_knots)
@@ -671,7 +679,7 @@ class WholeBodyProblem:
         iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
         t0 = time.perf_counter()
         ok = self.solver.solve(xs, us, iterations, feasible)
-        used = int(self.solver.iter)
+        used = fddp_iteration_count(self.solver, iterations)
         solve_time = time.perf_counter() - t0
         ffeas = float(self.solver.ffeas)
         converged = bool(ok) and ffeas <= self.settings.feasibility_threshold
@@ -687,14 +695,18 @@ class WholeBodyProblem:
         self._last_feasible = ffeas <= self.settings.feasibility_threshold
         return solution
 
-    def _extract(self, solve_time: float, converged: bool, ffeas: float = float("nan"),
-                 iterations: int | None = None) -> WholeBodySolution:
+    def _extract(self, solve_time: float, converged: bool, ffeas: float,
+                 iterations: int) -> WholeBodySolution:
         model, data, nq = self.model, self.data, self.model.nq
         xs = [np.array(x) for x in self.solver.xs]
         us = [np.array(u) for u in self.solver.us]
-        # the problem's datas hold FDDP's last trial rollout, which may be a rejected step:
-        # evaluate the returned iterate itself before reading its contact wrenches
-        self.problem.calc(self.solver.xs, self.solver.us)
+        # the problem's datas hold FDDP's last trial rollout: the returned iterate itself when
+        # that trial was accepted, which is certain when its step length is above the line
+        # search's smallest (the search stops at the first accepted length); otherwise (every
+        # length rejected, or the smallest accepted) evaluate the iterate before reading its
+        # contact wrenches
+        if not self.solver.stepLength > self._smallest_step:
+            self.problem.calc(self.solver.xs, self.solver.us)
         X = np.array(xs)
         q, v = X[self.state_index, :nq].copy(), X[self.state_index, nq:].copy()
         v_pre = v.copy()
@@ -719,7 +731,7 @@ class WholeBodyProblem:
             com[k] = pin.centerOfMass(model, data, q[k], False)
             momentum[k] = pin.computeCentroidalMomentum(model, data, q[k], v[k]).vector
         return WholeBodySolution(q, v, tau, wrenches, Consensus(com, momentum, wrenches),
-                                 float(self.solver.cost), int(self.solver.iter if iterations is None else iterations),
+                                 float(self.solver.cost), int(iterations),
                                  converged,
                                  solve_time, xs, us, ffeas, v_pre, impulses)
 

@@ -50,7 +50,7 @@ def bench_talos_legs(max_iterations: int = 100) -> dict:
     import example_robot_data
     from crocoddyl.utils.biped import SimpleBipedGaitProblem
 
-    from planner.wholebody import WholeBodyProblem, WholeBodySettings
+    from planner.wholebody import WholeBodyProblem, WholeBodySettings, fddp_iteration_count
 
     robot = example_robot_data.load("talos_legs")
     rmodel = robot.model
@@ -94,14 +94,16 @@ def bench_talos_legs(max_iterations: int = 100) -> dict:
     t = time.perf_counter()
     ok = solver.solve(xs, us, max_iterations, False)
     out["crocoddyl_cold_ms"] = 1e3 * (time.perf_counter() - t)
-    out["crocoddyl_cold_iterations"] = solver.iter
+    out["crocoddyl_cold_iterations"] = fddp_iteration_count(solver, max_iterations)
     out["crocoddyl_cold_converged"] = bool(ok)
     xs, us = list(solver.xs), list(solver.us)
     t = time.perf_counter()
     ok = solver.solve(xs, us, max_iterations, True)
     out["crocoddyl_warm_ms"] = 1e3 * (time.perf_counter() - t)
-    out["crocoddyl_warm_iterations"] = solver.iter
+    out["crocoddyl_warm_iterations"] = fddp_iteration_count(solver, max_iterations)
     out["crocoddyl_knots"] = problem.T
+    out["crocoddyl_ms_per_knot_iteration"] = out["crocoddyl_cold_ms"] / (problem.T * out["crocoddyl_cold_iterations"])
+    out["ours_ms_per_knot_iteration"] = out["ours_cold_ms"] / (ours.problem.T * out["ours_cold_iterations"])
     return out
 
 

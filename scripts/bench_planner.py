@@ -4,6 +4,11 @@
     python scripts/bench_planner.py --out out/bench/bench_planner.json [--repeats 3] [--quick]
 
 Measured in one run, on this process's core:
+- planning time from nothing, build included, in CPU seconds of one core, of the default walk,
+  the 4-step walk and the 90° turn (``PLAN_WALKS``), split into build, centroidal, whole-body and
+  Python, with their ADMM and FDDP iteration counts and the hierarchical pipeline beside each;
+  and the whole-body floor (FDDP iterations x the cost per node and iteration) next to the same
+  product at the cost of Crocoddyl's own ``bipedal_walk`` example (``limit``);
 - one centroidal solve (CasADi + IPOPT), cold and warm-started, with its knot count;
 - one whole-body solve (Crocoddyl FDDP), cold and warm-started;
 - (unless --quick) the same whole-body problem built on example-robot-data's talos_legs for the
@@ -202,6 +207,73 @@ def bench_speed(repeats: int, boyd_limit: int) -> dict:
     return out
 
 
+PLAN_WALKS = ("default", "4x0.30m", "turn90")
+"""The walks of the planning-time section, first the default walk that the others are measured
+against."""
+
+
+def bench_plans(repeats: int) -> dict:
+    """Each of ``PLAN_WALKS`` planned from nothing, build included, in CPU seconds of this
+    process's one core (``time.process_time``; medians of ``repeats``), with the split of the
+    time (build, centroidal IPOPT calls, whole-body FDDP calls, the Python rest), the ADMM and
+    FDDP iteration counts and the whole-body cost per knot and FDDP iteration; the hierarchical
+    pipeline on the same walk, build included, alternating with it."""
+    out = {}
+    for name in PLAN_WALKS:
+        runs, hierarchical = [], []
+        for _ in range(repeats):
+            for method, into in (("admm", runs), ("hierarchical", hierarchical)):
+                t0 = time.process_time()
+                planner = _planner(WALKS[name])
+                if method == "hierarchical":
+                    planner.hierarchical_centroidal
+                build = time.process_time() - t0
+                t1 = time.process_time()
+                result = planner.plan(method)
+                plan = time.process_time() - t1
+                history = result.history
+                centroidal = sum(h.time_centroidal for h in history)
+                wholebody = sum(h.time_wholebody for h in history)
+                fddp = sum(h.iterations_wholebody for h in history)
+                nodes = planner.wholebody.problem.T
+                into.append({"total_cpu_s": build + plan, "build_cpu_s": build, "centroidal_s": centroidal,
+                             "wholebody_s": wholebody, "python_s": plan - centroidal - wholebody,
+                             "admm_iterations": len(history), "fddp_iterations": fddp,
+                             "ipopt_iterations": sum(h.iterations_centroidal for h in history),
+                             "wholebody_nodes": nodes,
+                             "wholebody_ms_per_node_iteration": 1e3 * wholebody / (fddp * nodes),
+                             "stop_reason": result.reference.meta["stop_reason"]})
+        median = {key: statistics.median(r[key] for r in runs) for key in runs[0] if key != "stop_reason"}
+        out[name] = {"admm": median, "admm_runs": runs, "stop_reason": runs[-1]["stop_reason"],
+                     "hierarchical_total_cpu_s": statistics.median(r["total_cpu_s"] for r in hierarchical),
+                     "hierarchical_fddp_iterations": hierarchical[-1]["fddp_iterations"]}
+        row = out[name]["admm"]
+        print(f"plan {name:8s} {row['total_cpu_s']:.2f} s of one core (build {row['build_cpu_s']:.2f}, "
+              f"centroidal {row['centroidal_s']:.2f}, whole-body {row['wholebody_s']:.2f}, Python "
+              f"{row['python_s']:.2f}); {row['admm_iterations']:.0f} ADMM, {row['fddp_iterations']:.0f} FDDP "
+              f"iterations at {row['wholebody_ms_per_node_iteration']:.3f} ms a node; hierarchical "
+              f"{out[name]['hierarchical_total_cpu_s']:.2f} s", flush=True)
+    default = out[PLAN_WALKS[0]]["admm"]["total_cpu_s"]
+    for name in PLAN_WALKS[1:]:
+        out[name]["ratio_to_default"] = out[name]["admm"]["total_cpu_s"] / default
+    return out
+
+
+def limit(plans: dict, talos: dict | None) -> dict:
+    """The whole-body floor of the default walk: its FDDP iterations times its cost per node and
+    iteration times its nodes, next to the same product at Crocoddyl's own ``bipedal_walk``
+    cost per node and iteration (measured in this run, on talos_legs), and what is left besides."""
+    row = plans[PLAN_WALKS[0]]["admm"]
+    out = {"fddp_iterations": row["fddp_iterations"], "wholebody_nodes": row["wholebody_nodes"],
+           "ours_ms_per_node_iteration": row["wholebody_ms_per_node_iteration"],
+           "wholebody_s": row["wholebody_s"], "rest_s": row["total_cpu_s"] - row["wholebody_s"]}
+    if talos and talos.get("crocoddyl_ms_per_knot_iteration"):
+        per = talos["crocoddyl_ms_per_knot_iteration"]
+        out["crocoddyl_ms_per_node_iteration"] = per
+        out["wholebody_s_at_crocoddyl_cost"] = 1e-3 * per * row["fddp_iterations"] * row["wholebody_nodes"]
+    return out
+
+
 def bench_methods(walks: dict) -> dict:
     """Every method on every walk, each scored by :func:`score` (a failure is a result too)."""
     comparison = {}
@@ -233,11 +305,14 @@ def main(argv=None) -> dict:
                         help="iterations the default walk's ADMM runs on to find where Boyd's test is met")
     parser.add_argument("--quick", action="store_true", help="two walks (default, turn90), no talos peer")
     args = parser.parse_args(argv)
-    report = {"subproblems": bench_subproblems(args.repeats)}
+    report = {"plans": bench_plans(args.repeats)}
+    report["subproblems"] = bench_subproblems(args.repeats)
     print(json.dumps(report["subproblems"], indent=2), flush=True)
     if not args.quick:
         report["talos_legs"] = bench_talos()
         print(json.dumps(report["talos_legs"], indent=2), flush=True)
+    report["limit"] = limit(report["plans"], report.get("talos_legs"))
+    print(json.dumps(report["limit"], indent=2), flush=True)
     speed = report["speed"] = bench_speed(args.repeats, args.boyd_limit)
     admm = speed["admm_10_iterations"]
     print(f"ADMM, 10 iterations: {speed['admm_10_wall_s_median']:.2f} s wall, median of {args.repeats} "

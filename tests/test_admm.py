@@ -10,8 +10,8 @@ import pinocchio as pin
 import pytest
 
 from envs import robot
-from planner.admm import (ADMMSettings, ConsensusPlanner, PlannerSettings, balance_penalties, paper_objective,
-                          residuals, tolerances)
+from planner.admm import (ADMMSettings, ConsensusPlanner, PlannerSettings, balance_penalties, consensus_gaps,
+                          gap_tolerances, paper_objective, residuals, tolerances)
 from planner.audit import audit
 from planner.centroidal import CentroidalSettings
 from planner.consensus import Consensus, ConsensusWeights
@@ -39,9 +39,16 @@ def admm(planner):
     return planner.plan("admm")
 
 
-def test_residual_falls_fast_then_keeps_falling(admm):
-    primal = np.array([h.primal for h in admm.history])
-    assert len(primal) >= 20
+@pytest.fixture(scope="module")
+def admm_20(planner):
+    """Twenty ADMM iterations of the default walk, with no stopping test."""
+    settings = PlannerSettings(admm=ADMMSettings(stopping_test="none"))
+    return ConsensusPlanner(**hrp2_planner_arguments(), settings=settings).plan("admm", max_iterations=20)
+
+
+def test_residual_falls_fast_then_keeps_falling(admm_20):
+    primal = np.array([h.primal for h in admm_20.history])
+    assert len(primal) == 20
     # "decrease rapidly over the first three iterations and more slowly after" (section V-B)
     assert primal[0] / primal[3] >= 5.0
     assert np.all(np.diff(primal) < 0.0), primal
@@ -50,14 +57,14 @@ def test_residual_falls_fast_then_keeps_falling(admm):
     assert primal[19] < primal[0] / 500
 
 
-def test_discretisation_correction_removes_the_floor(planner, admm):
+def test_discretisation_correction_removes_the_floor(planner, admm, admm_20):
     """Without the correction the residual flattens at the integrators' mismatch."""
     plain = ConsensusPlanner(**hrp2_planner_arguments(), settings=PlannerSettings(
-        admm=ADMMSettings(discretisation_correction=False)))
+        admm=ADMMSettings(discretisation_correction=False, stopping_test="none")))
     remainder = plain.centroidal.discretisation_remainder(admm.wholebody.consensus)
     assert np.abs(remainder[:, :3]).max() > 1e-3  # [kg m/s] per interval: a real mismatch
     result = plain.plan("admm", max_iterations=20)
-    assert result.history[-1].primal > 3 * admm.history[19].primal
+    assert result.history[-1].primal > 3 * admm_20.history[19].primal
     # and the corrected centroidal plan satisfies its Euler dynamics plus that remainder
     final = planner.centroidal.discretisation_remainder(admm.centroidal.consensus)
     np.testing.assert_allclose(final, planner.centroidal.discretisation_remainder(
@@ -249,7 +256,8 @@ def test_plan_script_writes_nothing_on_failure(tmp_path, monkeypatch):
 def test_boyd_stopping_test_stops_the_loop_and_says_why():
     """With loose tolerances the loop stops early, at the first iteration whose residuals are
     both under their recorded thresholds; the reference says why it stopped."""
-    settings = PlannerSettings(admm=ADMMSettings(absolute_tolerance=1e-2, relative_tolerance=1e-2))
+    settings = PlannerSettings(admm=ADMMSettings(stopping_test="boyd", absolute_tolerance=1e-3,
+                                                 relative_tolerance=1e-2))
     result = make_planner(settings=settings).plan("admm")
     last = result.history[-1]
     assert len(result.history) < settings.admm.max_iterations
@@ -257,6 +265,72 @@ def test_boyd_stopping_test_stops_the_loop_and_says_why():
     for record in result.history[1:-1]:
         assert record.primal > record.primal_tolerance or record.dual > record.dual_tolerance
     assert result.reference.meta["stop_reason"].startswith(f"converged: Boyd's test met at iteration {last.iteration}")
+
+
+def test_physical_stopping_test_stops_at_the_first_iteration_under_every_tolerance(planner, admm):
+    """The default test: the loop stops at the first iteration whose primal and dual gaps, each
+    recomputed here from the consensus history in its own unit, are all under the tolerances of
+    ``ADMMSettings`` (the momentum ones 0.2 % of the walk's peaks, the dual wrench one 0.2 % of
+    m g); every earlier iteration has a gap over its tolerance; the reference says why it
+    stopped, within 20 iterations."""
+    settings = ADMMSettings()
+    weight = planner.mass * 9.81
+    history = admm.consensus_history
+    met = []
+    for k in range(1, len(history)):
+        (phi_c, phi_l), (_, previous) = history[k], history[k - 1]
+        record = admm.history[k]
+        primal = np.array([np.linalg.norm(phi_c.com - phi_l.com, axis=1).max(),
+                           np.linalg.norm(phi_c.momentum[:, :3] - phi_l.momentum[:, :3], axis=1).max(),
+                           np.linalg.norm(phi_c.momentum[:, 3:] - phi_l.momentum[:, 3:], axis=1).max(),
+                           np.abs(phi_c.wrenches - phi_l.wrenches).max()])
+        dual = np.array([np.linalg.norm(phi_l.com - previous.com, axis=1).max(),
+                         np.linalg.norm(phi_l.momentum[:, :3] - previous.momentum[:, :3], axis=1).max(),
+                         np.linalg.norm(phi_l.momentum[:, 3:] - previous.momentum[:, 3:], axis=1).max(),
+                         np.abs(phi_l.wrenches - previous.wrenches).max()])
+        peaks = np.array([np.linalg.norm(phi_l.momentum[:, :3], axis=1).max(),
+                          np.linalg.norm(phi_l.momentum[:, 3:], axis=1).max()])
+        primal_tolerance = np.r_[5e-5, 2e-3 * peaks, 0.05]
+        dual_tolerance = np.r_[5e-5, 2e-3 * peaks, 2e-3 * weight]
+        np.testing.assert_allclose(record.primal_gaps(), primal, rtol=1e-12)
+        np.testing.assert_allclose(record.dual_gaps(), dual, rtol=1e-12)
+        np.testing.assert_allclose(record.primal_gap_tolerances(), primal_tolerance, rtol=1e-12)
+        np.testing.assert_allclose(record.dual_gap_tolerances(), dual_tolerance, rtol=1e-12)
+        met.append(bool(np.all(primal <= primal_tolerance) and np.all(dual <= dual_tolerance)))
+    assert met[-1] and not any(met[:-1]), met
+    assert len(admm.history) <= 20
+    last = admm.history[-1]
+    assert admm.reference.meta["stop_reason"].startswith(
+        f"converged: every consensus gap under its tolerance at iteration {last.iteration}")
+    assert settings.com_tolerance == 5e-5 and settings.wrench_tolerance == 0.05
+    # and the record's gaps are the ones in the reference's meta
+    assert admm.reference.meta["iterations"][-1]["dual_wrench"] == last.dual_wrench
+
+
+def test_consensus_gaps_and_their_tolerances_by_hand():
+    """Gaps: the largest CoM distance [m], linear and angular momentum norms and the largest
+    wrench entry; tolerances: the momentum ones a fraction of the peaks of Φ_l."""
+    x = Consensus.zeros(2)
+    x.com[1] = (0.0, 3e-5, 4e-5)         # 5e-5 m
+    x.momentum[2, :3] = (0.0, 0.3, 0.4)   # 0.5 kg m/s
+    x.momentum[0, 3:] = (0.06, 0.0, 0.08)  # 0.1 kg m²/s
+    x.wrenches[1, 0] = (0.0, 0.0, -0.7, 0.2, 0.0, 0.0)
+    np.testing.assert_allclose(consensus_gaps(x), [5e-5, 0.5, 0.1, 0.7], rtol=1e-12)
+    phi_l = Consensus.zeros(2)
+    phi_l.momentum[1, :3] = (30.0, 40.0, 0.0)  # peak 50 kg m/s
+    phi_l.momentum[2, 3:] = (0.0, 2.0, 0.0)    # peak 2 kg m²/s
+    settings = ADMMSettings(com_tolerance=1e-4, momentum_tolerance=0.01, wrench_tolerance=0.2,
+                            dual_com_tolerance=2e-4, dual_wrench_tolerance=0.001)
+    primal, dual = gap_tolerances(settings, phi_l, weight=500.0)
+    np.testing.assert_allclose(primal, [1e-4, 0.5, 0.02, 0.2], rtol=1e-12)
+    np.testing.assert_allclose(dual, [2e-4, 0.5, 0.02, 0.5], rtol=1e-12)
+
+
+def test_an_unknown_stopping_test_is_refused(planner):
+    bad = ConsensusPlanner(**hrp2_planner_arguments(), settings=PlannerSettings(
+        admm=ADMMSettings(stopping_test="never")))
+    with pytest.raises(ValueError, match="stopping_test"):
+        bad.plan("admm")
 
 
 # ---------------------------------------------------------------------- residuals and Boyd's test
@@ -333,9 +407,10 @@ def test_residuals_are_boyds_in_the_scaled_variables():
 
 
 def test_boyd_tolerances_by_hand():
-    """ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖, ‖Φ_l‖), ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖, √p = ‖1‖_ρ."""
+    """ε_pri = √p ε_abs + ε_rel max(‖Φ_c‖, ‖Φ_l‖), ε_dual = √p ε_abs + ε_rel ‖σ Φ_d‖, p the
+    number of consensus entries (the textbook scaling): 6 CoM, 12 momentum and 12 wrench entries."""
     phi_c, phi_l, phi_d = _one_interval(2.0, 0.0, 0.0), _one_interval(1.0, 10.0, 0.0), _one_interval(0.0, 0.0, 50.0)
-    root_p = np.sqrt(0.5 * (1.0 * 6 + 1e-2 * 12 + 1e-4 * 12))
+    root_p = np.sqrt(6 + 12 + 12)
     norm_c = np.sqrt(0.5 * 6 * 4.0)                    # 2 m in 6 CoM entries
     norm_l = np.sqrt(0.5 * (6 * 1.0 + 1e-2 * 12 * 100.0))  # 1 m, 10 kg m/s
     norm_d = np.sqrt(0.5 * 1e-4 * 12 * (3 * 50.0) ** 2)    # σ_λ = 3 on 50 N
@@ -354,7 +429,7 @@ def test_recorded_residuals_and_tolerances_match_a_numpy_recomputation(planner, 
                              + w.wrench * np.sum(wrenches ** 2)))
 
     n = planner.gait.n_knots
-    root_p = np.sqrt(dt * (w.com * 3 * (n + 1) + w.momentum * 6 * (n + 1) + w.wrench * 12 * n))
+    root_p = np.sqrt(3 * (n + 1) + 6 * (n + 1) + 12 * n)
     history = admm.consensus_history
     dual_c = history[0][0].com - history[0][1].com
     dual_m = history[0][0].momentum - history[0][1].momentum

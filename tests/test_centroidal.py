@@ -221,3 +221,78 @@ def test_normal_force_ceilings_at_lift_offs_and_touch_downs(problem, initial, hr
     # is a fraction of the weight, not the whole of its share in one knot
     fz = initial.wrenches[:, :, 2]
     assert np.abs(np.diff(fz, axis=0)).max() < 0.25 * weight
+
+
+def _numpy_objective(problem, com, momentum, wrenches, s_init, rho, reference, with_penalty):
+    """The objective of the module docstring ("Costs"), written out once more knot by knot."""
+    s, dt, m, gait = problem.settings, problem.dt, problem.mass, problem.gait
+    z_lo, z_hi = problem.z_band
+    r_lo2, r_hi2 = problem.reach[0] ** 2, problem.reach[1] ** 2
+
+    def beta(value):
+        delta = s.barrier_delta
+        return -np.log(value) if value >= delta else 0.5 * (((value - 2 * delta) / delta) ** 2 - 1) - np.log(delta)
+
+    own = 0.0
+    for k in range(problem.n + 1):
+        c = com[k]
+        bar = beta((c[2] - z_lo) / (z_hi - z_lo)) + beta((z_hi - c[2]) / (z_hi - z_lo))
+        for i in range(2):
+            if gait.contacts[k, i]:
+                d2 = float(np.sum((c - gait.sole_positions[k, i]) ** 2))
+                bar += beta((r_hi2 - d2) / (r_hi2 - r_lo2)) + beta((d2 - r_lo2) / (r_hi2 - r_lo2))
+        own += dt * (s.com_velocity_weight * np.sum((momentum[k, :3] / m) ** 2)
+                     + s.com_height_weight * (c[2] - problem.com0[2]) ** 2
+                     + s.angular_momentum_weight * np.sum(momentum[k, 3:] ** 2) + s.barrier_weight * bar)
+    for k in range(problem.n):
+        for i in range(2):
+            if gait.contacts[k, i]:
+                own += dt * (s.force_weight * np.sum(wrenches[k, i, :3] ** 2)
+                             + s.torque_weight * np.sum(wrenches[k, i, 3:] ** 2))
+    for k in range(problem.n - 1):
+        for i in range(2):
+            rate = (wrenches[k + 1, i] - wrenches[k, i]) / dt
+            own += dt * (s.force_rate_weight * np.sum(rate[:3] ** 2) + s.torque_rate_weight * np.sum(rate[3:] ** 2))
+    penalty = 0.0
+    if with_penalty:
+        penalty = dt / 2 * (rho[0] * np.sum((com - reference.com) ** 2)
+                            + rho[1] * np.sum((momentum - reference.momentum) ** 2))
+        # every sole, a swinging one's wrench being 0 (the NLP leaves that constant out of
+        # its graph and adds it to the cost it reports)
+        penalty += dt / 2 * rho[2] * np.sum((wrenches - reference.wrenches) ** 2)
+    return s_init * own + penalty
+
+
+@pytest.mark.parametrize("form", ["mixed", "face", "span"])
+def test_nlp_is_the_documented_problem(hrp2, form):
+    """The NLP's objective and constraints, evaluated at random points of a turning walk (rotated
+    soles) and random references, equal the module docstring's objective and the Euler
+    dynamics written out in numpy, in every cone form; and its constraint rows are the dynamics
+    defects then K's rows."""
+    import casadi as ca
+
+    gait = build_gait(GaitParameters(n_steps=2, turn=10.0))
+    problem = CentroidalProblem(gait, hrp2["mass"], hrp2["com0"], robot.SOLE_HALF_SIZE, hrp2["leg_length"],
+                                CentroidalSettings(cone_form=form, torque_rate_weight=1e-7))
+    nlp = problem._nlp
+    evaluate = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    rng = np.random.default_rng(3)
+    n = problem.n
+    for trial in range(3):
+        x = problem._x_guess + rng.normal(scale=(0.02 if trial else 0.3), size=problem.nx)
+        com, momentum, wrenches = problem._unpack(x)
+        reference = Consensus(com + rng.normal(scale=0.01, size=com.shape),
+                              momentum + rng.normal(size=momentum.shape),
+                              wrenches + rng.normal(scale=10.0, size=wrenches.shape))
+        remainder = rng.normal(scale=1e-3, size=(n, 9))
+        for s_init, with_reference in ((1.0, False), (0.01, True)):
+            p, const = problem._pack_reference(reference if with_reference else None, s_init, remainder)
+            f, g = (np.array(v).ravel() for v in evaluate(x, p))
+            rho = (problem.weights.com, problem.weights.momentum, problem.weights.wrench)
+            expected = _numpy_objective(problem, com, momentum, wrenches, s_init, rho, reference, with_reference)
+            assert f[0] + const == pytest.approx(expected, rel=1e-10)
+            # the dynamics rows: the defects of the Euler step of eq. (2) minus the remainder
+            phi = Consensus(com, momentum, wrenches)
+            defects = problem.discretisation_remainder(phi) - remainder
+            np.testing.assert_allclose(g[:9 * n].reshape(n, 9), defects, atol=1e-10)
+    assert g.size == problem.lbg.size

@@ -217,3 +217,41 @@ def test_stance_soles_are_held_on_their_footsteps(walk):
                 worst = max(worst, np.linalg.norm(data.oMf[problem.sole_ids[side]].translation
                                                   - problem.gait.sole_positions[k, side]))
     assert worst < 5e-4
+
+
+class _CountIterations(crocoddyl.CallbackAbstract):
+    """Counts FDDP's iterations (Crocoddyl calls a callback once at the end of each)."""
+
+    def __init__(self):
+        crocoddyl.CallbackAbstract.__init__(self)
+        self.count = 0
+
+    def __call__(self, solver):
+        self.count += 1
+
+
+def test_iteration_count_is_crocoddyls_callback_count(walk_reference):
+    """``iterations`` counts FDDP's iterations: one per callback, whether the solve converged
+    (Crocoddyl's ``iter`` is then the 0-based index of its last iteration) or stopped at its
+    limit (``iter`` is then the limit); and the wrenches of every returned iterate, read from
+    the solver's last rollout, are those of the iterate itself."""
+    model, q0, gait = _setup()
+    problem = WholeBodyProblem(model, gait, LEFT_SOLE, RIGHT_SOLE, q0,
+                               WholeBodySettings(sole_half_size=SOLE_HALF_SIZE))
+    counter = _CountIterations()
+    problem.solver.setCallbacks([counter])
+    for limit, warm in ((3, None), (100, "last"), (2, "last")):
+        counter.count = 0
+        if warm is None:
+            problem.reset()
+        solution = problem.solve(walk_reference, max_iterations=limit, require_convergence=False)
+        assert solution.iterations == counter.count
+        assert solution.iterations <= limit
+        extracted = solution.wrenches.copy()
+        problem.problem.calc(list(solution.xs), list(solution.us))
+        for k in range(gait.n_knots):
+            contacts = problem.running_data(k).differential.multibody.contacts.contacts
+            for side, name in enumerate(problem._contact_names[k]):
+                if name is not None:
+                    np.testing.assert_array_equal(extracted[k, side], contacts[name].f.vector)
+    assert solution.converged and solution.iterations >= 1
