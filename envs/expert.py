@@ -103,7 +103,7 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
-import proxsuite
+from envs._proxsuite import proxsuite
 from scipy.linalg import lapack
 
 from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, ROW_COM, ROW_SWING, ROW_TAU, Z_ACOM, Z_COM,

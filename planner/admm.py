@@ -4,7 +4,7 @@ Glossary (section IV-C; every trajectory spans the whole horizon, see :mod:`plan
 
 - Φ_c: consensus variables of the centroidal solution d_c: (c, m ċ, L, λ).
 - Φ_l: the same quantities mapped from the whole-body solution d_l: (CoM(q), A_g(q) v, g_λ(q, v, τ)).
-- ρ = (ρ_c, ρ_m, ρ_λ): the penalties of eq. (8). ρ⁰ = ``ADMMSettings.weights`` (the paper's)
+- ρ = (ρ_c, ρ_m, ρ_λ): the penalties of eq. (8). ρ⁰ = ``ADMMSettings.weights`` (the paper's but ρ_c, see there)
   also defines the norm every residual is reported in,
   ‖x‖_ρ⁰ = sqrt(Σ_k dt (ρ⁰_c‖x_c,k‖² + ρ⁰_m‖x_m,k‖² + ρ⁰_λ‖x_λ,k‖²)), the norm of the penalty (8);
   ρᵏ, the penalties of iteration k, equal ρ⁰ unless ``ADMMSettings.residual_balancing`` adapts
@@ -14,6 +14,10 @@ Glossary (section IV-C; every trajectory spans the whole horizon, see :mod:`plan
   problem written in the variables x̃ = sqrt(dt ρ⁰) x, where ρ⁰ is a unit penalty: the primal
   residual r = ‖Φ_c − Φ_l‖_ρ⁰ (eq. (7a)-(7c)) and the dual residual s = ‖σ (Φ_l^k − Φ_l^{k−1})‖_ρ⁰,
   each also split into its CoM, momentum and wrench parts.
+- Gaps (:func:`consensus_gaps`): the same residuals in physical units, part by part: the
+  largest CoM distance [m], linear and angular momentum norms and wrench entry over the walk.
+  The default stopping test (``ADMMSettings.stopping_test``) compares them with tolerances
+  stated in those units (:func:`gap_tolerances`).
 
 Methods (same interface, for comparison):
 
@@ -163,6 +167,16 @@ class ADMMSettings:
     switching Hessian stalls FDDP's inexact steps (primal residual rising at iterations 5-8
     with 3 kept). None: every barrier on in every step. The audit checks the final
     whole-body wrenches."""
+    final_cone_iterations: int = 1
+    """FDDP iterations of the last whole-body step with every wrench-cone barrier on (where
+    ``relax_wholebody_cones`` relaxes them): when an iteration meets the stopping test, or at
+    the iteration limit, its whole-body step is taken again from the previous whole-body
+    iterate toward the same target with the barriers on, and that is the plan (its record
+    replaces the iteration's; the test is checked on it, and the loop goes on from it if it is
+    not met). Its wrenches then lie in the cone (3f), which the relaxed steps only approach:
+    measured at the stop, the worst cone violation of the whole-body wrenches was 44 mN on the
+    0.8 m steps and 11.5 mN on the fast walk without it, 0 after one iteration with it, and the
+    CoM and wrench gaps fell. 0: no such step."""
     discretisation_correction: bool = True
     """Each centroidal step adds the latest whole-body iterate's integrator remainder δ
     (:meth:`CentroidalProblem.discretisation_remainder`, O(dt²) per interval) to its Euler
@@ -581,6 +595,36 @@ class ConsensusPlanner:
                                 subproblem="wholebody", iteration=iteration,
                                 history=[h.to_dict() for h in history]) from exc
 
+    def _cones_relaxed(self) -> bool:
+        """Whether the ADMM steps relax the whole-body cone barriers and a last step restores
+        them (``relax_wholebody_cones``, ``final_cone_iterations``)."""
+        admm = self.settings.admm
+        return admm.relax_wholebody_cones is not None and admm.final_cone_iterations > 0
+
+    def _final_cone_step(self, iteration: int, history: list, reference: Consensus,
+                         weights: ConsensusWeights, previous: WholeBodySolution,
+                         relaxed: WholeBodySolution) -> WholeBodySolution:
+        """The whole-body step of ``iteration`` taken again toward ``reference`` from the
+        whole-body iterate before it, with every wrench-cone barrier on, for at most
+        ``ADMMSettings.final_cone_iterations`` FDDP iterations (dynamically feasible, else the
+        step fails); its time and iterations include the relaxed step's, which it replaces."""
+        self.wholebody.set_cones(True)
+        try:
+            solution = self.wholebody.solve(reference, weights, warm_start=previous,
+                                            max_iterations=self.settings.admm.final_cone_iterations,
+                                            require_convergence=False)
+        except PlanningError as exc:
+            raise PlanningError(f"whole-body subproblem failed at ADMM iteration {iteration} (last step, "
+                                f"cone barriers on): {exc}", subproblem="wholebody", iteration=iteration,
+                                history=[h.to_dict() for h in history]) from exc
+        if not solution.dynamics_defect <= self.settings.wholebody.feasibility_threshold:
+            raise PlanningError(
+                f"whole-body subproblem failed at ADMM iteration {iteration}: its last step (cone barriers "
+                f"on) is not dynamically feasible: defect {solution.dynamics_defect:.3e}",
+                subproblem="wholebody", iteration=iteration, history=[h.to_dict() for h in history])
+        return dataclasses.replace(solution, iterations=relaxed.iterations + solution.iterations,
+                                   solve_time=relaxed.solve_time + solution.solve_time)
+
     # ------------------------------------------------------------------ loops
     def plan(self, method: Method = "admm", max_iterations: int | None = None,
              callback: Callable[[IterationRecord], None] | None = None) -> PlanResult:
@@ -651,25 +695,48 @@ class ConsensusPlanner:
             phi_c = d_c.consensus
             # line 6: the whole-body step tracks Φ_c + Φ_d (section IV-F: λ_c + dual is its
             # contact-force reference)
-            d_l = self._wholebody(iteration, history, phi_c + phi_d,
-                                  penalty if method == "admm" else tracking)
-            phi_l_previous, phi_l = phi_l, d_l.consensus
-            # line 7: dual update (no dual for the direct-feedback baseline)
-            if method == "admm":
-                phi_d = phi_d + phi_c - phi_l
-                sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
-                tolerance = tolerances(phi_c, phi_l, phi_d, weights, dt, admm.absolute_tolerance,
-                                       admm.relative_tolerance, sigma)
-                gap_tolerance = gap_tolerances(admm, phi_l, self.mass * -GRAVITY[2])
-            else:
-                tolerance, gap_tolerance = (float("nan"),) * 2, None
-            record = log(iteration, d_c, d_l, phi_l_previous, tolerance, gap_tolerance)
-            if admm.stopping_test == "physical" and record.physical_test_met():
+            target_l = phi_c + phi_d
+            step_weights = penalty if method == "admm" else tracking
+            previous_l = self.wholebody.last_solution
+            d_l = self._wholebody(iteration, history, target_l, step_weights)
+            phi_l_previous = phi_l
+            phi_d_before = phi_d
+
+            def finish(d_l):
+                """Line 7 (the dual update; none for the direct-feedback baseline) and the
+                iteration's record, for the whole-body iterate ``d_l``."""
+                phi_l = d_l.consensus
+                if method == "admm":
+                    phi_d = phi_d_before + phi_c - phi_l
+                    sigma = tuple(getattr(penalty, part) / getattr(weights, part) for part in PARTS)
+                    tolerance = tolerances(phi_c, phi_l, phi_d, weights, dt, admm.absolute_tolerance,
+                                           admm.relative_tolerance, sigma)
+                    gap_tolerance = gap_tolerances(admm, phi_l, self.mass * -GRAVITY[2])
+                else:
+                    phi_d, sigma = phi_d_before, (1.0, 1.0, 1.0)
+                    tolerance, gap_tolerance = (float("nan"),) * 2, None
+                record = _record(iteration, d_c.consensus, phi_l, phi_l_previous, weights, dt, d_c, d_l,
+                                 tolerance, penalty, gap_tolerance)
+                return phi_l, phi_d, sigma, record
+
+            phi_l, phi_d, sigma, record = finish(d_l)
+            stop = (method == "admm" and ((admm.stopping_test == "physical" and record.physical_test_met())
+                                          or (admm.stopping_test == "boyd" and record.boyd_test_met())))
+            if (stop or iteration == iterations) and self._cones_relaxed():
+                # the last whole-body step again, with every cone barrier on (final_cone_iterations)
+                d_l = self._final_cone_step(iteration, history, target_l, step_weights, previous_l, d_l)
+                phi_l, phi_d, sigma, record = finish(d_l)
+            self.wholebody.last_solution = d_l
+            history.append(record)
+            consensus_history.append((d_c.consensus, phi_l))
+            if callback is not None:
+                callback(record)
+            if admm.stopping_test == "physical" and method == "admm" and record.physical_test_met():
                 stop_reason = (f"converged: every consensus gap under its tolerance at iteration {iteration} "
                                f"(primal {_gap_text(record.primal_gaps(), record.primal_gap_tolerances())}; "
                                f"dual {_gap_text(record.dual_gaps(), record.dual_gap_tolerances())})")
                 break
-            if admm.stopping_test == "boyd" and record.boyd_test_met():
+            if admm.stopping_test == "boyd" and method == "admm" and record.boyd_test_met():
                 stop_reason = (f"converged: Boyd's test met at iteration {iteration} (primal "
                                f"{record.primal:.3e} <= {record.primal_tolerance:.3e}, dual {record.dual:.3e} "
                                f"<= {record.dual_tolerance:.3e})")

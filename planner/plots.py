@@ -244,6 +244,56 @@ def methods_figure(table: Mapping[str, Mapping[str, Mapping]], path: Path) -> Pa
     return save_figure(fig, path, dpi=110)
 
 
+GAP_PANELS = (("CoM gap [mm]", "com_mm", 0.05),
+              ("angular-momentum gap [% of its peak]", "angular_momentum_percent", 0.2),
+              ("wrench gap [N, largest entry]", "wrench_N", 0.05))
+"""(title, key of a :func:`gap_trajectory` point, the default physical tolerance) per panel."""
+
+
+def gap_trajectory(result: "PlanResult") -> list[dict]:
+    """One point per iteration of a plan: the solvers' time so far [s] (IPOPT and FDDP calls,
+    cumulated) and the primal consensus gaps after it, the CoM [mm], the angular momentum [% of
+    the whole-body plan's peak ‖L‖] and the largest wrench entry [N]."""
+    peak = float(np.linalg.norm(result.reference.momentum[:, 3:], axis=1).max())
+    out, elapsed = [], 0.0
+    for record in result.history:
+        elapsed += record.time_centroidal + record.time_wholebody
+        out.append({"time_s": elapsed, "com_mm": 1e3 * record.com,
+                    "angular_momentum_percent": 100 * record.angular_momentum / peak,
+                    "wrench_N": record.wrench})
+    return out
+
+
+def gaps_time_figure(trajectories: Mapping[str, Mapping[str, list]], path: Path) -> Path:
+    """Consensus gaps against the solvers' time, ``trajectories[walk][method]`` a
+    :func:`gap_trajectory` (a one-pass method is one point): one panel per gap, one colour per
+    method, one marker per walk; dashed: the default tolerance of the physical stopping test."""
+    plt = _pyplot()
+    walks = list(trajectories)
+    methods = sorted({m for rows in trajectories.values() for m in rows})
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "osD^v<>p*h"
+    fig, axes = plt.subplots(1, len(GAP_PANELS), figsize=(16, 4.8))
+    for ax, (title, key, tolerance) in zip(axes, GAP_PANELS):
+        for j, method in enumerate(methods):
+            for w, walk in enumerate(walks):
+                points = trajectories[walk].get(method)
+                if not points:
+                    continue
+                ax.plot([p["time_s"] for p in points], [max(p[key], 1e-6) for p in points],
+                        ls="-", marker=markers[w % len(markers)], ms=3.5, lw=1, color=colors[j % len(colors)],
+                        label=f"{method}" if w == 0 else None)
+        ax.axhline(tolerance, ls="--", color="k", lw=0.8, label="tolerance")
+        ax.set_yscale("log")
+        ax.set_xlabel("solver time [s]")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8, title="markers: " + ", ".join(f"{markers[w]} {walk}" for w, walk in enumerate(walks)),
+                   title_fontsize=7)
+    fig.suptitle("What each method buys per second of solver time (primal consensus gaps after each iteration)")
+    return save_figure(fig, path, dpi=110)
+
+
 def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "PlanResult"] | None = None
                   ) -> list[Path]:
     """Write Figs. 2-4 (and the comparison when ``baselines`` is given) as PNG files in ``folder``."""

@@ -21,7 +21,9 @@ Measured in one run, on this process's core:
   turn), scored on the paper's unscaled objective (3a) (:func:`planner.admm.paper_objective`),
   the consensus gaps, the walk's physics recomputed from its saved q, v (planner/audit.py,
   plus the peak torque and the largest torque change between knots) against the bounds of
-  tests/test_walk_physics.py, and the wall time. ``methods_by_walk.png`` next to ``--out``.
+  tests/test_walk_physics.py, and the wall time. ``methods_by_walk.png`` next to ``--out``, and
+  ``gaps_against_time.png``: the consensus gaps after each iteration of ADMM, ``feedback`` and
+  ``hierarchical`` against their solvers' time so far, on every walk.
 Times are wall-clock; the machines here are shared, so compare figures of the same run only.
 """
 
@@ -43,6 +45,7 @@ from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.errors import PlanningError  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
+from planner.plots import gap_trajectory  # noqa: E402
 
 
 def _planner(gait: GaitParameters = GaitParameters(), settings: PlannerSettings = PlannerSettings()):
@@ -132,6 +135,8 @@ WALKS = {
     "turn90": GaitParameters(n_steps=6, turn=15.0, step_width=0.20),
 }
 QUICK_WALKS = ("default", "turn90")
+GAP_METHODS = ("admm", "feedback", "hierarchical")
+"""The methods of the gaps-against-time figure."""
 KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
 PHYSICS_BOUNDS = {
     # the acceptance bounds of tests/test_walk_physics.py: (audit key, bound, "min" or "max")
@@ -288,6 +293,7 @@ def bench_methods(walks: dict) -> dict:
                 continue
             comparison[name][method] = score(planner, result)
             row = comparison[name][method]
+            row["gap_trajectory"] = gap_trajectory(result)
             print(f"{name:13s} {method:15s} (3a) {row['objective']['total']:8.2f} (l_c {row['objective']['centroidal']:7.2f}, "
                   f"l_l {row['objective']['wholebody']:6.3f})  CoM gap {1e3 * row['com_gap_m']:6.2f} mm  "
                   f"bob {100 * row['com_height_peak_to_peak_m']:4.2f} cm  drift {1e3 * row['stance_sole_drift_m']:4.2f} mm  "
@@ -325,8 +331,13 @@ def main(argv=None) -> dict:
           f"(limit {boyd['limit']}): {boyd['stop_reason']}", flush=True)
     walks = {name: WALKS[name] for name in (QUICK_WALKS if args.quick else WALKS)}
     report["methods"] = bench_methods(walks)
-    from planner.plots import methods_figure
+    from planner.plots import gaps_time_figure, methods_figure
     figure = methods_figure(report["methods"], args.out.with_name("methods_by_walk.png"))
+    print(f"wrote {figure}")
+    trajectories = {walk: {method: row["gap_trajectory"] for method, row in rows.items()
+                           if method in GAP_METHODS and "gap_trajectory" in row}
+                    for walk, rows in report["methods"].items()}
+    figure = gaps_time_figure(trajectories, args.out.with_name("gaps_against_time.png"))
     print(f"wrote {figure}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))

@@ -509,8 +509,10 @@ def test_feedback_tracks_with_the_strong_weights(monkeypatch):
     results = {}
     for method in ("feedback", "admm"):
         results[method] = planner.plan(method, max_iterations=3)
-    assert seen["feedback"] == [ADMMSettings().hierarchical_weights] * 3
-    assert seen["admm"] == [ADMMSettings().weights] * 3
+    # three iterations' steps, then the last one again with the cone barriers on
+    # (ADMMSettings.final_cone_iterations), at the iteration limit
+    assert seen["feedback"] == [ADMMSettings().hierarchical_weights] * 4
+    assert seen["admm"] == [ADMMSettings().weights] * 4
     # tracked strongly, the whole-body CoM stays within a few millimetres of the centroidal one
     assert results["feedback"].history[-1].com < 5e-3
 
@@ -563,3 +565,35 @@ def test_hierarchical_passes_the_physics_bounds_on_other_walks(gait):
     report = audit(planner.model, planner.plan("hierarchical").reference, robot.SOLE_FRAMES, KNEES,
                    sole_half_size=robot.SOLE_HALF_SIZE)
     assert all(_physics_bounds_met(report).values()), report
+
+
+def test_last_whole_body_step_has_every_cone_barrier_on(monkeypatch):
+    """The ADMM steps relax the whole-body cone barriers (section IV-F); the step of the last
+    iteration is taken again from the iterate before it with every barrier on, and that is the
+    plan: its whole-body wrenches lie in their cones (audited), its record replaces the
+    iteration's, and without that step the same plan's wrenches leave the cones."""
+    planner = make_planner(GaitParameters(step_length=0.8))
+    statuses = []
+    set_cones = planner.wholebody.set_cones
+
+    def spy(active, keep_near_switches=0):
+        statuses.append(bool(active))
+        set_cones(active, keep_near_switches)
+
+    monkeypatch.setattr(planner.wholebody, "set_cones", spy)
+    result = planner.plan("admm")
+    n = len(result.history)
+    # on in the first solve, off in each ADMM step, on in the last step again
+    assert statuses == [True] + [False] * (n - 1) + [True]
+    report = audit(planner.model, result.reference, robot.SOLE_FRAMES, ("RLEG_JOINT3", "LLEG_JOINT3"),
+                   sole_half_size=planner.sole_half_size)
+    # the bound of tests/test_walk_physics.py (the audit measures in the soles' frames as q
+    # places them, a little off the footsteps' the barriers use)
+    assert report.cone_violation < 1e-2
+    assert result.history[-1].physical_test_met()
+    np.testing.assert_array_equal(result.reference.wrenches, result.wholebody.wrenches)
+    relaxed = make_planner(GaitParameters(step_length=0.8), PlannerSettings(
+        admm=ADMMSettings(final_cone_iterations=0))).plan("admm")
+    worse = audit(planner.model, relaxed.reference, robot.SOLE_FRAMES, ("RLEG_JOINT3", "LLEG_JOINT3"),
+                  sole_half_size=planner.sole_half_size)
+    assert worse.cone_violation > max(1e-2, 10 * report.cone_violation)

@@ -214,7 +214,7 @@ def test_expert_tables_follow_reference_switches():
     for reference in (standing, walk, standing):
         switched.set_reference(reference)
         fresh = InverseDynamicsController(reference)
-        for qpos, qvel, t in states[::2]:
+        for qpos, qvel, t in states:
             expected = fresh.torques(qpos, qvel, t)
             tau = switched.torques(qpos, qvel, t)
             assert switched.last_status.qp == fresh.last_status.qp
@@ -667,3 +667,15 @@ def test_compiled_kkt_assembly_is_the_task_stack_of_the_state():
         np.testing.assert_allclose(expert._T, T, rtol=0, atol=1e-10 * np.abs(T).max())
         np.testing.assert_allclose(expert._S, S, rtol=0, atol=1e-10 * np.abs(S).max())
     assert (True, True) in modes and modes & {(True, False), (False, True)}, modes
+
+
+def test_proxsuite_runs_its_portable_build_in_a_fresh_process():
+    """The expert's QPs run on proxsuite's portable build (envs/_proxsuite.py), whose results do
+    not depend on the heap: imported first, as the env imports it, in a fresh interpreter."""
+    import subprocess
+    import sys
+    code = "import envs.expert; from envs._proxsuite import BUILD; print(BUILD)"
+    done = subprocess.run([sys.executable, "-W", "error::RuntimeWarning", "-c", code], capture_output=True,
+                          text=True, timeout=120, cwd=str(__import__("pathlib").Path(__file__).parents[1]))
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "proxsuite.proxsuite_pywrap"

@@ -71,7 +71,10 @@ def test_bc_lowers_validation_loss_and_zip_loads_with_normalisation(demos, bc_zi
     assert torch.equal(extractor.obs_mean, original.obs_mean)
     assert torch.equal(extractor.obs_std, original.obs_std)
     obs = demos.observations[:50]
-    expected = np.clip((obs - extractor.obs_mean.numpy()) / extractor.obs_std.numpy(), -10, 10)
+    # in float32, the policy's arithmetic: in float64 the rounding of the float32 observations
+    # is magnified by the smallest standard deviations (1/std) beyond the tolerance
+    obs32 = np.asarray(obs, dtype=np.float32)
+    expected = np.clip((obs32 - extractor.obs_mean.numpy()) / extractor.obs_std.numpy(), -10, 10)
     with torch.no_grad():
         got = extractor(torch.as_tensor(obs, dtype=torch.float32)).numpy()
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
