@@ -98,7 +98,7 @@ class GenerationConfig:
     push: bool = False
     """Env ``push`` at its defaults (random horizontal pushes on the base)."""
     max_admm_iterations: int | None = None
-    """Cap on ADMM iterations (None: ``ADMMSettings.max_iterations``, with Boyd's stopping test)."""
+    """Cap on ADMM iterations (None: ``ADMMSettings.max_iterations``, with its stopping test)."""
     expert_time_limit: float = 1e6
     """[s] the expert's ``SolverSettings.time_limit``. The env's default (10 ms) stops a solve
     by wall-clock time, which would make labels depend on the machine's load; a dataset keeps

@@ -9,7 +9,7 @@ from planner.errors import PlanningError, ReferenceFileError
 from planner.gait import Gait, GaitParameters, build_gait
 from planner.reference import WalkingReference
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = ["Consensus", "ConsensusWeights", "Gait", "GaitParameters", "PlanningError",
            "ReferenceFileError", "WalkingReference", "build_gait", "__version__"]

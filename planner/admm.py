@@ -121,6 +121,13 @@ class ADMMSettings:
     iterations 16-35 with ρ_c = 1 (both 90° turns past the 30-iteration cap, CoM gap last) and
     at 16-24 with ρ_c = 10 (CoM gap under 0.05 mm by iteration 9-14); ρ_c = 30 stops where 10
     does. ρ only sets how fast ADMM approaches its fixed point, not the fixed point."""
+    first_solve_weights: ConsensusWeights = ConsensusWeights()
+    """Tracking weights of ADMM's first whole-body solve (Algorithm 1, line 2, and the
+    ``first_iteration`` baseline): the paper's ρ (section V-A), ρ_c = 1. That solve tracks the
+    standalone centroidal plan, whose CoM and momentum the legs cannot follow exactly; tracked
+    with ``weights``' ρ_c = 10, one walk of a 1,000-walk run of the turning and sideways
+    distribution got a first iterate whose discretisation remainder was 5.1 % of m g, over
+    ``CentroidalSettings.max_remainder_fraction``, and failed (0.8 % with ρ_c = 1)."""
     centroidal_objective_scale: float = 0.01
     """Each centroidal step minimises the centroidal problem's own objective (feasibility
     barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
@@ -190,15 +197,17 @@ class ADMMSettings:
     centroidal re-solve tracks the whole-body output itself: the effect the paper's section IV-D
     describes for its suggested Φ_d¹ ← Φ_c¹ ("the feedback from the first iteration equal to
     the output")."""
-    first_solve_iterations: int | None = 10
+    first_solve_iterations: int | None = None
     """FDDP iteration cap of ADMM's first whole-body solve (Algorithm 1, line 2; and of the
-    ``feedback`` baseline's): that solve only starts the loop, so it returns its iterate after
-    at most this many iterations, converged or not, as long as it is dynamically feasible
-    (else the step fails). None: solved to convergence (the ``hierarchical`` and
-    ``first_iteration`` baselines, whose output it is, always are). A first solve that is not
-    feasible at the cap goes on to convergence. Measured on the default walk: the converged
-    first solve takes 13 iterations, whose last three change the plan's final gaps by less
-    than their tolerances."""
+    ``feedback`` baseline's): with a cap, that solve returns its iterate after at most this many
+    iterations, converged or not, once it is dynamically feasible (a first solve not feasible at
+    the cap goes on to convergence). None (default): solved to convergence, as the
+    ``hierarchical`` and ``first_iteration`` baselines, whose output it is, always are.
+    Measured: the default walk's converged first solve takes 13 iterations, and a cap of 10
+    left its plan's final gaps under their tolerances; but in a 1,000-walk run of the turning
+    and sideways distribution, 6 of 751 walks then failed at iteration 2, the discretisation
+    remainder of the capped first iterate being 5.1-6.5 % of m g, over
+    ``CentroidalSettings.max_remainder_fraction`` (5 %)."""
     wholebody_step_iterations: int | None = 2
     """FDDP iteration cap of each whole-body step after the first (inexact ADMM): the step
     warm-starts from the previous whole-body solution and returns its iterate after at most
@@ -653,9 +662,10 @@ class ConsensusPlanner:
         history: list[IterationRecord] = []
         consensus_history: list[tuple[Consensus, Consensus]] = []
 
-        def log(iteration, d_c, d_l, phi_l_previous, thresholds=(float("nan"), float("nan")), gap_thresholds=None):
-            record = _record(iteration, d_c.consensus, d_l.consensus, phi_l_previous, weights, dt, d_c, d_l,
-                             thresholds, penalty, gap_thresholds)
+        def log(iteration, d_c, d_l):
+            """The record of a one-pass solve or of iteration 1 (no previous whole-body iterate)."""
+            record = _record(iteration, d_c.consensus, d_l.consensus, None, weights, dt, d_c, d_l,
+                             penalty=penalty)
             history.append(record)
             consensus_history.append((d_c.consensus, d_l.consensus))
             if callback is not None:
@@ -669,12 +679,13 @@ class ConsensusPlanner:
         if method == "hierarchical":
             d_c = self._centroidal(1, history, None, problem=self.hierarchical_centroidal)
             d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True)
-            log(1, d_c, d_l, None)
+            log(1, d_c, d_l)
             return self._result(d_c, d_l, history, consensus_history, method, start, "one pass")
         d_c = self._centroidal(1, history, None)
-        d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True,
+        first_weights = admm.first_solve_weights if method in ("admm", "first_iteration") else tracking
+        d_l = self._wholebody(1, history, d_c.consensus, first_weights, first_solve=True,
                               initial_cap=method != "first_iteration" and iterations > 1)
-        log(1, d_c, d_l, None)
+        log(1, d_c, d_l)
         if method == "first_iteration" or iterations == 1:
             return self._result(d_c, d_l, history, consensus_history, method, start,
                                 "one pass" if method == "first_iteration" else "iteration limit (1) reached")

@@ -95,13 +95,17 @@ All knots are treated alike, the terminal knot N included (weight ρ dt; the who
 puts ρ dt on its terminal model, which Crocoddyl does not multiply by dt). Swinging soles
 contribute the constant ρ_λ/2 dt ‖w_ref‖², which is included in the reported ``cost``.
 
-Implementation: one CasADi SX NLP built once per problem (all references, weights, the
+Implementation: one CasADi NLP built once per problem (all references, weights, the
 remainder δ and the initial/ADMM cost switch are parameters; boundary values and the fixed L
-are variable bounds), solved by IPOPT (MUMPS, exact Hessian). One IPOPT instance, built in the
-constructor (the CasADi derivative generation, ~0.5-0.8 s), serves every solve with the
-warm-start options (``warm_start_init_point``, small ``mu_init`` and bound pushes):
-re-solves start from the last primal-dual solution, cold solves from their primal guess with
-zero multipliers.
+are variable bounds), solved by IPOPT (MUMPS, exact Hessian). The NLP is an MX graph of a few
+dozen whole-horizon operations: sparse constant matrices (scipy, :meth:`_maps`) select and map
+the decision variables to trajectories (CoM, momentum, world-axes wrenches, their sums per
+interval, the force rates), and element-wise operations on whole trajectories make the
+dynamics, the barrier and the costs; a cost row of weight 0 is left out, so the Hessian's
+structure is that of the terms that are there. Building it and its derivatives takes ~0.2 s on
+the default walk, a graph of the same size whatever the knot count. One IPOPT instance, built in the constructor, serves every solve with the warm-start
+options (``warm_start_init_point``, small ``mu_init`` and bound pushes): re-solves start from
+the last primal-dual solution, cold solves from their primal guess with zero multipliers.
 """
 
 from __future__ import annotations
@@ -213,8 +217,9 @@ class CentroidalSolution:
     x: np.ndarray = field(repr=False, default=None)
     lam_x: np.ndarray = field(repr=False, default=None)
     lam_g: np.ndarray = field(repr=False, default=None)
-    ipopt_time: float = field(repr=False, default=float("nan"))
-    """IPOPT's own t_wall_total [s] (for profiling)."""
+    evaluation_time: float = field(repr=False, default=float("nan"))
+    """Wall time [s] IPOPT's callbacks spent evaluating the NLP and its derivatives (the rest of
+    ``solve_time`` is IPOPT's own work, MUMPS's included; for profiling)."""
     remainder_force: float = float("nan")
     """max_k ‖δh_k‖ / dt [N] of the discretisation remainder added to the dynamics (NaN: none)."""
     remainder_weight_fraction: float = float("nan")
@@ -341,8 +346,8 @@ class CentroidalProblem:
         """{(k, i): ceiling [N] on f_z of stance sole i on interval k} (:func:`normal_force_ceilings`)."""
         self._normal_row = int(np.flatnonzero(np.all(np.isclose(self.cone_A, np.eye(6)[2]), axis=1))[0])
         self._build()
-        # one IPOPT instance, built here (~0.5-0.8 s, the CasADi derivative generation), for
-        # every solve: cold solves are started from the guess with zero multipliers
+        # one IPOPT instance, built here (its derivative set-up ~0.15 s on the default walk),
+        # for every solve: cold solves are started from the guess with zero multipliers
         self._ipopt = ca.nlpsol("centroidal", "ipopt", self._nlp, self._options())
         self.last_solution: CentroidalSolution | None = None
 
@@ -390,9 +395,8 @@ class CentroidalProblem:
 
         The NLP is a CasADi MX graph of a few dozen whole-horizon operations (sparse constant
         matrices that select and map the decision variables, then element-wise operations on
-        whole trajectories), not a graph per knot: building it and its derivatives costs
-        milliseconds whatever the knot count, and IPOPT's callbacks evaluate a few sparse
-        products each."""
+        whole trajectories), not a graph per knot: its size does not grow with the knot count,
+        and IPOPT's callbacks evaluate a few sparse products each."""
         self._layout()
         x = ca.MX.sym("x", self.nx)
         p, params = self._parameters()
@@ -767,7 +771,8 @@ class CentroidalProblem:
                                  iterations=int(stats.get("iter_count", -1)), solve_time=elapsed,
                                  status=status, x=x, lam_x=np.array(out["lam_x"]).ravel(),
                                  lam_g=np.array(out["lam_g"]).ravel(),
-                                 ipopt_time=float(stats.get("t_wall_total", float("nan"))))
+                                 evaluation_time=float(sum(v for k, v in stats.items()
+                                                           if k.startswith("t_wall_nlp_"))))
         self.last_solution = sol
         return sol
 

@@ -260,6 +260,12 @@ class WalkingReference:
                     f"{gait.get('lateral')}): re-plan it")
         arrays["contacts"] = arrays["contacts"].astype(bool)
         reference = cls(**arrays, meta=meta)
+        if robot_sha256 is not None and reference.robot_sha256 is None:
+            raise ReferenceFileError(
+                f"walking reference {path} records no robot (its meta has no robot file and "
+                f"SHA-256): it was planned without robot_meta; plan it again with plan_walk(..., "
+                f"robot_meta={{'file': ..., 'sha256': ...}}) naming the robot's model file and its SHA-256, "
+                f"or with scripts/plan.py")
         if robot_sha256 is not None and reference.robot_sha256 != robot_sha256:
             raise ReferenceFileError(
                 f"walking reference {path} was made for robot file "

@@ -56,7 +56,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--distribution", type=Path, default=None,
                    help="JSON of WalkDistribution fields to override (default: the defaults)")
     p.add_argument("--max-admm-iterations", type=int, default=None,
-                   help="cap on ADMM iterations (default: the planner's, 30 with Boyd's test)")
+                   help="cap on ADMM iterations (default: the planner's, 30, with its stopping test)")
     p.add_argument("--no-ray", action="store_true", help="skip the Ray configuration")
     p.add_argument("--rounds", type=int, default=3,
                    help="rounds of the configurations, interleaved (the speed-up reported is "

@@ -14,8 +14,8 @@ Measured in one run, on this process's core:
 - (unless --quick) the same whole-body problem built on example-robot-data's talos_legs for the
   two steps of Crocoddyl's own bipedal example, next to Crocoddyl's SimpleBipedGaitProblem;
 - speed, default walk: ADMM's 10 iterations against the hierarchical pipeline, interleaved
-  ``--repeats`` times (medians), and the iteration at which Boyd's test is met (run on to
-  ``--boyd-limit`` iterations);
+  ``--repeats`` times (medians), and the iteration at which the planner's stopping test is met
+  (run on to ``--stop-limit`` iterations);
 - the comparison: every method (admm, hierarchical, feedback, first_iteration) on each walk
   (default, step 0.8, 4 x 0.30 m, 3 x 0.50 m fast, a 90° turn; --quick: default and the
   turn), scored on the paper's unscaled objective (3a) (:func:`planner.admm.paper_objective`),
@@ -184,7 +184,7 @@ def score(planner, result) -> dict:
     }
 
 
-def bench_speed(repeats: int, boyd_limit: int) -> dict:
+def bench_speed(repeats: int, stop_limit: int) -> dict:
     """ADMM's 10 iterations and the hierarchical pipeline on the default walk, interleaved."""
     planner = _planner()
     planner.plan("hierarchical")  # builds the baseline's centroidal problem (not timed)
@@ -199,9 +199,10 @@ def bench_speed(repeats: int, boyd_limit: int) -> dict:
            "admm_10_wall_s_all": [r.wall_time for r in ten],
            "hierarchical_wall_s_all": [r.wall_time for r in hierarchical],
            "ratio_admm10_over_hierarchical": admm10 / hier, "repeats": repeats}
-    long = planner.plan("admm", max_iterations=boyd_limit)
+    long = planner.plan("admm", max_iterations=stop_limit)
     met = long.reference.meta["stop_reason"].startswith("converged")
-    out["boyd"] = {"limit": boyd_limit, "met": met, "iteration": long.history[-1].iteration if met else None,
+    out["stop"] = {"stopping_test": planner.settings.admm.stopping_test, "limit": stop_limit, "met": met,
+                   "iteration": long.history[-1].iteration if met else None,
                    "stop_reason": long.reference.meta["stop_reason"],
                    "primal": [h.primal for h in long.history], "dual": [h.dual for h in long.history],
                    "primal_tolerance": [h.primal_tolerance for h in long.history],
@@ -307,8 +308,9 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("out/bench/bench_planner.json"))
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--boyd-limit", type=int, default=100,
-                        help="iterations the default walk's ADMM runs on to find where Boyd's test is met")
+    parser.add_argument("--stop-limit", type=int, default=100,
+                        help="iterations the default walk's ADMM may run to find where its stopping test is met "
+                             "(default: %(default)s)")
     parser.add_argument("--quick", action="store_true", help="two walks (default, turn90), no talos peer")
     args = parser.parse_args(argv)
     report = {"plans": bench_plans(args.repeats)}
@@ -319,16 +321,17 @@ def main(argv=None) -> dict:
         print(json.dumps(report["talos_legs"], indent=2), flush=True)
     report["limit"] = limit(report["plans"], report.get("talos_legs"))
     print(json.dumps(report["limit"], indent=2), flush=True)
-    speed = report["speed"] = bench_speed(args.repeats, args.boyd_limit)
+    speed = report["speed"] = bench_speed(args.repeats, args.stop_limit)
     admm = speed["admm_10_iterations"]
     print(f"ADMM, 10 iterations: {speed['admm_10_wall_s_median']:.2f} s wall, median of {args.repeats} "
           f"(last: centroidal {admm['centroidal_s']:.2f} s, whole-body {admm['wholebody_s']:.2f} s, other "
           f"{admm['other_s']:.2f} s); primal {admm['primal'][0]:.3e} -> {admm['primal_after_3']:.3e} (it. 3) -> "
           f"{admm['primal_final']:.3e} (it. 10); {speed['ratio_admm10_over_hierarchical']:.2f}x the hierarchical "
           f"pipeline ({speed['hierarchical_wall_s_median']:.2f} s) in the same run", flush=True)
-    boyd = speed["boyd"]
-    print(f"Boyd's test: {'met at iteration ' + str(boyd['iteration']) if boyd['met'] else 'not met'} "
-          f"(limit {boyd['limit']}): {boyd['stop_reason']}", flush=True)
+    stop = speed["stop"]
+    print(f"stopping test ({stop['stopping_test']}): "
+          f"{'met at iteration ' + str(stop['iteration']) if stop['met'] else 'not met'} "
+          f"(limit {stop['limit']}): {stop['stop_reason']}", flush=True)
     walks = {name: WALKS[name] for name in (QUICK_WALKS if args.quick else WALKS)}
     report["methods"] = bench_methods(walks)
     from planner.plots import gaps_time_figure, methods_figure

@@ -44,7 +44,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="sideways displacement per step [m], positive to the left: the walk ends "
                         "steps x M to the side")
     p.add_argument("--max-iters", type=int, default=ADMMSettings().max_iterations,
-                   help="most ADMM (or feedback) iterations; ADMM stops earlier at Boyd's test")
+                   help="most ADMM (or feedback) iterations; ADMM stops earlier at its stopping test (default: %(default)s)")
     p.add_argument("--method", choices=METHODS, default="admm",
                    help="admm: Algorithm 1; hierarchical: a standalone centroidal plan holding the CoM "
                         "height, tracked once with strong weights; feedback: alternate without a dual, "

@@ -113,3 +113,32 @@ def test_wrong_shapes_are_refused():
     with pytest.raises(ReferenceFileError, match="wrenches"):
         WalkingReference(**{**{f: getattr(reference, f) for f in reference.__dataclass_fields__},
                             "wrenches": np.zeros((3, 2, 6))})
+
+
+def test_a_reference_planned_without_robot_meta_says_how_to_fix_it(tmp_path):
+    """A plan made without ``robot_meta`` records no robot: loading it for the env's robot names
+    that cause and the fix (``robot_meta=`` or scripts/plan.py), not an opaque None SHA-256."""
+    reference = make_reference()
+    reference.meta["robot"] = {}
+    path = reference.save(tmp_path / "walk.npz")
+    with pytest.raises(ReferenceFileError, match="records no robot.*robot_meta=.*scripts/plan.py"):
+        WalkingReference.load(path, robot_sha256=robot.robot_sha256())
+    assert WalkingReference.load(path).robot_sha256 is None  # still readable without a robot check
+
+
+def test_the_readme_planning_snippet_gives_a_walk_the_env_loads(tmp_path):
+    """The README's Python planning example, then gym.make on its file (a one-step walk)."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401 (registers HRP2Walk-v0)
+    from planner.admm import ADMMSettings, PlannerSettings, plan_walk
+    from planner.gait import GaitParameters
+    result = plan_walk(**robot.planner_arguments(), gait=GaitParameters(n_steps=1, step_length=0.2),
+                       settings=PlannerSettings(admm=ADMMSettings(max_iterations=2)))
+    path = result.reference.save(tmp_path / "walk.npz")
+    env = gym.make("HRP2Walk-v0", reference=str(path))
+    try:
+        env.reset(seed=0)
+        assert env.unwrapped.reference.n_knots == result.reference.n_knots
+    finally:
+        env.close()
