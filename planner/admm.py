@@ -112,22 +112,18 @@ class ADMMSettings:
     unscaled dual y in the same variables."""
     relative_tolerance: float = 1e-3
     """ε_rel of the same test (Boyd et al. suggest 1e-3 or 1e-4)."""
-    weights: ConsensusWeights = ConsensusWeights(com=10.0)
-    """ρ_c = 10 [1/m²], ρ_m = 1e-2, ρ_λ = 1e-4: section V-A's penalties but for ρ_c, ten times
+    weights: ConsensusWeights = ConsensusWeights(com=3.0)
+    """ρ_c = 3 [1/m²], ρ_m = 1e-2, ρ_λ = 1e-4: section V-A's penalties but for ρ_c, three times
     the paper's 1 (chosen here). The whole-body step's own CoM-height regularisation weighs
     3e3 [1/m²] (``WholeBodySettings.com_height_weight``), so with ρ_c = 1 its CoM moves toward
-    the consensus target by ~1/6000 of the gap a step and the CoM gap closes last: measured
+    the consensus target by ~1/6000 of the gap a step and the CoM gap closes last. Measured
     on the eight walks of tests/test_walk_physics.py, the physical stopping test is met at
-    iterations 16-35 with ρ_c = 1 (both 90° turns past the 30-iteration cap, CoM gap last) and
-    at 16-24 with ρ_c = 10 (CoM gap under 0.05 mm by iteration 9-14); ρ_c = 30 stops where 10
-    does. ρ only sets how fast ADMM approaches its fixed point, not the fixed point."""
-    first_solve_weights: ConsensusWeights = ConsensusWeights()
-    """Tracking weights of ADMM's first whole-body solve (Algorithm 1, line 2, and the
-    ``first_iteration`` baseline): the paper's ρ (section V-A), ρ_c = 1. That solve tracks the
-    standalone centroidal plan, whose CoM and momentum the legs cannot follow exactly; tracked
-    with ``weights``' ρ_c = 10, one walk of a 1,000-walk run of the turning and sideways
-    distribution got a first iterate whose discretisation remainder was 5.1 % of m g, over
-    ``CentroidalSettings.max_remainder_fraction``, and failed (0.8 % with ρ_c = 1)."""
+    iterations 16-35 with ρ_c = 1 (both 90° turns past the 30-iteration cap), 16-24 with
+    ρ_c = 3 and 16-24 with ρ_c = 10 (two walks fewer over 20); but with ρ_c = 10 the first
+    whole-body solve, which tracks the standalone centroidal plan with these weights, left one
+    walk of a 1,000-walk run with a discretisation remainder of 5.1 % of m g at iteration 2
+    (over ``CentroidalSettings.max_remainder_fraction``: no plan), 0.8 % with ρ_c = 3. ρ only
+    sets how fast ADMM approaches its fixed point, not the fixed point."""
     centroidal_objective_scale: float = 0.01
     """Each centroidal step minimises the centroidal problem's own objective (feasibility
     barrier, CoM height, CoM velocity and wrench regularisation), scaled by this factor, plus
@@ -682,8 +678,7 @@ class ConsensusPlanner:
             log(1, d_c, d_l)
             return self._result(d_c, d_l, history, consensus_history, method, start, "one pass")
         d_c = self._centroidal(1, history, None)
-        first_weights = admm.first_solve_weights if method in ("admm", "first_iteration") else tracking
-        d_l = self._wholebody(1, history, d_c.consensus, first_weights, first_solve=True,
+        d_l = self._wholebody(1, history, d_c.consensus, tracking, first_solve=True,
                               initial_cap=method != "first_iteration" and iterations > 1)
         log(1, d_c, d_l)
         if method == "first_iteration" or iterations == 1:
