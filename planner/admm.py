@@ -201,9 +201,9 @@ class ADMMSettings:
     ``hierarchical`` and ``first_iteration`` baselines, whose output it is, always are.
     Measured: the default walk's converged first solve takes 13 iterations, and a cap of 10
     left its plan's final gaps under their tolerances; but in a 1,000-walk run of the turning
-    and sideways distribution, 6 of 751 walks then failed at iteration 2, the discretisation
-    remainder of the capped first iterate being 5.1-6.5 % of m g, over
-    ``CentroidalSettings.max_remainder_fraction`` (5 %)."""
+    and sideways distribution (with ρ_c = 10), 6 of 751 walks then failed at iteration 2, the
+    discretisation remainder of the capped first iterate being 5.1-6.5 % of m g, over
+    ``CentroidalSettings.max_remainder_fraction`` (5 %); uncapped, with ρ_c = 3, all six plan."""
     wholebody_step_iterations: int | None = 2
     """FDDP iteration cap of each whole-body step after the first (inexact ADMM): the step
     warm-starts from the previous whole-body solution and returns its iterate after at most
