@@ -255,3 +255,35 @@ def test_iteration_count_is_crocoddyls_callback_count(walk_reference):
                 if name is not None:
                     np.testing.assert_array_equal(extracted[k, side], contacts[name].f.vector)
     assert solution.converged and solution.iterations >= 1
+
+
+def test_wrenches_after_a_rejected_line_search_are_the_iterates(walk_reference):
+    """When FDDP rejects every step length of its last iteration, the problem's datas hold the
+    rejected trial rollout, not the returned iterate: the extracted wrenches must still be the
+    iterate's own (a fresh ``calc`` of the returned ``xs``, ``us``). Every step is forced to be
+    rejected with Armijo's threshold at 1 (the actual decrease must reach the predicted one)
+    and an unreachable threshold for infeasible iterates."""
+    model, q0, gait = _setup()
+    problem = WholeBodyProblem(model, gait, LEFT_SOLE, RIGHT_SOLE, q0,
+                               WholeBodySettings(sole_half_size=SOLE_HALF_SIZE))
+    start = problem.solve(walk_reference, max_iterations=3, require_convergence=False)
+    problem.solver.th_acceptStep = 1.0
+    problem.solver.th_acceptNegStep = 1e12
+    solution = problem.solve(walk_reference, max_iterations=1, require_convergence=False)
+    assert problem.solver.stepLength == min(problem.solver.alphas)  # every length rejected
+    np.testing.assert_array_equal(np.array(solution.xs), np.array(start.xs))  # iterate unmoved
+    problem.problem.calc(list(solution.xs), list(solution.us))
+    fresh = _data_wrenches(problem, gait)
+    assert np.abs(fresh - solution.wrenches).max() == 0.0
+    np.testing.assert_array_equal(solution.wrenches, start.wrenches)
+
+
+def _data_wrenches(problem: WholeBodyProblem, gait) -> np.ndarray:
+    """(N, 2, 6) contact wrenches held in the problem's running datas now."""
+    out = np.zeros((gait.n_knots, 2, 6))
+    for k in range(gait.n_knots):
+        contacts = problem.running_data(k).differential.multibody.contacts.contacts
+        for side, name in enumerate(problem._contact_names[k]):
+            if name is not None:
+                out[k, side] = contacts[name].f.vector
+    return out
