@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -15,11 +14,14 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
-                        SOLE_HALF_SIZE, build_mujoco_model, pin_to_mj, robot_sha256,
-                        torque_limits)
+                        build_mujoco_model, pin_to_mj, robot_sha256, torque_limits)
 from envs._observation_kernel import N_OUT as N_KERNEL_OUT
 from envs._observation_kernel import observe as observe_kernel
 from envs.reference_checks import check_reference
+from envs.rendering import (CAMERA_AZIMUTH, CAMERA_DISTANCE, CAMERA_ELEVATION,  # noqa: F401
+                            CAMERA_LOOKAT_DROP, HumanViewer, RenderBackendError,
+                            ViewerUnavailableError, draw_footsteps, make_renderer,
+                            tracking_camera)
 from envs.robustness import DomainRandomization, ModelRandomizer, PushSettings, as_settings
 from planner.errors import ReferenceFileError
 from planner.reference import WalkingReference
@@ -37,18 +39,6 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
-CAMERA_DISTANCE = 2.2
-"""[m] rendering camera's distance from the base (a tracking camera)."""
-CAMERA_AZIMUTH = -135.0
-"""[°] camera azimuth (MuJoCo's: the heading of the viewing direction; 0 looks along +x):
-looking along (−1, −1), i.e. a three-quarter view from the robot's front left."""
-CAMERA_LOOKAT_DROP = 0.25
-"""[m] the camera looks at this far below the base, near the robot's mid-height."""
-CAMERA_ELEVATION = -20.0
-"""[°] camera elevation (looking down)."""
-_FOOTSTEP_RGBA = (np.array([0.2, 0.4, 1.0, 0.45], dtype=np.float32),
-                  np.array([1.0, 0.3, 0.2, 0.45], dtype=np.float32))
-"""Colours of the drawn footsteps: [left, right]."""
 _SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40, 44])
 """Starts of the CoM, left sole, right sole, base quaternion, joints, rates, base position,
 left and right sole quaternion parts of the env's packed reward vector (``_Track.packed``)."""
@@ -257,17 +247,6 @@ def _check_int(name: str, value, low: int = 1) -> int:
     return int(value)
 
 
-def _has_display() -> tuple[bool, str]:
-    """Whether MuJoCo's viewer can open a window here, and why not."""
-    backend = os.environ.get("MUJOCO_GL", "").lower()
-    if backend in ("osmesa", "egl"):
-        return False, f"MUJOCO_GL={backend} is a headless backend"
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
-                                                 or os.environ.get("WAYLAND_DISPLAY")):
-        return False, "neither DISPLAY nor WAYLAND_DISPLAY is set"
-    return True, ""
-
-
 _VIEW_KEYS = ("_qpos", "_qvel", "_ctrl", "_rot", "_com_row", "_sole_pos", "_sole_xmat",
               "_sole_quat_rows", "_src_parts", "_src", "_kernel_out")
 """HRP2WalkEnv attributes that are views of its MjData or scratch buffers (not pickled: rebuilt
@@ -433,8 +412,10 @@ class HRP2WalkEnv(gym.Env):
     | ``push``                | None         | None/False, True (defaults), a dict or a            |
     |                         |              | :class:`~envs.robustness.PushSettings`              |
     | ``expert_solver``       | defaults     | :class:`envs.expert.SolverSettings` or a dict       |
-    | ``render_mode``         | None         | ``"human"`` (needs a display: else ``RuntimeError`` |
-    |                         |              | at construction) or ``"rgb_array"``                 |
+    | ``render_mode``         | None         | ``"rgb_array"`` (frames; any ``MUJOCO_GL`` backend) |
+    |                         |              | or ``"human"`` (MuJoCo's viewer, real time; needs a |
+    |                         |              | display: else the first ``render()``, called by     |
+    |                         |              | ``reset()``, raises ``ViewerUnavailableError``)     |
     | ``width, height``       | 640, 480     | rgb_array image size [pixels], at most 1280 × 720   |
 
     ## Rendering
@@ -443,7 +424,20 @@ class HRP2WalkEnv(gym.Env):
     follows the base from a three-quarter front-left view (``CAMERA_AZIMUTH`` −135°,
     ``CAMERA_ELEVATION`` −20°, ``CAMERA_DISTANCE`` 2.2 m: the robot fills about 60 % of the
     frame height), with the reference's footsteps drawn on the floor as translucent soles
-    (blue left, red right; drawn only, never simulated).
+    (blue left, red right; drawn only, never simulated). The first frame creates MuJoCo's
+    offscreen renderer with the OpenGL backend ``MUJOCO_GL`` names (set it before Python
+    starts: ``egl`` with a GPU, ``osmesa`` without one); a missing or broken backend raises
+    ``RenderBackendError`` saying what to set.
+
+    ``"human"`` opens MuJoCo's passive viewer at the first ``render()`` (never at
+    construction: the env builds anywhere), with the same camera angles tracking the base and
+    the same footsteps, and :meth:`step` and :meth:`reset` render: each frame is held so that
+    wall time keeps up with simulated time (``dt`` [s] per frame, ``metadata["render_fps"]``
+    = 1 / ``dt``; no sleep when the simulation is slower than real time). Closing the window
+    stops the drawing; the env runs on. Module :mod:`envs.rendering`.
+
+    :meth:`close` frees the renderer and the viewer; it may be called again, and an env that
+    is never closed is cleaned up at exit without an error.
 
     ## Conventions
 
@@ -476,11 +470,6 @@ class HRP2WalkEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; expected one of "
                              f"{self.metadata['render_modes']} or None")
-        if render_mode == "human":
-            ok, why = _has_display()
-            if not ok:
-                raise RuntimeError(f"render_mode='human' needs a display, but {why}; use "
-                                   "render_mode='rgb_array' (offscreen) instead")
         self.frame_skip = _check_int("frame_skip", frame_skip)
         timestep = _check_number("timestep", timestep, 0.0, 0.01, low_open=True)
         self.reset_noise_scale = _check_number("reset_noise_scale", reset_noise_scale, 0.0)
@@ -885,68 +874,51 @@ class HRP2WalkEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def _tracking_camera(self) -> mujoco.MjvCamera:
-        """A three-quarter view from the front left that follows the base: at
-        ``CAMERA_DISTANCE`` the robot (~1.1 m tall) fills about 60 % of the frame height with
-        MuJoCo's default 45° vertical field of view."""
-        if self._camera is None:
-            cam = mujoco.MjvCamera()
-            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            cam.distance = CAMERA_DISTANCE
-            cam.elevation = CAMERA_ELEVATION
-            cam.azimuth = CAMERA_AZIMUTH
-            self._camera = cam
-        self._camera.lookat[:] = self.data.xpos[self._base_id]
-        self._camera.lookat[2] -= CAMERA_LOOKAT_DROP
+        """The offscreen frames' camera, aimed at the base as it is now
+        (:func:`envs.rendering.tracking_camera`)."""
+        self._camera = tracking_camera(self._camera, self.data, self._base_id)
         return self._camera
 
-    def _draw_footsteps(self, scene: mujoco.MjvScene) -> None:
-        """The reference's footsteps as translucent sole rectangles on the floor (blue left,
-        red right), added to ``scene`` as user geoms (drawn only, never simulated)."""
-        reference = self.reference
-        half = np.array([SOLE_HALF_SIZE[0], SOLE_HALF_SIZE[1], 0.0008])
-        yaws = np.asarray(reference.footstep_yaws, dtype=float)
-        mat = np.zeros(9)
-        seen = set()
-        for j, stance in enumerate(np.asarray(reference.footsteps, dtype=float)):
-            for side in range(2):
-                key = tuple(np.round(stance[side, :2], 4)) + (side,)
-                if key in seen or scene.ngeom >= scene.maxgeom:
-                    continue
-                seen.add(key)
-                c, s_ = math.cos(yaws[j, side]), math.sin(yaws[j, side])
-                mat[:] = (c, -s_, 0.0, s_, c, 0.0, 0.0, 0.0, 1.0)
-                pos = np.array([stance[side, 0], stance[side, 1], 0.001])
-                mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_BOX, half,
-                                    pos, mat, _FOOTSTEP_RGBA[side])
-                scene.ngeom += 1
-
     def render(self):
+        """``"rgb_array"``: the current frame, (height, width, 3) uint8; the first call creates
+        the offscreen renderer (:class:`~envs.rendering.RenderBackendError` if ``MUJOCO_GL``'s
+        backend cannot). ``"human"``: shows the current state in MuJoCo's viewer, opened by the
+        first call (:class:`~envs.rendering.ViewerUnavailableError` without a display), and
+        sleeps to keep real time (one control step per call); returns None. Without a render
+        mode: warns and returns None."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode= to the env")
             return None
+        reference = self.reference
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+                self._renderer = make_renderer(self.model, self.width, self.height)
             self._renderer.update_scene(self.data, camera=self._tracking_camera())
-            self._draw_footsteps(self._renderer.scene)
+            draw_footsteps(self._renderer.scene, reference.footsteps, reference.footstep_yaws)
             return self._renderer.render()
         if self._viewer is None:
-            from mujoco import viewer as mj_viewer
-            self._viewer = mj_viewer.launch_passive(self.model, self.data)
-            self._viewer.cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-            self._viewer.cam.trackbodyid = self._base_id
-            self._viewer.cam.distance = CAMERA_DISTANCE
-        self._viewer.sync()
+            self._viewer = HumanViewer(self.model, self.data, self._base_id, self.dt)
+        self._viewer.show(reference.footsteps, reference.footstep_yaws)
         return None
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
+        """Free the renderer and close the viewer; safe to call again, and a later
+        :meth:`render` opens them anew."""
+        renderer, self._renderer = getattr(self, "_renderer", None), None
+        viewer, self._viewer = getattr(self, "_viewer", None), None
+        if renderer is not None:
+            renderer.close()
+        if viewer is not None:
+            viewer.close()
+
+    def __del__(self):
+        # an env dropped without close() frees its GL context here (and at interpreter exit,
+        # envs.rendering closes what is still open before the GL modules are torn down)
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001  (a finaliser must not raise)
+            pass
 
 
 __all__ = ["HRP2WalkEnv", "RewardWeights", "N_PREVIEW", "ACTION_MODES", "OBS_LAYOUT",
-           "OBS_SLICES", "DEFAULT_RESIDUAL_SCALE"]
+           "OBS_SLICES", "DEFAULT_RESIDUAL_SCALE", "ViewerUnavailableError", "RenderBackendError"]

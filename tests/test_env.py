@@ -361,15 +361,6 @@ def test_argument_out_of_range_raises_naming_it(name, value):
         HRP2WalkEnv(**{name: value})
 
 
-def test_human_render_without_display_raises_at_construction(monkeypatch):
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    with pytest.raises(RuntimeError, match="display"):
-        HRP2WalkEnv(render_mode="human")
-    with pytest.raises(RuntimeError, match="display"):
-        gym.make("HRP2Walk-v0", render_mode="human")
-
-
 def test_unknown_reset_option_raises(env):
     with pytest.raises(ValueError, match="start_tme"):
         env.reset(seed=0, options={"start_tme": 1.0})
