@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from envs.robot import ASSETS, SOLE_FRAMES, half_sitting_configuration, load_pinocchio_model, robot_sha256
+from envs.robot import (ASSETS, SOLE_FRAMES, half_sitting_configuration, load_pinocchio_model,
+                        robot_identity, robot_sha256)
 from planner.errors import ReferenceFileError
 from planner.reference import WalkingReference
 
@@ -33,7 +34,7 @@ def default_reference_path() -> Path:
 
 def load_default_reference() -> WalkingReference:
     """The shipped default walk, checked against the installed robot file's SHA-256."""
-    return WalkingReference.load(default_reference_path(), robot_sha256=robot_sha256())
+    return WalkingReference.load(default_reference_path(), **robot_identity())
 
 
 def _meta(source: str, **extra) -> dict:

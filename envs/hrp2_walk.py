@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
-                        build_mujoco_model, pin_to_mj, robot_sha256, torque_limits)
+                        build_mujoco_model, pin_to_mj, robot_identity, torque_limits)
 from envs._observation_kernel import N_OUT as N_KERNEL_OUT
 from envs._observation_kernel import observe as observe_kernel
 from envs.reference_checks import check_reference
@@ -506,7 +506,7 @@ class HRP2WalkEnv(gym.Env):
         self.action_mode = action_mode
         self.render_mode = render_mode
 
-        self._sha = robot_sha256()
+        self._robot = robot_identity()
         self._loaded: dict[str, WalkingReference] = {}
         self._reference_pool = self._resolve_reference(reference)
         self._tracks: dict[int, _Track] = {}
@@ -573,7 +573,7 @@ class HRP2WalkEnv(gym.Env):
         key = str(path)
         if key not in self._loaded:
             try:
-                reference = WalkingReference.load(path, robot_sha256=self._sha)
+                reference = WalkingReference.load(path, **self._robot)
             except ReferenceFileError:
                 raise
             except Exception as exc:  # noqa: BLE001  (a malformed array the loader chokes on)
@@ -587,10 +587,7 @@ class HRP2WalkEnv(gym.Env):
             from envs.default_reference import default_reference_path
             reference = default_reference_path()
         if isinstance(reference, WalkingReference):
-            if reference.robot_sha256 != self._sha:
-                raise ReferenceFileError(
-                    f"walking reference was made for robot SHA-256 {reference.robot_sha256}, "
-                    f"not the installed model ({self._sha})")
+            reference.check_robot(**self._robot)
             check_reference(reference)
             return [reference]
         if not isinstance(reference, (str, os.PathLike)):

@@ -56,6 +56,19 @@ def robot_sha256(path: Path = ROBOT_XML) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+@functools.lru_cache(maxsize=4)
+def _fingerprint(path: str) -> str:
+    from planner.model_identity import model_fingerprint
+    return model_fingerprint(pin.buildModelFromMJCF(path))
+
+
+def robot_identity(path: Path = ROBOT_XML) -> dict[str, str]:
+    """How a walk names the robot it is for: the model file's SHA-256 and the fingerprint of
+    its Pinocchio model (``planner.model_identity``), as keywords of
+    ``WalkingReference.load`` and ``WalkingReference.check_robot``."""
+    return {"robot_sha256": robot_sha256(path), "model_fingerprint": _fingerprint(str(path))}
+
+
 def load_pinocchio_model(path: Path = ROBOT_XML) -> pin.Model:
     """The robot as a Pinocchio model with a free-flyer base (read from the MJCF)."""
     return pin.buildModelFromMJCF(str(path))

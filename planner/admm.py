@@ -50,6 +50,7 @@ from planner.centroidal import GRAVITY, CentroidalProblem, CentroidalSettings, C
 from planner.consensus import Consensus, ConsensusWeights
 from planner.errors import PlanningError
 from planner.gait import Gait, GaitParameters, build_gait
+from planner.model_identity import model_fingerprint
 from planner.reference import FORMAT_VERSION
 from planner.reference import WalkingReference
 from planner.wholebody import WholeBodyProblem, WholeBodySettings, WholeBodySolution
@@ -472,7 +473,9 @@ class ConsensusPlanner:
         """``sole_half_size`` (half length, half width) [m] of the rectangular soles is the one
         size of the plan: the centroidal and whole-body wrench cones (it replaces
         ``settings.wholebody.sole_half_size``), the gait's clearance check and the reference's
-        ``meta["sole_half_size"]``."""
+        ``meta["sole_half_size"]``. ``meta["robot"]`` always holds the model's
+        :func:`~planner.model_identity.model_fingerprint`, which an env checks a reference
+        against; ``robot_meta`` adds to it (the model file and its SHA-256, for a person)."""
         for name in (left_sole, right_sole):
             if not model.existFrame(name):
                 raise ValueError(f"the model has no sole frame named {name!r}")
@@ -489,7 +492,8 @@ class ConsensusPlanner:
         self.left_sole, self.right_sole = left_sole, right_sole
         self.q0 = q0.copy()
         self.settings = settings
-        self.robot_meta = dict(robot_meta or {})
+        # the robot is always known by its model; robot_meta adds the file it came from
+        self.robot_meta = {"model_fingerprint": model_fingerprint(model), **(robot_meta or {})}
         data = model.createData()
         self.mass = float(pin.computeTotalMass(model))
         leg = _leg_length(model, data, right_sole)

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
 import zipfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -105,6 +105,20 @@ def _strict_json(value: Any) -> Any:
     if isinstance(value, np.ndarray):
         return _strict_json(value.tolist())
     return value
+
+
+def _create_temporary(path: Path) -> tuple[int, str]:
+    """A new, empty file beside ``path`` with a unique hidden name: its descriptor and name.
+
+    Created by ``os.open`` with mode 0o666, which the umask then narrows as it does for
+    ``open()`` (``tempfile.mkstemp`` would make it 0o600, and the rename would keep that)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    while True:
+        tmp = str(path.parent / f".{path.stem}.{secrets.token_hex(8)}.npz.tmp")
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
@@ -204,13 +218,15 @@ class WalkingReference:
     # ------------------------------------------------------------------ I/O
     def save(self, path: str | os.PathLike) -> Path:
         """Write one ``.npz`` atomically (a temporary file renamed over ``path``); ``meta`` as
-        strict JSON (non-finite numbers written as ``null``)."""
+        strict JSON (non-finite numbers written as ``null``). The file's mode is the one
+        ``open()`` would give it (0o666 less the umask: 0o644 under umask 022), not the
+        owner-only 0o600 of a ``tempfile.mkstemp`` file, so that others can read the walk."""
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         arrays = {key: np.asarray(getattr(self, key)) for key in ARRAY_KEYS}
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz.tmp")
+        fd, tmp = _create_temporary(path)
         try:
             with os.fdopen(fd, "wb") as f:
                 meta = json.dumps(_strict_json(self.meta), sort_keys=True, allow_nan=False)
@@ -223,19 +239,38 @@ class WalkingReference:
         return path
 
     @classmethod
-    def load(cls, path: str | os.PathLike, robot_sha256: str | None = None) -> "WalkingReference":
+    def load(cls, path: str | os.PathLike, robot_sha256: str | None = None,
+             model_fingerprint: str | None = None) -> "WalkingReference":
         """Read a reference written by :meth:`save`.
 
         Raises :class:`ReferenceFileError` when the file is missing, truncated or corrupt, lacks
-        a key, is of a later format version, or (with ``robot_sha256``) was made for another
-        robot file. Version-1 files (no sole orientations) load with identity orientations.
+        a key, is of a later format version, or (with ``robot_sha256`` or ``model_fingerprint``)
+        was made for another robot (:meth:`check_robot`). Version-1 files (no sole
+        orientations) load with identity orientations.
         """
         path = Path(path)
         if not path.is_file():
             raise ReferenceFileError(f"walking reference {path} does not exist")
+        not_a_reference = f"walking reference {path} is damaged or not a WalkingReference"
         try:
-            with np.load(path, allow_pickle=False) as data:
+            archive = np.load(path, allow_pickle=False)
+        except ValueError:
+            # numpy found neither an .npz (zip) nor an .npy header and would unpickle the
+            # bytes; its message suggests allow_pickle=, which is never the fix here
+            raise ReferenceFileError(f"{not_a_reference}: it is not an .npz archive") from None
+        except (zipfile.BadZipFile, EOFError, OSError) as exc:
+            raise ReferenceFileError(f"walking reference {path} is truncated or corrupt: {exc}") from exc
+        if not isinstance(archive, np.lib.npyio.NpzFile):
+            raise ReferenceFileError(f"{not_a_reference}: it holds one .npy array, not an .npz "
+                                     f"archive of named arrays")
+        try:
+            with archive as data:
+                if not set(ARRAY_KEYS) & set(data.files):
+                    raise ReferenceFileError(f"{not_a_reference}: it has none of a reference's "
+                                             f"arrays (it holds {sorted(data.files)})")
                 meta = json.loads(str(data["meta"])) if "meta" in data.files else None
+                if "meta" in data.files and not isinstance(meta, dict):
+                    raise ReferenceFileError(f"{not_a_reference}: its meta is not a JSON object")
                 version = meta.get("format_version", 1) if isinstance(meta, dict) else None
                 if isinstance(version, int) and version > FORMAT_VERSION:
                     raise ReferenceFileError(
@@ -245,11 +280,16 @@ class WalkingReference:
                     key for key in ARRAY_KEYS if key not in ORIENTATION_KEYS)
                 missing = [key for key in required + ("meta",) if key not in data.files]
                 if missing:
-                    raise ReferenceFileError(f"walking reference {path} lacks the keys {missing}")
+                    raise ReferenceFileError(f"{not_a_reference}: it lacks the keys {missing}")
                 arrays = {key: data[key] for key in ARRAY_KEYS if key in data.files}
         except ReferenceFileError:
             raise
-        except (zipfile.BadZipFile, EOFError, OSError, ValueError, json.JSONDecodeError) as exc:
+        except ValueError as exc:
+            if "allow_pickle" in str(exc):  # an object array: never in a reference
+                raise ReferenceFileError(f"{not_a_reference}: it holds object (pickled) "
+                                         f"arrays") from None
+            raise ReferenceFileError(f"walking reference {path} is truncated or corrupt: {exc}") from exc
+        except (zipfile.BadZipFile, EOFError, OSError) as exc:
             raise ReferenceFileError(f"walking reference {path} is truncated or corrupt: {exc}") from exc
         if version == 1 and "sole_rotations" not in arrays:
             gait = meta.get("gait", {}) if isinstance(meta.get("gait"), dict) else {}
@@ -258,20 +298,42 @@ class WalkingReference:
                     f"walking reference {path} is of format version 1 (no sole orientations) but "
                     f"its gait turns or steps sideways (turn {gait.get('turn')}, lateral "
                     f"{gait.get('lateral')}): re-plan it")
-        arrays["contacts"] = arrays["contacts"].astype(bool)
-        reference = cls(**arrays, meta=meta)
-        if robot_sha256 is not None and reference.robot_sha256 is None:
-            raise ReferenceFileError(
-                f"walking reference {path} records no robot (its meta has no robot file and "
-                f"SHA-256): it was planned without robot_meta; plan it again with plan_walk(..., "
-                f"robot_meta={{'file': ..., 'sha256': ...}}) naming the robot's model file and its SHA-256, "
-                f"or with scripts/plan.py")
-        if robot_sha256 is not None and reference.robot_sha256 != robot_sha256:
-            raise ReferenceFileError(
-                f"walking reference {path} was made for robot file "
-                f"{meta.get('robot', {}).get('file')!r} with SHA-256 {reference.robot_sha256}, "
-                f"not the installed model (SHA-256 {robot_sha256})")
+        try:
+            arrays["contacts"] = arrays["contacts"].astype(bool)
+            reference = cls(**arrays, meta=meta)
+        except (ReferenceFileError, TypeError, ValueError, IndexError) as exc:
+            raise ReferenceFileError(f"{not_a_reference}: {exc}") from exc
+        reference.check_robot(robot_sha256, model_fingerprint, source=f"walking reference {path}")
         return reference
+
+    def check_robot(self, robot_sha256: str | None = None, model_fingerprint: str | None = None,
+                    source: str = "walking reference") -> None:
+        """Raise :class:`ReferenceFileError` unless this walk was planned for the robot given by
+        the SHA-256 of its model file and/or the fingerprint of its Pinocchio model
+        (:func:`planner.model_identity.model_fingerprint`, which every plan records). Each one
+        given is compared where the walk records it; at least one must be comparable."""
+        if robot_sha256 is None and model_fingerprint is None:
+            return
+        robot = self.meta.get("robot", {}) if isinstance(self.meta.get("robot"), dict) else {}
+        replan = ("plan it again for this robot: scripts/plan.py, or plan_walk(**envs.robot."
+                  "planner_arguments(), gait=...)")
+        compared = False
+        if model_fingerprint is not None and robot.get("model_fingerprint") is not None:
+            if robot["model_fingerprint"] != model_fingerprint:
+                raise ReferenceFileError(
+                    f"{source} was planned for another robot model (fingerprint "
+                    f"{robot['model_fingerprint'][:12]}…, this one's {model_fingerprint[:12]}…): {replan}")
+            compared = True
+        if robot_sha256 is not None and robot.get("sha256") is not None:
+            if robot["sha256"] != robot_sha256:
+                raise ReferenceFileError(
+                    f"{source} was made for robot file {robot.get('file')!r} with SHA-256 "
+                    f"{robot['sha256']}, not the installed model (SHA-256 {robot_sha256}): {replan}")
+            compared = True
+        if not compared:
+            raise ReferenceFileError(
+                f"{source} records no robot (its meta has neither the model's fingerprint nor the "
+                f"robot file's SHA-256), so it cannot be checked against this robot: {replan}")
 
     def equals(self, other: "WalkingReference") -> bool:
         """Exact equality of every array and of ``meta``."""

@@ -37,10 +37,18 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefa
     """The module docstring as written, and every flag's default after its help text."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser whose errors are one line: ``script.py: error: message (see
+    --help)``, without the usage block argparse prints before it."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_ARGUMENT, f"{self.prog}: error: {message} (see --help)\n")
+
+
 def ArgumentParser(description: str | None, **kwargs) -> argparse.ArgumentParser:  # noqa: N802
-    """argparse's parser with the scripts' help format: the docstring kept as written, and
-    each flag's default shown (``%(default)s``) after its help text."""
-    return argparse.ArgumentParser(description=description, formatter_class=_HelpFormatter, **kwargs)
+    """argparse's parser with the scripts' help format (the docstring kept as written, and
+    each flag's default shown after its help text) and one-line errors."""
+    return _Parser(description=description, formatter_class=_HelpFormatter, **kwargs)
 
 
 def _number(text: str, kind, what: str):

@@ -10,40 +10,54 @@ Prints one JSON object per file (see planner/audit.py for each quantity and its 
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from envs import robot  # noqa: E402
-from planner.audit import audit  # noqa: E402
-from planner.errors import ReferenceFileError  # noqa: E402
-from planner.reference import WalkingReference  # noqa: E402
+from _cli import ArgumentParser, existing_file, output_file  # noqa: E402
 
 KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
 
 
+def build_parser():
+    p = ArgumentParser(__doc__)
+    p.add_argument("references", type=existing_file, nargs="+", metavar="REFERENCE",
+                   help="WalkingReference .npz files")
+    p.add_argument("--json", type=output_file(".json"), default=None, metavar="FILE",
+                   help="also write the reports here, keyed by file (none: print only)")
+    return p
+
+
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("references", type=Path, nargs="+", help="WalkingReference .npz files")
-    p.add_argument("--json", type=Path, default=None, help="also write the reports here")
-    args = p.parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from envs import robot
+    from planner.audit import audit
+    from planner.errors import ReferenceFileError
+    from planner.reference import WalkingReference
+
+    references = {}
+    for path in args.references:  # every file read before any is audited
+        try:
+            references[str(path)] = WalkingReference.load(path, **robot.robot_identity())
+        except ReferenceFileError as exc:
+            parser.error(f"argument REFERENCE: {exc}")
     model = robot.load_pinocchio_model()
     reports = {}
-    for path in args.references:
-        try:
-            reference = WalkingReference.load(path, robot_sha256=robot.robot_sha256())
-        except ReferenceFileError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        reports[str(path)] = audit(model, reference, robot.SOLE_FRAMES, KNEES,
-                                   sole_half_size=robot.SOLE_HALF_SIZE).to_dict()
-        print(json.dumps({"reference": str(path), **reports[str(path)]}))
+    for name, reference in references.items():
+        reports[name] = audit(model, reference, robot.SOLE_FRAMES, KNEES,
+                              sole_half_size=robot.SOLE_HALF_SIZE).to_dict()
+        print(json.dumps({"reference": name, **reports[name]}))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(reports, indent=2))
+        tmp = args.json.with_name(f".{args.json.name}.tmp")
+        tmp.write_text(json.dumps(reports, indent=2))
+        os.replace(tmp, args.json)
+        print(f"wrote {args.json}")
     return 0
 
 

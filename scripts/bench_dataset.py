@@ -7,7 +7,7 @@ temporary folder, without the Minari assembly, which is timed once at the end. P
 configuration: the wall time of the walk phase (worker start-up included: spawning processes,
 importing the planner, starting Ray), walks per minute, walks per minute per core (divided by
 the workers), the speed-up over 1 worker, and the summed per-walk planning and rollout times
-(measured inside each walk, so they exclude scheduling). Goals (issue 10): >= 30 walks per
+(measured inside each walk, so they exclude scheduling). Goals: >= 30 walks per
 minute per core, 2 workers >= 1.8x one. The configurations run in ``--rounds`` interleaved
 rounds and the speed-up is the median of the rounds' (this machine's speed drifts: the same
 walks have planned 25 % faster or slower from one minute to the next); the 1-minute load
@@ -37,7 +37,10 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _cli import (ArgumentParser, existing_file, nonnegative_int, output_file,  # noqa: E402
+                  positive_int)
 from demos.distribution import WalkDistribution  # noqa: E402
 from demos.generate import generate, work_dir  # noqa: E402
 from demos.walk import (INFO_FIELDS, WALK_OK, EpisodeRecord, GenerationConfig,  # noqa: E402
@@ -47,24 +50,25 @@ DATASET_ID = "bench/admm-expert-v0"
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--walks", type=int, default=16,
+    p = ArgumentParser(__doc__)
+    p.add_argument("--walks", type=positive_int, default=16,
                    help="walks per configuration (the more walks, the less the pool's start-up "
                         "and its last walk weigh)")
-    p.add_argument("--episodes", type=int, default=4, help="episodes per walk (K)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--distribution", type=Path, default=None,
-                   help="JSON of WalkDistribution fields to override (default: the defaults)")
-    p.add_argument("--max-admm-iterations", type=int, default=None,
-                   help="cap on ADMM iterations (default: the planner's, 30, with its stopping test)")
+    p.add_argument("--episodes", type=positive_int, default=4, help="episodes per walk (K)")
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of the walks and episodes")
+    p.add_argument("--distribution", type=existing_file, default=None, metavar="FILE",
+                   help="JSON of WalkDistribution fields to override (none: the defaults)")
+    p.add_argument("--max-admm-iterations", type=positive_int, default=None, metavar="N",
+                   help="cap on ADMM iterations (none: the planner's, 30, with its stopping test)")
     p.add_argument("--no-ray", action="store_true", help="skip the Ray configuration")
-    p.add_argument("--rounds", type=int, default=3,
+    p.add_argument("--rounds", type=positive_int, default=3,
                    help="rounds of the configurations, interleaved (the speed-up reported is "
                         "the median of the rounds': this machine's speed drifts with its host)")
-    p.add_argument("--out", type=Path, default=None, help="JSON file for the results")
-    p.add_argument("--assembly-memory", type=int, nargs="+", default=None, metavar="N",
-                   help="measure the assembly's peak RSS at each N synthetic walks instead")
-    p.add_argument("--steps", type=int, default=500,
+    p.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                   help="JSON file for the results (none: print only)")
+    p.add_argument("--assembly-memory", type=positive_int, nargs="+", default=None, metavar="N",
+                   help="measure the assembly's peak RSS [MB] at each N synthetic walks instead")
+    p.add_argument("--steps", type=positive_int, default=500,
                    help="steps per synthetic episode (--assembly-memory)")
     p.add_argument("--assemble-child", type=Path, default=None, help=argparse.SUPPRESS)
     return p.parse_args(argv)
@@ -228,6 +232,7 @@ def main(argv=None) -> int:
         if args.out is not None:
             args.out.parent.mkdir(parents=True, exist_ok=True)
             args.out.write_text(json.dumps(out, indent=1))
+            print(f"wrote {args.out}")
         return 0
     distribution = WalkDistribution()
     if args.distribution is not None:
@@ -272,6 +277,7 @@ def main(argv=None) -> int:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1))
+        print(f"wrote {args.out}")
     return 0
 
 

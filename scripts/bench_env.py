@@ -20,7 +20,6 @@ Goals: ≥ 80 % of the floor with random actions, ≥ 50 % with the expert, ≥ 
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import sys
@@ -31,7 +30,9 @@ import gymnasium as gym
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 import envs  # noqa: E402,F401  (registers HRP2Walk-v0)
+from _cli import ArgumentParser, output_file, positive_int  # noqa: E402
 
 
 def random_actions(env, steps: int, seed: int = 0):
@@ -131,13 +132,15 @@ def breakdown(env, steps: int, repeats: int) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=5000, help="env steps per measurement")
-    parser.add_argument("--expert-steps", type=int, default=2000, help="env steps with the expert")
-    parser.add_argument("--repeats", type=int, default=3, help="rounds of measurements")
-    parser.add_argument("--frame-skip", type=int, default=None,
-                        help="HRP2Walk-v0 physics steps per env step (default: the env's)")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--steps", type=positive_int, default=5000, help="env steps per measurement")
+    parser.add_argument("--expert-steps", type=positive_int, default=2000,
+                        help="env steps with the expert")
+    parser.add_argument("--repeats", type=positive_int, default=3, help="rounds of measurements")
+    parser.add_argument("--frame-skip", type=positive_int, default=None, metavar="N",
+                        help="HRP2Walk-v0 physics steps per env step (none: the env's)")
+    parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                        help="write the results as JSON here (none: print only)")
     args = parser.parse_args(argv)
 
     kwargs = {} if args.frame_skip is None else {"frame_skip": args.frame_skip}
@@ -190,6 +193,7 @@ def main(argv=None) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
+        print(f"wrote {args.out}")
     hrp2.close()
     humanoid.close()
     return results

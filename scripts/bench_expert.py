@@ -1,6 +1,6 @@
 """Benchmark the expert off and on the plan: the worst ``expert_action()`` call time.
 
-Drives HRP2Walk-v0 for ``--episodes`` episodes each (issue 9) by
+Drives HRP2Walk-v0 for ``--episodes`` episodes each by
 
 - ``noisy``: the expert's action plus Gaussian noise of std ``--noise`` (1 by default);
 - ``uniform``: uniform random actions in [-1, 1];
@@ -15,7 +15,6 @@ and writes JSON (``--out``). The goal: no call over 20 ms.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import sys
@@ -26,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _cli import ArgumentParser, nonnegative_float, output_file, positive_int  # noqa: E402
 from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
 
 
@@ -66,10 +67,13 @@ def drive(env: HRP2WalkEnv, driver: str, episodes: int, noise: float, seed: int 
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--episodes", type=int, default=20, help="episodes per driver")
-    parser.add_argument("--noise", type=float, default=1.0, help="std of the noisy driver")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--episodes", type=positive_int, default=20, help="episodes per driver")
+    parser.add_argument("--noise", type=nonnegative_float, default=1.0,
+                        help="std of the noisy driver's Gaussian noise [normalised action, "
+                             "actions in [-1, 1]]")
+    parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                        help="write the results as JSON here (none: print only)")
     args = parser.parse_args(argv)
     env = HRP2WalkEnv()
     settings = env.expert.solver
@@ -89,6 +93,7 @@ def main(argv=None) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
+        print(f"wrote {args.out}")
     return results
 
 

@@ -29,7 +29,6 @@ Times are wall-clock; the machines here are shared, so compare figures of the sa
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
@@ -41,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _cli import ArgumentParser, output_file, positive_int  # noqa: E402
 from _hrp2 import hrp2_planner_arguments  # noqa: E402
 from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.errors import PlanningError  # noqa: E402
@@ -305,12 +305,14 @@ def bench_methods(walks: dict) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("out/bench/bench_planner.json"))
-    parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--stop-limit", type=int, default=100,
-                        help="iterations the default walk's ADMM may run to find where its stopping test is met "
-                             "(default: %(default)s)")
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--out", type=output_file(".json"), default=Path("out/bench/bench_planner.json"),
+                        metavar="FILE",
+                        help="the results' JSON file; the two figures are written beside it")
+    parser.add_argument("--repeats", type=positive_int, default=3,
+                        help="repeats of each timed plan and solve (medians)")
+    parser.add_argument("--stop-limit", type=positive_int, default=100,
+                        help="iterations the default walk's ADMM may run to find where its stopping test is met")
     parser.add_argument("--quick", action="store_true", help="two walks (default, turn90), no talos peer")
     args = parser.parse_args(argv)
     report = {"plans": bench_plans(args.repeats)}

@@ -12,7 +12,6 @@ thread. Prints and writes JSON: median, p99 and max per call [µs] for each, and
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -20,7 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
 import numpy as np  # noqa: E402
+from _cli import ArgumentParser, existing_file, output_file, positive_int  # noqa: E402
 
 
 def _stats(samples_s: list[float]) -> dict:
@@ -30,11 +32,14 @@ def _stats(samples_s: list[float]) -> dict:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--policy", type=Path,
-                        default=Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip")
-    parser.add_argument("--episodes", type=int, default=3)
-    parser.add_argument("--out", type=Path, default=None)
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--policy", type=existing_file,
+                        default=Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip",
+                        help="saved Stable-Baselines3 PPO model (.zip)")
+    parser.add_argument("--episodes", type=positive_int, default=3,
+                        help="episodes of the default walk, driven by the expert")
+    parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                        help="write the results as JSON here (none: print only)")
     args = parser.parse_args(argv)
     import torch
     from stable_baselines3 import PPO
@@ -73,6 +78,7 @@ def main(argv=None) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(text + "\n")
+        print(f"wrote {args.out}")
     return result
 
 

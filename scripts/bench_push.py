@@ -12,7 +12,6 @@ table and writes JSON (``--out``).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -20,6 +19,9 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _cli import (ArgumentParser, existing_file, nonnegative_int, output_file,  # noqa: E402
+                  positive_float)
 from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
 from envs.rollout import max_survived_push  # noqa: E402
 
@@ -40,11 +42,13 @@ def phase_midpoints(reference) -> dict[str, float]:
 
 
 def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--reference", default=None, help="reference .npz (default: the default walk)")
-    parser.add_argument("--duration", type=float, default=0.1, help="push duration [s]")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed (reset noise)")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--reference", type=existing_file, default=None,
+                        help="reference .npz (none: the default walk)")
+    parser.add_argument("--duration", type=positive_float, default=0.1, help="push duration [s]")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed (reset noise)")
+    parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                        help="write the results as JSON here (none: print only)")
     args = parser.parse_args(argv)
     env = HRP2WalkEnv(reference=args.reference)
     results = {"duration_s": args.duration, "seed": args.seed, "table_N": {}}
@@ -61,6 +65,7 @@ def main(argv=None) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")
+        print(f"wrote {args.out}")
     return results
 
 

@@ -6,15 +6,16 @@ Trains ``PPO("MlpPolicy", env)`` with every PPO setting at SB3's default (explor
 seeds. Reports the training rate (env steps per second, wall clock, PPO updates included),
 the longest time any rollout chunk of 256 steps took (a stalled expert would show here), the
 episodes' lengths and completions early and late in training, and the evaluation; prints and
-writes JSON (``--out``). Issue 9: with the old unbounded expert this stalled at 2,048 steps.
+writes JSON (``--out``). With an earlier expert, whose solves had no bound, training stalled
+at 2,048 steps.
 
     python scripts/check_ppo.py --steps 20000 --out out/check_ppo.json
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import platform
 import sys
 import time
@@ -23,22 +24,31 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import envs  # noqa: E402,F401
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _cli import ArgumentParser, nonnegative_int, output_file, positive_int  # noqa: E402
+
+
+def build_parser():
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--steps", type=positive_int, default=20_000, help="env steps of training")
+    parser.add_argument("--seed", type=nonnegative_int, default=0, help="PPO's seed")
+    parser.add_argument("--eval-seeds", type=nonnegative_int, default=3,
+                        help="evaluation episodes (reset seeds 1000, 1001, ...)")
+    parser.add_argument("--threads", type=positive_int, default=1, help="torch threads")
+    parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
+                        help="write the results as JSON here (none: print only)")
+    return parser
 
 
 def main(argv=None) -> dict:
+    args = build_parser().parse_args(argv)
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20_000, help="env steps of training")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--eval-seeds", type=int, default=3, help="evaluation episodes")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads")
-    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
-    args = parser.parse_args(argv)
+    import envs  # noqa: F401  (registers HRP2Walk-v0)
     torch.set_num_threads(args.threads)
 
     class Record(BaseCallback):
@@ -102,7 +112,10 @@ def main(argv=None) -> dict:
     print(json.dumps(results, indent=2))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(results, indent=2) + "\n")
+        tmp = args.out.with_name(f".{args.out.name}.tmp")
+        tmp.write_text(json.dumps(results, indent=2) + "\n")
+        os.replace(tmp, args.out)
+        print(f"wrote {args.out}")
     return results
 
 

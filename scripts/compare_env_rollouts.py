@@ -21,12 +21,16 @@ is lifted (10 s) so that no call depends on the machine's speed.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path.cwd()))  # the checkout this is run from, not this file's
+sys.path.insert(1, str(Path(__file__).resolve().parent))  # _cli, this file's own
+from _cli import EXIT_FAILED, ArgumentParser, existing_file, nonnegative_float, output_file  # noqa: E402
 from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
 
 ROLLOUTS = {  # name: (env keywords, policy, steps)
@@ -82,18 +86,54 @@ def rollout(kwargs: dict, policy: str, steps: int, actions=None) -> dict[str, np
     return {key: np.asarray(value, dtype=float) for key, value in rec.items()}
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mode", choices=("record", "compare"))
-    parser.add_argument("path", type=Path, help="the recorded rollouts (.npz)")
-    parser.add_argument("--tol", type=float, default=1e-10,
-                        help="largest difference allowed, relative to 1 + |recorded value|")
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("mode", choices=("record", "compare"),
+                        help="record: write this checkout's rollouts to PATH; compare: replay "
+                             "PATH's actions here and report the differences")
+    parser.add_argument("path", type=Path, metavar="PATH",
+                        help="the recorded rollouts (.npz): written by record, read by compare")
+    parser.add_argument("--tol", type=nonnegative_float, default=1e-10,
+                        help="largest difference allowed, relative to 1 + |recorded value| "
+                             "(dimensionless)")
+    return parser
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """The arguments; PATH checked for its mode (a file to write, or one to read)."""
+    parser = build_parser()
     args = parser.parse_args(argv)
+    check = output_file(".npz") if args.mode == "record" else existing_file
+    try:
+        args.path = check(str(args.path))
+    except argparse.ArgumentTypeError as exc:
+        parser.error(f"argument PATH: {exc}")
+    if args.mode == "compare":
+        try:
+            data = np.load(args.path)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):  # (numpy's ValueError
+            data = None                                           # would suggest allow_pickle=)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            parser.error(f"argument PATH: {args.path} is not a recording of this script (not an "
+                         f".npz archive)")
+        with data:
+            missing = [f"{name}/action" for name in ROLLOUTS if f"{name}/action" not in data.files]
+        if missing:
+            parser.error(f"argument PATH: {args.path} is not a recording of this script (it "
+                         f"lacks {missing})")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     if args.mode == "record":
         data = {f"{name}/{key}": value for name, (kwargs, policy, steps) in ROLLOUTS.items()
                 for key, value in rollout(kwargs, policy, steps).items()}
-        np.savez_compressed(args.path, **data)
-        print(f"recorded {len(ROLLOUTS)} rollouts in {args.path}")
+        args.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.path.with_name(f".{args.path.stem}.tmp.npz")
+        np.savez_compressed(tmp, **data)
+        os.replace(tmp, args.path)
+        print(f"recorded {len(ROLLOUTS)} rollouts; wrote {args.path}")
         return 0
     recorded = np.load(args.path)
     ok = True
@@ -111,7 +151,7 @@ def main(argv=None) -> int:
             ok &= worst <= args.tol or not checked
             print(f"{name + '/' + key:28s} {worst:9.2e}  {verdict}")
     print("identical within the tolerance" if ok else "DIFFERENT")
-    return 0 if ok else 1
+    return 0 if ok else EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ rolls the shipped policy ``policies/pretrained/hrp2walk.zip`` and the expert out
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -20,24 +19,26 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _hrp2 import hrp2_planner_arguments  # noqa: E402
-from planner.admm import ConsensusPlanner, PlannerSettings  # noqa: E402
+from _cli import EXIT_INTERRUPTED, ArgumentParser, fail, output_dir, positive_int  # noqa: E402
 from planner.gait import GaitParameters  # noqa: E402
-from planner.plots import write_figures  # noqa: E402
+
+SHIPPED_POLICY = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip"
+"""The policy the demo rolls out (checked to exist before any planning)."""
 
 
 def _policy_rollout(args, outputs: list) -> dict:
     """Roll the shipped policy out on evaluation walk 0 (planned here); its summary."""
+    from _hrp2 import hrp2_planner_arguments
     from envs.hrp2_walk import HRP2WalkEnv
     from envs.rollout import (expert_policy, plot_trajectory, rollout, sb3_policy, side_by_side,
                               write_video)
     from planner.admm import plan_walk
     from policies.walks import WHOLE_DISTRIBUTION, sample_gaits
-    shipped = Path(__file__).resolve().parents[1] / "policies" / "pretrained" / "hrp2walk.zip"
+    shipped = SHIPPED_POLICY
     gait = sample_gaits(1, seed=1, distribution=WHOLE_DISTRIBUTION)[0]
     print(f"== the shipped policy ({shipped.name}) on evaluation walk 0: {gait}", flush=True)
     walk = plan_walk(**hrp2_planner_arguments(), gait=gait).reference
-    walk.save(args.out / "eval_walk.npz")
+    outputs.append(walk.save(args.out / "eval_walk.npz"))
     env = HRP2WalkEnv(reference=walk, render_mode=None if args.no_video else "rgb_array",
                       width=args.width, height=args.height)
     try:
@@ -59,15 +60,35 @@ def _policy_rollout(args, outputs: list) -> dict:
     return summary
 
 
+def build_parser():
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--out", type=output_dir, default=Path("out/demo"), metavar="FOLDER",
+                        help="folder for every file the demo writes")
+    parser.add_argument("--no-video", action="store_true", help="skip rendering the rollouts")
+    parser.add_argument("--width", type=positive_int, default=640, help="video panel width [pixels]")
+    parser.add_argument("--height", type=positive_int, default=480, help="video panel height [pixels]")
+    return parser
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("out/demo"))
-    parser.add_argument("--no-video", action="store_true", help="skip rendering the rollout")
-    parser.add_argument("--width", type=int, default=640, help="video panel width [pixels]")
-    parser.add_argument("--height", type=int, default=480, help="video panel height [pixels]")
-    args = parser.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = build_parser().parse_args(argv)
+    if not SHIPPED_POLICY.is_file():
+        return fail("demo.py", f"the shipped policy {SHIPPED_POLICY} is missing: the demo rolls "
+                               f"it out (a checkout has it under policies/pretrained/)")
+    outputs: list[Path] = []
+    try:
+        return _demo(args, outputs)
+    except KeyboardInterrupt:
+        kept = f"kept {', '.join(str(p) for p in outputs)}" if outputs else "nothing written"
+        return fail("demo.py", f"interrupted; {kept}", EXIT_INTERRUPTED)
+
+
+def _demo(args, outputs: list) -> int:
+    """The demo's work; each file it writes is appended to ``outputs`` as it is written."""
+    from _hrp2 import hrp2_planner_arguments
     from plan import print_iteration  # the same progress line as scripts/plan.py
+    from planner.admm import ConsensusPlanner, PlannerSettings
+    from planner.plots import write_figures
 
     planner = ConsensusPlanner(**hrp2_planner_arguments(), gait=GaitParameters(), settings=PlannerSettings())
     print("== planning the default walk (3 steps of 0.40 m) with ADMM", flush=True)
@@ -76,8 +97,9 @@ def main(argv=None) -> int:
     for method in ("hierarchical", "feedback"):
         print(f"== baseline: {method}", flush=True)
         baselines[method] = planner.plan(method, callback=print_iteration)
-    reference_path = result.reference.save(args.out / "walk.npz")
-    figures = write_figures(result, args.out, baselines)
+    args.out.mkdir(parents=True, exist_ok=True)
+    outputs.append(result.reference.save(args.out / "walk.npz"))
+    outputs.extend(write_figures(result, args.out, baselines))
 
     print("== the inverse-dynamics expert walks the plan in MuJoCo", flush=True)
     from envs.hrp2_walk import HRP2WalkEnv
@@ -92,8 +114,8 @@ def main(argv=None) -> int:
     finally:
         env.close()
     summary = trajectory.summary()
-    outputs = [reference_path, *figures, plot_trajectory(trajectory, args.out / "expert_tracking.png",
-                                                           title="ID expert on the ADMM plan")]
+    outputs.append(plot_trajectory(trajectory, args.out / "expert_tracking.png",
+                                   title="ID expert on the ADMM plan"))
     if not args.no_video:
         outputs.append(write_video(trajectory.frames, args.out / "expert.mp4", fps=fps))
     summary["rollout_wall_s"] = time.perf_counter() - start

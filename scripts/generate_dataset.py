@@ -16,48 +16,84 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import re
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _cli import (EXIT_BAD_ARGUMENT, EXIT_FAILED, EXIT_INTERRUPTED, ArgumentParser,  # noqa: E402
+                  existing_file, fail, nonnegative_float, nonnegative_int, output_dir,
+                  positive_int, probability)
 from demos.distribution import WalkDistribution  # noqa: E402
 from demos.generate import (BACKENDS, DEFAULT_DATASET_ID, Terminated,  # noqa: E402
                             check_run_settings, generate)
 from demos.walk import GenerationConfig  # noqa: E402
 
 DEFAULT = GenerationConfig(n_walks=1)
+SCRIPT = "generate_dataset.py"
+EXIT_TERMINATED = 143
+"""Exit status on SIGTERM (128 + 15, the shell's convention)."""
+SETTING_FLAGS = {"n_walks": "--walks", "episodes_per_walk": "--episodes", "seed": "--seed",
+                 "noise_std": "--noise-std", "reset_noise_scale": "--reset-noise",
+                 "random_start": "--random-start", "max_admm_iterations": "--max-admm-iterations",
+                 "workers": "--workers", "domain_randomization": "--domain-randomization",
+                 "push": "--push"}
+"""The flag that sets each ``GenerationConfig`` field or ``check_run_settings`` argument."""
 
 
-def parse_args(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--walks", type=int, required=True, help="number of walks sampled (N)")
-    p.add_argument("--seed", type=int, default=DEFAULT.seed, help="seeds every walk and episode")
-    p.add_argument("--episodes", type=int, default=DEFAULT.episodes_per_walk,
+def name_flags(message: str) -> str:
+    """``message`` with the setting it opens with (``n_walks must be ...``, as the config's and
+    ``check_run_settings``' errors do) named by its flag (``--walks must be ...``)."""
+    for field, flag in SETTING_FLAGS.items():
+        if re.match(rf"{field}\b", message):
+            return flag + message[len(field):]
+    return message
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(__doc__)
+    p.add_argument("--walks", type=positive_int, required=True,
+                   help="number of walks sampled (N, walk indices 0..N-1)")
+    p.add_argument("--seed", type=nonnegative_int, default=DEFAULT.seed,
+                   help="seeds every walk's gait and episode")
+    p.add_argument("--episodes", type=positive_int, default=DEFAULT.episodes_per_walk,
                    help="expert episodes per walk (K)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (or local Ray CPUs)")
-    p.add_argument("--out", type=Path, default=Path("out/datasets"),
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="worker processes (or local Ray CPUs); the dataset does not depend on it")
+    p.add_argument("--out", type=output_dir, default=Path("out/datasets"), metavar="FOLDER",
                    help="root folder of the dataset (its MINARI_DATASETS_PATH)")
-    p.add_argument("--dataset-id", default=DEFAULT_DATASET_ID, help="Minari dataset id")
-    p.add_argument("--backend", choices=BACKENDS, default="process")
+    p.add_argument("--dataset-id", default=DEFAULT_DATASET_ID,
+                   help="Minari dataset id, (namespace/)name-v<version>")
+    p.add_argument("--backend", choices=BACKENDS, default="process",
+                   help="process: a pool of --workers processes on this machine; ray: Ray tasks")
     p.add_argument("--ray-address", default=None,
-                   help="address of a running Ray cluster (e.g. ray://head:10001 or auto); "
-                        "none: a local instance with --workers CPUs")
-    p.add_argument("--distribution", type=Path, default=None,
-                   help="JSON file of WalkDistribution fields to override (ranges as [low, high])")
-    p.add_argument("--noise-std", type=float, default=DEFAULT.noise_std,
-                   help="DART noise on the executed action (normalised torque)")
-    p.add_argument("--random-start", type=float, default=DEFAULT.random_start,
-                   help="probability of a random start time")
-    p.add_argument("--reset-noise", type=float, default=DEFAULT.reset_noise_scale,
-                   help="env reset_noise_scale")
+                   help="address of a running Ray cluster (e.g. ray://head:10001 or auto), with "
+                        "--backend ray; none: a local instance with --workers CPUs")
+    p.add_argument("--distribution", type=existing_file, default=None, metavar="FILE",
+                   help="JSON file of WalkDistribution fields to override (ranges as [low, high]); "
+                        "none: the defaults")
+    p.add_argument("--noise-std", type=nonnegative_float, default=DEFAULT.noise_std,
+                   help="std of the DART noise on the executed action [normalised torque, "
+                        "actions in [-1, 1]]")
+    p.add_argument("--random-start", type=probability, default=DEFAULT.random_start,
+                   help="probability that an episode starts at a random time of its walk")
+    p.add_argument("--reset-noise", type=nonnegative_float, default=DEFAULT.reset_noise_scale,
+                   help="env reset_noise_scale: uniform noise at reset on joint angles [rad] "
+                        "and velocities [rad/s, m/s]")
     p.add_argument("--domain-randomization", action="store_true",
                    help="env domain randomisation at its default ranges")
     p.add_argument("--push", action="store_true", help="env random pushes at their defaults")
-    p.add_argument("--max-admm-iterations", type=int, default=None,
-                   help="cap on ADMM iterations, >= 1 (default: the planner's)")
+    p.add_argument("--max-admm-iterations", type=positive_int, default=None, metavar="N",
+                   help="cap on the planner's ADMM iterations (none: the planner's, with its "
+                        "stopping test)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
+    return p
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    return build_parser().parse_args(argv)
 
 
 def build_config(args: argparse.Namespace) -> GenerationConfig:
@@ -83,23 +119,21 @@ def main(argv=None) -> int:
         config = build_config(args)
         check_run_settings(args.out, args.dataset_id, args.backend, args.workers, args.ray_address)
     except (ValueError, TypeError) as exc:
-        print(f"generate_dataset.py: error: {exc}", file=sys.stderr)
-        return 2
+        return fail(SCRIPT, name_flags(str(exc)), EXIT_BAD_ARGUMENT)
     try:
         summary = generate(config, args.out, args.dataset_id, backend=args.backend,
                            workers=args.workers, ray_address=args.ray_address,
                            progress=not args.no_progress)
     except Terminated:
-        print("generate_dataset.py: stopped by SIGTERM; finished walks are kept, run the same "
-              "command to resume", file=sys.stderr)
-        return 143
+        print(f"{SCRIPT}: stopped by SIGTERM; finished walks are kept, run the same command to "
+              f"resume", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
-        print("generate_dataset.py: interrupted; finished walks are kept, run the same command "
-              "to resume", file=sys.stderr)
-        return 130
+        print(f"{SCRIPT}: interrupted; finished walks are kept, run the same command to resume",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
     except ConnectionError as exc:
-        print(f"generate_dataset.py: error: {exc}", file=sys.stderr)
-        return 1
+        return fail(SCRIPT, str(exc), EXIT_FAILED)
     print(json.dumps({k: v for k, v in summary.items() if k != "versions"}, indent=1))
     print(f"dataset: {args.out / args.dataset_id} (MINARI_DATASETS_PATH={args.out})")
     return 0

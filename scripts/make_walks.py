@@ -21,17 +21,22 @@ skips it, and listed under ``"invalid"`` in ``gaits.json``.
 
 from __future__ import annotations
 
-import argparse
 import json
+import os
 import sys
 from dataclasses import asdict
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, fail,  # noqa: E402
+                  nonnegative_int, output_dir, positive_int)
 from demos.distribution import WalkDistribution  # noqa: E402
 from demos.walk import InvalidGait, check_gait  # noqa: E402
 from policies.walks import OUT_OF_DISTRIBUTION, plan_walks, sample_gaits  # noqa: E402
+
+SCRIPT = "make_walks.py"
 
 
 def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict) -> dict:
@@ -48,33 +53,49 @@ def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict
     return out
 
 
-def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--train", type=int, default=12)
-    parser.add_argument("--val", type=int, default=0,
+def build_parser():
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--train", type=nonnegative_int, default=12,
+                        help="training walks (0: the training walks come from a dataset)")
+    parser.add_argument("--val", type=nonnegative_int, default=0,
                         help="validation walks of the training distribution (model selection)")
-    parser.add_argument("--eval", type=int, default=20)
-    parser.add_argument("--train-seed", type=int, default=0)
-    parser.add_argument("--eval-seed", type=int, default=1)
-    parser.add_argument("--val-seed", type=int, default=2)
-    parser.add_argument("--distribution", type=Path, default=None,
+    parser.add_argument("--eval", type=nonnegative_int, default=20,
+                        help="evaluation walks (never trained on or selected with)")
+    parser.add_argument("--train-seed", type=nonnegative_int, default=0,
+                        help="seed of the training walks (a dataset's generate_dataset.py --seed)")
+    parser.add_argument("--eval-seed", type=nonnegative_int, default=1,
+                        help="seed of the evaluation walks")
+    parser.add_argument("--val-seed", type=nonnegative_int, default=2,
+                        help="seed of the validation walks")
+    parser.add_argument("--distribution", type=existing_file, default=None, metavar="FILE",
                         help="JSON file of WalkDistribution fields to override (as "
-                             "generate_dataset.py's); default: the straight defaults")
-    parser.add_argument("--out", type=Path, default=Path("walks"))
-    parser.add_argument("--workers", type=int, default=1,
+                             "generate_dataset.py's); none: the straight defaults")
+    parser.add_argument("--out", type=output_dir, default=Path("walks"), metavar="FOLDER",
+                        help="folder for train/, val/, eval/, ood/ and gaits.json")
+    parser.add_argument("--workers", type=positive_int, default=1,
                         help="walks planned at once, in worker processes (the files do not "
                              "depend on it)")
+    return parser
+
+
+def _write_json(path: Path, value) -> None:
+    """``path`` written atomically (a temporary file renamed over it)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(value, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def main(argv=None) -> dict:
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if args.workers < 1:
-        raise SystemExit(f"--workers must be a positive integer, got {args.workers}")
+    if len({args.train_seed, args.eval_seed, args.val_seed}) < 3:
+        parser.error("--train-seed, --val-seed and --eval-seed must differ (validation and "
+                     "evaluation walks are held out)")
     try:
         distribution = (WalkDistribution() if args.distribution is None
                         else WalkDistribution.from_file(args.distribution))
     except ValueError as exc:
-        raise SystemExit(f"--distribution: {exc}") from exc
-    if len({args.train_seed, args.eval_seed, args.val_seed}) < 3:
-        raise SystemExit("--train-seed, --val-seed and --eval-seed must differ (validation and "
-                         "evaluation walks are held out)")
+        parser.error(f"argument --distribution: {exc}")
     invalid: dict[str, str] = {}
     train = valid_walks(args.train, args.train_seed, distribution, invalid)
     val = valid_walks(args.val, args.val_seed, distribution, invalid)
@@ -82,26 +103,38 @@ def main(argv=None) -> dict:
     # a dataset of seed --train-seed may hold more walks than --train: check against 1000
     reserved = {repr(asdict(g))
                 for g in sample_gaits(max(args.train, 1000), args.train_seed, distribution)}
-    for name, held_out in (("validation", val), ("evaluation", evaluation)):
+    for name, flag, held_out in (("validation", "--val-seed", val),
+                                 ("evaluation", "--eval-seed", evaluation)):
         overlap = reserved & {repr(asdict(g)) for g in held_out.values()}
         if overlap:
-            raise SystemExit(f"{name} gaits overlap the training gaits: {overlap}")
+            parser.error(f"{flag}: {len(overlap)} {name} gaits are also training gaits of "
+                         f"--train-seed (its first 1000 walks); choose another seed")
     if {repr(asdict(g)) for g in val.values()} & {repr(asdict(g)) for g in evaluation.values()}:
-        raise SystemExit("validation gaits overlap the evaluation gaits")
+        parser.error("--val-seed and --eval-seed draw some of the same gaits; choose other seeds")
     gaits = {"train": {k: asdict(g) for k, g in train.items()},
              "val": {k: asdict(g) for k, g in val.items()},
              "eval": {k: asdict(g) for k, g in evaluation.items()},
              "ood": {k: asdict(g) for k, g in OUT_OF_DISTRIBUTION.items()},
              "distribution": distribution.to_dict(), "invalid": invalid}
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "gaits.json").write_text(json.dumps(gaits, indent=2) + "\n")
-    if train:
-        plan_walks(train, args.out / "train", progress=True, workers=args.workers)
-    if val:
-        plan_walks(val, args.out / "val", progress=True, workers=args.workers)
-    if evaluation:
-        plan_walks(evaluation, args.out / "eval", progress=True, workers=args.workers)
-    plan_walks(OUT_OF_DISTRIBUTION, args.out / "ood", progress=True, workers=args.workers)
+    _write_json(args.out / "gaits.json", gaits)
+    written = {"gaits": args.out / "gaits.json"}
+    try:
+        for part, walks in (("train", train), ("val", val), ("eval", evaluation),
+                            ("ood", OUT_OF_DISTRIBUTION)):
+            if walks:
+                plan_walks(walks, args.out / part, progress=True, workers=args.workers)
+                written[part] = args.out / part
+    except KeyboardInterrupt:
+        raise SystemExit(fail(SCRIPT, f"interrupted; the walks planned so far are kept in "
+                                      f"{args.out}: run the same command to plan the rest",
+                              EXIT_INTERRUPTED)) from None
+    print(f"wrote {written.pop('gaits')}")
+    for part, folder in written.items():
+        count = len(gaits[part])
+        print(f"wrote {count} {part} walk{'' if count == 1 else 's'} to {folder}")
+    if invalid:
+        print(f"skipped {len(invalid)} gaits the validator refuses (listed in gaits.json)")
     return gaits
 
 

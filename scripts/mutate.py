@@ -22,7 +22,6 @@ Not part of ``make test`` or CI: a full pass takes hours on two cores.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -31,6 +30,7 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "scripts"))
 OUT = REPO / "out" / "mutate"
 
 MODULES: dict[str, tuple[str, str, tuple[str, ...]]] = {
@@ -141,9 +141,10 @@ def run_module(name: str, max_children: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from _cli import ArgumentParser, positive_int
+    parser = ArgumentParser(__doc__)
     parser.add_argument("modules", nargs="*", help=f"names among {', '.join(MODULES)} (default: all)")
-    parser.add_argument("--max-children", type=int, default=2, help="mutants tested at once")
+    parser.add_argument("--max-children", type=positive_int, default=2, help="mutants tested at once")
     parser.add_argument("--report", action="store_true", help="only report the runs made")
     args = parser.parse_args(argv)
     unknown = set(args.modules) - set(MODULES)

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The README's pictures of issue 8's walks: their footsteps, and Fig. 3 of the 90-degree turn.
+"""The README's pictures of the turning and sideways walks: their footsteps, and Fig. 3 of the 90-degree turn.
 
     python scripts/turning_figures.py --out docs
 
@@ -12,25 +12,27 @@ along each swing; geometry only, no planning) and ``fig3_turn90.png`` (the ADMM 
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _hrp2 import hrp2_planner_arguments  # noqa: E402
-from envs import robot  # noqa: E402
-from planner.admm import ConsensusPlanner  # noqa: E402
-from planner.plots import com_xy_figure, footsteps_figure  # noqa: E402
-from tests.test_walk_physics import TURNING_WALKS  # noqa: E402
+from _cli import ArgumentParser, output_dir  # noqa: E402
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("docs"))
-    parser.add_argument("--no-plan", action="store_true", help="footsteps only (no Fig. 3)")
+    parser = ArgumentParser(__doc__)
+    parser.add_argument("--out", type=output_dir, default=Path("docs"), metavar="FOLDER",
+                        help="folder for footsteps.png and fig3_turn90.png")
+    parser.add_argument("--no-plan", action="store_true",
+                        help="footsteps only (no Fig. 3, no planning)")
     args = parser.parse_args(argv)
+    from _hrp2 import hrp2_planner_arguments
+    from envs import robot
+    from planner.admm import ConsensusPlanner
+    from planner.plots import com_xy_figure, footsteps_figure
+    from tests.test_walk_physics import TURNING_WALKS
     gaits = {}
     for name, params in TURNING_WALKS.items():
         planner = ConsensusPlanner(**hrp2_planner_arguments(), gait=params)  # the gait as planned

@@ -245,7 +245,7 @@ def test_plan_script_writes_nothing_on_failure(tmp_path, monkeypatch):
     failing = PlannerSettings(wholebody=dataclasses.replace(WholeBodySettings(), max_iterations=1))
     monkeypatch.setattr(plan_script, "PlannerSettings", lambda admm: dataclasses.replace(failing, admm=admm))
     out = tmp_path / "walk.npz"
-    assert plan_script.main(["--out", str(out), "--max-iters", "2"]) == 1
+    assert plan_script.main(["--out", str(out), "--max-admm-iterations", "2"]) == 1
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []
     # and a bad parameter is a clear error, before any solve

@@ -301,17 +301,17 @@ def _distribution_file(tmp_path: Path, overrides: dict) -> str:
 
 
 BAD_SETTINGS = [
-    (["--max-admm-iterations", "0"], "max_admm_iterations"),
-    (["--max-admm-iterations", "-3"], "max_admm_iterations"),
+    (["--max-admm-iterations", "0"], "argument --max-admm-iterations"),
+    (["--max-admm-iterations", "-3"], "argument --max-admm-iterations"),
     (["--dataset-id", "notversioned"], "'notversioned' has no version"),
     (["--dataset-id", "../../escape-v0"], "'../../escape-v0'"),
     (["--dataset-id", "hrp2walk/admm expert-v0"], "is not a Minari dataset id"),
-    (["--walks", "0"], "n_walks"),
-    (["--episodes", "0"], "episodes_per_walk"),
+    (["--walks", "0"], "argument --walks"),
+    (["--episodes", "0"], "argument --episodes"),
     (["--workers", "0"], "workers"),
-    (["--noise-std", "nan"], "noise_std"),
-    (["--reset-noise", "-0.1"], "reset_noise_scale"),
-    (["--random-start", "1.5"], "random_start"),
+    (["--noise-std", "nan"], "argument --noise-std"),
+    (["--reset-noise", "-0.1"], "argument --reset-noise"),
+    (["--random-start", "1.5"], "argument --random-start"),
     (["--ray-address", "127.0.0.1:1"], "--ray-address '127.0.0.1:1' needs --backend ray"),
     (["--backend", "ray", "--ray-address", "head-without-port"], "--ray-address"),
     ([], "'step_length'"),  # with a distribution of inverted range (below)

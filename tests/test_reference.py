@@ -115,15 +115,66 @@ def test_wrong_shapes_are_refused():
                             "wrenches": np.zeros((3, 2, 6))})
 
 
-def test_a_reference_planned_without_robot_meta_says_how_to_fix_it(tmp_path):
-    """A plan made without ``robot_meta`` records no robot: loading it for the env's robot names
-    that cause and the fix (``robot_meta=`` or scripts/plan.py), not an opaque None SHA-256."""
+def test_a_reference_that_records_no_robot_says_how_to_fix_it(tmp_path):
+    """A walk whose meta names no robot (neither fingerprint nor file) cannot be checked: loading
+    it for the env's robot names that cause and the fix, not an opaque None SHA-256."""
     reference = make_reference()
     reference.meta["robot"] = {}
     path = reference.save(tmp_path / "walk.npz")
-    with pytest.raises(ReferenceFileError, match="records no robot.*robot_meta=.*scripts/plan.py"):
-        WalkingReference.load(path, robot_sha256=robot.robot_sha256())
+    with pytest.raises(ReferenceFileError, match="records no robot.*scripts/plan.py.*planner_arguments"):
+        WalkingReference.load(path, **robot.robot_identity())
     assert WalkingReference.load(path).robot_sha256 is None  # still readable without a robot check
+
+
+def test_a_plan_knows_its_robot_from_the_model_alone(tmp_path):
+    """plan_walk given only the Pinocchio model (no robot_meta) records the model's
+    fingerprint; the env accepts the walk for its own robot and refuses it, naming the cause,
+    once the fingerprint is another model's (1 g more on one body)."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401 (registers HRP2Walk-v0)
+    from planner.admm import ADMMSettings, PlannerSettings, plan_walk
+    from planner.gait import GaitParameters
+    from planner.model_identity import model_fingerprint
+    arguments = robot.planner_arguments()
+    del arguments["robot_meta"]
+    result = plan_walk(**arguments, gait=GaitParameters(n_steps=1, step_length=0.2),
+                       settings=PlannerSettings(admm=ADMMSettings(max_iterations=2)))
+    assert result.reference.meta["robot"] == {"model_fingerprint": model_fingerprint(arguments["model"])}
+    path = result.reference.save(tmp_path / "walk.npz")
+    env = gym.make("HRP2Walk-v0", reference=str(path))
+    env.close()
+    heavier = robot.load_pinocchio_model()
+    heavier.inertias[2].mass += 1e-3
+    result.reference.meta["robot"] = {"model_fingerprint": model_fingerprint(heavier)}
+    other = result.reference.save(tmp_path / "other.npz")
+    with pytest.raises(ReferenceFileError, match="another robot model"):
+        gym.make("HRP2Walk-v0", reference=str(other))
+    with pytest.raises(ReferenceFileError, match="another robot model"):
+        gym.make("HRP2Walk-v0", reference=result.reference)
+
+
+def test_model_fingerprint_changes_with_the_physics_and_not_with_the_name():
+    """The same file loaded twice has one fingerprint; a mass off by 1e-12 kg, a joint limit, a
+    body's CoM or a frame's placement each make another; the model's name does not."""
+    from planner.model_identity import model_fingerprint
+    reference = model_fingerprint(robot.load_pinocchio_model())
+    assert model_fingerprint(robot.load_pinocchio_model()) == reference
+    renamed = robot.load_pinocchio_model()
+    renamed.name = "another name"
+    assert model_fingerprint(renamed) == reference
+    edits = {
+        "mass": lambda m: setattr(m.inertias[3], "mass", m.inertias[3].mass + 1e-12),
+        "limit": lambda m: m.upperPositionLimit.__setitem__(10, m.upperPositionLimit[10] + 1e-6),
+        "com": lambda m: setattr(m.inertias[4], "lever", m.inertias[4].lever + np.array([0, 0, 1e-9])),
+        "frame": lambda m: setattr(m.frames[m.getFrameId(robot.SOLE_FRAMES[0])], "placement",
+                                   m.frames[m.getFrameId(robot.SOLE_FRAMES[0])].placement
+                                   * __import__("pinocchio").SE3(np.eye(3), np.array([1e-6, 0, 0]))),
+    }
+    for name, edit in edits.items():
+        model = robot.load_pinocchio_model()
+        edit(model)
+        assert model_fingerprint(model) != reference, name
 
 
 def test_the_readme_planning_snippet_gives_a_walk_the_env_loads(tmp_path):

@@ -1,4 +1,4 @@
-"""Smoke tests of ``envs/rollout.py`` and the scripts ``demo.py``, ``audit.py`` and ``rollout.py``:
+"""Smoke tests of ``envs/rollout.py`` and the scripts ``plan.py``, ``demo.py``, ``audit.py`` and ``rollout.py``:
 each runs on a short walk at a low resolution, and its outputs are checked for content (files
 present, frame counts equal to the episode's length, JSON fields with plausible physical
 values), not only for existence.
@@ -90,10 +90,13 @@ def test_rollout_script_writes_video_plot_and_summary(standing_file, tmp_path, c
     _scripts()
     import rollout as rollout_script
     out = tmp_path / "out"
-    summary = rollout_script.main(["--reference", str(standing_file), "--out-dir", str(out),
+    summary = rollout_script.main(["--reference", str(standing_file), "--out", str(out),
                                    "--width", "64", "--height", "48"])
-    printed = json.loads(capsys.readouterr().out)
-    assert printed == summary
+    printed = capsys.readouterr().out
+    report, _, written = printed.rpartition("}\n")
+    assert json.loads(report + "}") == summary
+    # then what it wrote, one line a file
+    assert written.splitlines() == [f"wrote {out / 'expert_tracking.png'}", f"wrote {out / 'expert.mp4'}"]
     n = round(0.3 / 0.02)
     assert summary["steps"] == n and summary["truncated"] and not summary["terminated"]
     assert summary["duration_s"] == pytest.approx(0.3)
@@ -103,10 +106,43 @@ def test_rollout_script_writes_video_plot_and_summary(standing_file, tmp_path, c
     assert count == n + 1 and shape == (48, 64, 3)
     assert _png(summary["plot"]) and Path(summary["plot"]) == out / "expert_tracking.png"
     # without video: no MP4
-    summary = rollout_script.main(["--reference", str(standing_file), "--out-dir",
+    summary = rollout_script.main(["--reference", str(standing_file), "--out",
                                    str(tmp_path / "nv"), "--no-video"])
     capsys.readouterr()
     assert "video" not in summary and not (tmp_path / "nv" / "expert.mp4").exists()
+
+
+def test_plan_script_quiet_compare_runs_every_method_and_prints_only_what_it_wrote(
+        tmp_path, monkeypatch, capsys):
+    """A one-step walk, two ADMM iterations: ``--compare`` plans it with each of
+    ``planner.admm.METHODS`` once (its help names them), ``--quiet`` leaves only the lines of
+    the files written and the audit, and every file it names is there."""
+    _scripts()
+    import plan as plan_script
+    from planner.admm import METHODS, ConsensusPlanner
+    from planner.reference import WalkingReference
+    planned = []
+    original = ConsensusPlanner.plan
+
+    def recording(self, method, *args, **kwargs):
+        planned.append(method)
+        return original(self, method, *args, **kwargs)
+
+    monkeypatch.setattr(ConsensusPlanner, "plan", recording)
+    out, plots = tmp_path / "walk.npz", tmp_path / "figures"
+    assert plan_script.main(["--steps", "1", "--step-length", "0.2", "--max-admm-iterations", "2",
+                             "--out", str(out), "--plots", str(plots), "--compare", "--quiet"]) == 0
+    assert planned == list(METHODS)
+    lines = capsys.readouterr().out.splitlines()
+    figures = [plots / name for name in ("fig2_residual.png", "fig3_com_xy.png",
+                                         "fig4_residue_time.png", "methods_comparison.png")]
+    assert lines[0].startswith(f"wrote {out} (") and lines[1].startswith("audit (Pinocchio")
+    assert lines[2:] == [f"wrote {figure}" for figure in figures]
+    assert all(_png(figure) for figure in figures)
+    assert WalkingReference.load(out).meta["method"] == "admm"
+    help_text = plan_script.build_parser().format_help()
+    compare_help = help_text.split("\n  --compare", 1)[1].split("\n  --", 1)[0]
+    assert all(method in compare_help for method in METHODS)
 
 
 def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_path, capsys):
@@ -116,7 +152,9 @@ def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_pat
     path = default_reference_path()
     out = tmp_path / "audit.json"
     assert audit_script.main([str(path), "--json", str(out)]) == 0
-    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    *lines, wrote = capsys.readouterr().out.strip().splitlines()
+    assert wrote == f"wrote {out}"
+    line = json.loads(lines[-1])
     report = json.loads(out.read_text())[str(path)]
     assert line == {"reference": str(path), **report}
     assert set(report) == {f for f in WalkAudit.__dataclass_fields__}
@@ -130,8 +168,10 @@ def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_pat
     assert report["stored_com_error"] < 1e-6 and report["stored_momentum_error"] < 1e-4
     broken = tmp_path / "broken.npz"
     broken.write_bytes(path.read_bytes()[:1000])
-    assert audit_script.main([str(broken)]) == 2
-    assert "error:" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_info:
+        audit_script.main([str(broken)])
+    assert exit_info.value.code == 2
+    assert f"error: argument REFERENCE: walking reference {broken}" in capsys.readouterr().err
 
 
 @pytest.mark.slow
