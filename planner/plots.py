@@ -32,14 +32,24 @@ def _pyplot():
 
 
 def save_figure(fig, path: str | Path, dpi: int = 120) -> Path:
-    """Lay out ``fig``, write it to ``path`` as PNG (creating its folder) and close it."""
+    """Lay out ``fig``, write it to ``path`` as PNG (creating its folder; atomically: a
+    temporary file renamed, so an interrupted run leaves no half-written figure) and close it."""
+    import os
+
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")  # the suffix picks the format
+    try:
+        fig.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
     return path
 
 

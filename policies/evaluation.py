@@ -42,6 +42,14 @@ their defaults: 50-150 N for 0.1 s every 1-2 s); ``randomized_hard_push`` (pushe
 what ``scripts/evaluate.py --push-force 150 250`` runs: the expert itself survives ~160-340 N
 depending on the phase and direction, ``scripts/bench_push.py``).
 
+**Resumable** (``evaluate(..., episode_dir=...)``, :class:`EpisodeStore`): each finished
+episode is written atomically to its own JSON file as it ends, beside the settings it was run
+with (:func:`evaluation_settings`). A later call with the same settings reads the finished
+episodes back and runs only the others; since an episode's seed depends on its walk and index
+alone, the results equal an uninterrupted run's. A folder of other settings is refused
+(:class:`SettingsMismatch`), and Ctrl-C raises :class:`EvaluationInterrupted` carrying the
+results of the finished episodes, marked ``"partial": true``.
+
 **Walk families**: ``straight``, ``turning`` (the gait turns), ``sideways`` (it steps
 sideways and does not turn), from the reference's ``meta["gait"]``; a caller may name the
 family instead (e.g. ``out_of_distribution``).
@@ -49,12 +57,20 @@ family instead (e.g. ``out_of_distribution``).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
+import json
 import math
+import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+
+from policies.policy_file import PolicyFileError, check_spaces, load_ppo
 
 METRICS = ("success_rate", "completion_rate", "falls", "final_position_error_m",
            "final_heading_error_deg", "com_rms_m", "mean_return", "joint_error_rad",
@@ -148,11 +164,14 @@ class Controller:
     """A named controller: the env's action mode it acts in and, per episode, its policy.
 
     ``start(env, obs)`` is called after each reset and returns ``act(obs) -> action``.
+    ``sha256`` is the policy file's hash for a controller loaded from a file (None otherwise):
+    it identifies the policy among resumed evaluations (:class:`EpisodeStore`).
     """
 
     name: str
     action_mode: str
     start: Callable
+    sha256: str | None = None
 
 
 def _expert_start(env, obs):
@@ -177,10 +196,10 @@ def _stand_still_start(env, obs):
     return act
 
 
-def _model_controller(name: str, model) -> Controller:
+def _model_controller(name: str, model, sha256: str | None = None) -> Controller:
     def start(env, obs):
         return lambda o: model.predict(o, deterministic=True)[0]
-    return Controller(name, "torque", start)
+    return Controller(name, "torque", start, sha256)
 
 
 _BASELINE_CONTROLLERS = {
@@ -190,9 +209,40 @@ _BASELINE_CONTROLLERS = {
 }
 
 
-def load_policy(spec) -> Controller:
+class PolicyNotFoundError(PolicyFileError, FileNotFoundError):
+    """A policy that is neither a baseline's name nor an existing file."""
+
+
+def file_sha256(path: str | Path) -> str:
+    """The SHA-256 of a file's bytes (hex)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def env_spaces() -> tuple:
+    """``(observation_space, action_space)`` of ``HRP2WalkEnv`` in torque mode, the spaces a
+    policy file must have been trained for (they do not depend on the walk)."""
+    from envs.hrp2_walk import HRP2WalkEnv
+    env = HRP2WalkEnv()
+    try:
+        return env.observation_space, env.action_space
+    finally:
+        env.close()
+
+
+def load_policy(spec, observation_space=None, action_space=None) -> Controller:
     """A :class:`Controller` for a baseline name (:data:`BASELINES`), a path to an SB3 PPO zip,
-    an already loaded SB3 model, or a :class:`Controller`."""
+    an already loaded SB3 model, or a :class:`Controller`.
+
+    A zip is checked before it is used (:func:`policies.policy_file.load_ppo`): that it is an
+    SB3 model and that its spaces are ``observation_space`` and ``action_space`` (default: the
+    env's, :func:`env_spaces`). Raises :class:`PolicyFileError` naming the file and what is
+    wrong (:class:`PolicyNotFoundError`, also a ``FileNotFoundError``, for a missing one).
+    """
     if isinstance(spec, Controller):
         return spec
     if isinstance(spec, str) and spec in _BASELINE_CONTROLLERS:
@@ -200,11 +250,14 @@ def load_policy(spec) -> Controller:
     if isinstance(spec, (str, Path)):
         path = Path(spec)
         if not path.exists():
-            raise FileNotFoundError(f"policy {path} does not exist (give a PPO .zip or one of "
-                                    f"{BASELINES})")
-        from stable_baselines3 import PPO
+            raise PolicyNotFoundError(f"policy {path} does not exist (give a PPO .zip or one of "
+                                      f"{', '.join(BASELINES)})")
+        model = load_ppo(path)  # the format first: a wrong file fails before any env is built
+        if observation_space is None and action_space is None:
+            observation_space, action_space = env_spaces()
+        check_spaces(path, model, observation_space, action_space)
         name = path.parent.name if path.stem == "model" else path.stem  # runs/NAME/model.zip
-        return _model_controller(name, PPO.load(str(path), device="cpu"))
+        return _model_controller(name, model, file_sha256(path))
     if hasattr(spec, "predict"):
         return _model_controller(type(spec).__name__, spec)
     raise ValueError(f"policy must be one of {BASELINES}, a PPO .zip path, an SB3 model or a "
@@ -279,17 +332,231 @@ def summarise(episodes: Sequence[dict]) -> dict:
             "duration_s": mean("duration_s")}
 
 
+def load_references(references: Sequence[str | Path]) -> list:
+    """The :class:`planner.reference.WalkingReference` of each path, checked as the env checks
+    them (made for the installed robot, arrays of this robot's shapes). Raises
+    ``ReferenceFileError`` naming the first bad file."""
+    from envs.reference_checks import check_reference
+    from envs.robot import robot_identity
+    from planner.reference import ReferenceFileError, WalkingReference
+    identity, loaded = robot_identity(), []
+    for path in references:
+        try:
+            reference = WalkingReference.load(path, **identity)
+        except ReferenceFileError:
+            raise
+        except Exception as exc:  # noqa: BLE001  (a malformed array the loader chokes on)
+            raise ReferenceFileError(f"walking reference {path} is malformed: {exc}") from exc
+        check_reference(reference, str(path))
+        loaded.append(reference)
+    return loaded
+
+
+def walk_names(references: Sequence[str | Path]) -> list[str]:
+    """One name per walk for its episode files: the file's stem, prefixed by the walk's index
+    where two walks share a stem."""
+    stems = [Path(r).stem for r in references]
+    if len(set(stems)) == len(stems):
+        return stems
+    return [f"{w:03d}_{stem}" for w, stem in enumerate(stems)]
+
+
+def episode_seed(seed: int, walk: int, episode: int) -> int:
+    """The reset seed of episode ``episode`` of walk ``walk`` (its index in the references):
+    fixed by the pair, whatever order the episodes are run or resumed in."""
+    return seed + 1000 * walk + episode
+
+
+def _resolve_families(loaded: Sequence, references: Sequence[str | Path],
+                      families: Mapping[str, str] | str | None) -> list[str]:
+    out = []
+    for ref, reference in zip(references, loaded):
+        if isinstance(families, str):
+            out.append(families)
+        elif families is not None and str(ref) in families:
+            out.append(families[str(ref)])
+        else:
+            out.append(walk_family(reference))
+    return out
+
+
+def _jsonable(value):
+    """``value`` as it reads back from JSON (dataclasses as dicts, tuples as lists)."""
+    def default(obj):
+        if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+            return dataclasses.asdict(obj)
+        if isinstance(obj, np.generic):
+            return obj.item()
+        if isinstance(obj, np.ndarray):
+            return obj.tolist()
+        return repr(obj)
+    return json.loads(json.dumps(value, default=default, sort_keys=True))
+
+
+def _env_keywords(controller: Controller, condition: str, env_kwargs: dict | None) -> dict:
+    return {"expert_solver": {"time_limit": 1e6}, **CONDITIONS[condition], **(env_kwargs or {}),
+            "action_mode": controller.action_mode}
+
+
+def _check_arguments(episodes, references, condition) -> None:
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if not references:
+        raise ValueError("no references to evaluate on")
+    if condition not in CONDITIONS:
+        raise ValueError(f"unknown condition {condition!r}; expected one of {tuple(CONDITIONS)}")
+
+
+def evaluation_settings(policy, references: Sequence[str | Path], episodes: int = 1, seed: int = 0,
+                        condition: str = "nominal", env_kwargs: dict | None = None,
+                        families: Mapping[str, str] | str | None = None,
+                        criteria: SuccessCriteria = SuccessCriteria(), video: bool = False) -> dict:
+    """What an evaluation's results depend on, as JSON: the policy (name, and its file's
+    SHA-256), the env's keywords, the episode count and seed, each walk (name and the file's
+    SHA-256) and family, the success criteria, and whether the first episodes are filmed.
+
+    :func:`evaluate` records it beside its episode files and resumes only an evaluation whose
+    settings are these (:class:`EpisodeStore`). A policy given as an SB3 model or a
+    :class:`Controller` is known by its name alone.
+    """
+    _check_arguments(episodes, references, condition)
+    controller = load_policy(policy)
+    loaded = load_references(references)
+    return _settings(controller, references, loaded, episodes, seed, condition, env_kwargs,
+                     _resolve_families(loaded, references, families), criteria, video)
+
+
+def _settings(controller, references, loaded, episodes, seed, condition, env_kwargs, families,
+              criteria, video) -> dict:
+    return _jsonable({
+        "policy": controller.name, "policy_sha256": controller.sha256, "condition": condition,
+        "env_kwargs": _env_keywords(controller, condition, env_kwargs), "episodes": episodes,
+        "seed": seed, "walks": [[name, file_sha256(ref)] for name, ref in
+                                zip(walk_names(references), references)],
+        "families": families, "criteria": dataclasses.asdict(criteria), "video": bool(video)})
+
+
+class SettingsMismatch(ValueError):
+    """A folder of episodes that were run with other settings than the evaluation asked for.
+
+    ``differences`` maps each differing key of :func:`evaluation_settings` to ``(recorded,
+    asked)``."""
+
+    def __init__(self, folder: Path, differences: dict):
+        self.folder, self.differences = folder, differences
+        shown = {k: v for k, v in differences.items()  # the condition names its env keywords
+                 if not (k == "env_kwargs" and "condition" in differences)}
+        parts = "; ".join(f"{key}: {_brief(key, a)} there, {_brief(key, b)} here"
+                          for key, (a, b) in shown.items())
+        super().__init__(f"{folder} holds episodes run with other settings ({parts})")
+
+
+def _brief(key: str, value) -> str:
+    if key == "walks" and isinstance(value, list):
+        return f"{len(value)} walks ({', '.join(str(w[0]) for w in value[:4])}" + (
+            ", ...)" if len(value) > 4 else ")")
+    if key == "policy_sha256" and isinstance(value, str):
+        return f"file SHA-256 {value[:12]}..."
+    text = json.dumps(value, sort_keys=True)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def write_json(path: str | Path, value) -> Path:
+    """Write ``value`` as indented JSON to ``path`` atomically: a temporary file beside it,
+    flushed to disk, then renamed over it, so an interrupted write leaves the old file or the
+    new one, never half of one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as f:
+            f.write(json.dumps(value, indent=2) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+class EpisodeStore:
+    """The finished episodes of one evaluation in a folder: ``<walk>__<seed>.json`` each,
+    written atomically as each episode ends, and ``settings.json``, the
+    :func:`evaluation_settings` they were run with.
+
+    Nothing is created until the first episode is saved. Opening a folder whose recorded
+    settings differ from ``settings`` raises :class:`SettingsMismatch`, so that episodes of
+    another policy, condition, episode count or set of walks are never mixed into one result.
+    """
+
+    SETTINGS = "settings.json"
+
+    def __init__(self, folder: str | Path, settings: dict):
+        self.folder = Path(folder)
+        self.settings = _jsonable(settings)
+        recorded = self.recorded_settings()
+        if recorded is not None and recorded != self.settings:
+            keys = sorted(set(recorded) | set(self.settings))
+            raise SettingsMismatch(self.folder, {k: (recorded.get(k), self.settings.get(k))
+                                                 for k in keys
+                                                 if recorded.get(k) != self.settings.get(k)})
+
+    def recorded_settings(self) -> dict | None:
+        """The settings recorded in the folder (None where it holds none)."""
+        path = self.folder / self.SETTINGS
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{path} is unreadable ({exc}); delete {self.folder} to evaluate "
+                             "anew") from None
+
+    def path(self, name: str) -> Path:
+        return self.folder / f"{name}.json"
+
+    def load(self, name: str) -> dict | None:
+        """The episode saved as ``name`` (None where there is none)."""
+        path = self.path(name)
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"episode file {path} is unreadable ({exc}); delete it to run "
+                             "that episode again") from None
+
+    def save(self, name: str, result: dict) -> Path:
+        """Write one finished episode (and, with the first, the settings)."""
+        if not (self.folder / self.SETTINGS).is_file():
+            write_json(self.folder / self.SETTINGS, self.settings)
+        return write_json(self.path(name), result)
+
+
+class EvaluationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`evaluate`; ``partial`` holds the results of the episodes that
+    finished (``"partial": True``, ``episodes_done``, ``episodes_planned``)."""
+
+    def __init__(self, partial: dict):
+        super().__init__(f"evaluation interrupted after {partial['episodes_done']} of "
+                         f"{partial['episodes_planned']} episodes")
+        self.partial = partial
+
+
 def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: int = 0,
              condition: str = "nominal", env_kwargs: dict | None = None,
              families: Mapping[str, str] | str | None = None,
              criteria: SuccessCriteria = SuccessCriteria(),
-             video_dir: str | Path | None = None, progress: bool = False) -> dict:
+             video_dir: str | Path | None = None, progress: bool = False,
+             episode_dir: str | Path | None = None, run_missing: bool = True) -> dict:
     """Results ``{"policy", "condition", "summary", "families", "walks": [...]}``.
 
     Args:
         policy: a baseline name (:data:`BASELINES`), a PPO zip path, an SB3 model or a
             :class:`Controller`.
-        references: the walks (``.npz``), each evaluated ``episodes`` times.
+        references: the walks (``.npz``), each evaluated ``episodes`` times; episode ``e`` of
+            walk ``w`` is reset with :func:`episode_seed` ``(seed, w, e)``.
         condition: a key of :data:`CONDITIONS` (nominal, randomized, randomized_push).
         env_kwargs: more ``HRP2WalkEnv`` keywords. By default the expert's QP has no
             wall-clock limit (``expert_solver={"time_limit": 1e6}``, only its iteration caps,
@@ -297,58 +564,133 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
         families: one family name for every walk, or ``{reference path: family}``; walks not
             named get :func:`walk_family`.
         video_dir: write the first episode of each walk as ``<walk>.mp4`` there (None: none).
+        episode_dir: a folder (:class:`EpisodeStore`) where each finished episode is written
+            as it ends and from which the episodes already there are read back, not run
+            again: an interrupted evaluation resumes, and its results equal an uninterrupted
+            one's. Raises :class:`SettingsMismatch` if the folder holds another evaluation's.
+        run_missing: False reads back what ``episode_dir`` holds and runs nothing (results
+            marked partial where episodes are missing).
+
+    Ctrl-C raises :class:`EvaluationInterrupted` with the results of the finished episodes.
+    Results of an evaluation missing episodes carry ``"partial": True``, ``episodes_done``
+    and ``episodes_planned``, and summarise the finished ones.
     """
     from envs.hrp2_walk import HRP2WalkEnv
     from envs.rollout import write_video
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if not references:
-        raise ValueError("no references to evaluate on")
-    if condition not in CONDITIONS:
-        raise ValueError(f"unknown condition {condition!r}; expected one of {tuple(CONDITIONS)}")
+    _check_arguments(episodes, references, condition)
     controller = load_policy(policy)
-    kwargs = {"expert_solver": {"time_limit": 1e6}, **CONDITIONS[condition], **(env_kwargs or {}),
-              "action_mode": controller.action_mode}
-    walks, all_eps, by_family = [], [], {}
-    items = list(enumerate(references))
+    loaded = load_references(references)
+    walk_families = _resolve_families(loaded, references, families)
+    names = walk_names(references)
+    store = None
+    if episode_dir is not None:
+        store = EpisodeStore(episode_dir, _settings(
+            controller, references, loaded, episodes, seed, condition, env_kwargs, walk_families,
+            criteria, video_dir is not None))
+    kwargs = _env_keywords(controller, condition, env_kwargs)
+    keys = {(w, e): f"{names[w]}__{episode_seed(seed, w, e)}"
+            for w in range(len(references)) for e in range(episodes)}
+    done: dict[tuple[int, int], dict] = {}
+    if store is not None:
+        done = {key: result for key, name in keys.items()
+                if (result := store.load(name)) is not None}
+
+    def results() -> dict:
+        return _assemble(controller.name, condition, seed, episodes, criteria, references,
+                         walk_families, done)
+
+    if not run_missing:
+        return results()
+    bar = None
     if progress:
         from tqdm import tqdm
-        items = tqdm(items, desc=f"evaluate {controller.name} ({condition})")
-    for w, ref in items:
-        env = HRP2WalkEnv(reference=str(ref), render_mode="rgb_array" if video_dir is not None
-                          else None, **kwargs)
-        if isinstance(families, str):
-            family = families
-        elif families is not None and str(ref) in families:
-            family = families[str(ref)]
-        else:
-            family = walk_family(env.unwrapped.reference)
-        eps = []
-        for e in range(episodes):
-            result, frames = run_episode(env, controller, seed + 1000 * w + e, criteria,
-                                         record_frames=video_dir is not None and e == 0)
-            if frames:
-                result["video"] = str(write_video(frames, Path(video_dir) / f"{Path(ref).stem}.mp4",
-                                                  fps=env.metadata["render_fps"]))
-            eps.append(result)
-        env.close()
+        if done:
+            print(f"resuming: {len(done)} of {len(keys)} episodes of {controller.name} read back "
+                  f"from {episode_dir}", file=sys.stderr, flush=True)
+        bar = tqdm(total=len(keys), initial=len(done),
+                   desc=f"evaluate {controller.name} ({condition})")
+    try:
+        for w, ref in enumerate(references):
+            missing = [e for e in range(episodes) if (w, e) not in done]
+            if not missing:
+                continue
+            env = HRP2WalkEnv(reference=loaded[w], render_mode="rgb_array" if video_dir is not None
+                              else None, **kwargs)
+            try:
+                for e in missing:
+                    film = video_dir is not None and e == 0
+                    result, frames = run_episode(env, controller, episode_seed(seed, w, e),
+                                                 criteria, record_frames=film)
+                    if frames:
+                        result["video"] = str(_write_video_atomic(
+                            write_video, frames, Path(video_dir) / f"{Path(ref).stem}.mp4",
+                            env.metadata["render_fps"]))
+                    if store is not None:
+                        store.save(keys[(w, e)], result)
+                    done[(w, e)] = result
+                    if bar is not None:
+                        bar.update(1)
+            finally:
+                env.close()
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        raise EvaluationInterrupted(results()) from None
+    if bar is not None:
+        bar.close()
+    return results()
+
+
+def _write_video_atomic(write_video, frames, path: Path, fps: float) -> Path:
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")  # the suffix picks the format
+    try:
+        write_video(frames, tmp, fps=fps)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _assemble(name, condition, seed, episodes, criteria, references, walk_families,
+              done: Mapping[tuple[int, int], dict]) -> dict:
+    """The results of the finished episodes ``done`` (``{(walk, episode): result}``), walks
+    and episodes in their planned order; marked partial where some are missing."""
+    walks, all_eps, by_family = [], [], {}
+    for w, (ref, family) in enumerate(zip(references, walk_families)):
+        eps = [done[(w, e)] for e in range(episodes) if (w, e) in done]
+        if not eps:
+            continue
         walks.append({"reference": str(ref), "family": family, "summary": summarise(eps),
                       "episodes": eps})
         by_family.setdefault(family, []).extend(eps)
         all_eps += eps
-    return {"policy": controller.name, "condition": condition, "seed": seed,
-            "episodes_per_walk": episodes,
-            "criteria": {"position_tolerance_m": criteria.position_tolerance_m,
-                         "heading_tolerance_deg": criteria.heading_tolerance_deg},
-            "summary": summarise(all_eps),
-            "families": {f: summarise(eps) for f, eps in by_family.items()},
-            "walks": walks}
+    out = {"policy": name, "condition": condition, "seed": seed,
+           "episodes_per_walk": episodes,
+           "criteria": {"position_tolerance_m": criteria.position_tolerance_m,
+                        "heading_tolerance_deg": criteria.heading_tolerance_deg},
+           "summary": summarise(all_eps) if all_eps else None,
+           "families": {f: summarise(eps) for f, eps in by_family.items()},
+           "walks": walks}
+    planned = len(references) * episodes
+    if len(all_eps) < planned:
+        out.update(partial=True, episodes_done=len(all_eps), episodes_planned=planned)
+    return out
 
 
 def _percent(summary: dict) -> str:
     low, high = summary["success_ci95"]
     return (f"{100 * summary['success_rate']:.0f} % ({summary['success_count']}/"
             f"{summary['episodes']}; {100 * low:.0f}-{100 * high:.0f} %)")
+
+
+def summary_line(results: dict) -> str:
+    """One line of an evaluation's results: policy, condition, success with its count and
+    Wilson 95 % interval, survival, falls and the mean final base error."""
+    s = results["summary"]
+    return (f"{results['policy']} ({results.get('condition', 'nominal')}): success "
+            f"{_percent(s)}, survival {100 * s['completion_rate']:.0f} %, falls {s['falls']}, "
+            f"final base error {100 * s['final_position_error_m']:.1f} cm")
 
 
 def markdown_table(results: Sequence[dict]) -> str:
@@ -372,16 +714,25 @@ def markdown_table(results: Sequence[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_results(results: Sequence[dict], path: str | Path) -> Path:
-    """PNG: success rate and final base error per walk, one bar group per policy."""
+def per_walk_figure(results: Sequence[dict]):
+    """The matplotlib figure of :func:`plot_results`: success rate and final base error per
+    walk, one bar group per policy.
+
+    One tick per walk, labelled with the walk's name (its file's stem; rotated where names are
+    long or many); results over different walks share the ticks of the walks they have.
+    """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from planner.plots import save_figure
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    n = len(results)
+    names: list[str] = []
+    for r in results:
+        names += [n for n in (Path(w["reference"]).stem for w in r["walks"]) if n not in names]
+    index = {name: i for i, name in enumerate(names)}
+    fig, axes = plt.subplots(1, 2, figsize=(max(12.0, 0.5 * len(names) + 4.0), 4.5))
+    n = max(len(results), 1)
     for i, r in enumerate(results):
-        x = np.arange(len(r["walks"])) + (i - (n - 1) / 2) * 0.8 / max(n, 1)
+        x = np.array([index[Path(w["reference"]).stem] for w in r["walks"]], dtype=float)
+        x += (i - (n - 1) / 2) * 0.8 / n
         label = f"{r['policy']} ({r.get('condition', 'nominal')})"
         axes[0].bar(x, [w["summary"]["success_rate"] for w in r["walks"]], 0.8 / n, label=label)
         axes[1].bar(x, [100 * w["summary"]["final_position_error_m"] for w in r["walks"]],
@@ -390,12 +741,25 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
     axes[1].set_ylabel("final base error [cm]")
     axes[1].axhline(100 * SuccessCriteria().position_tolerance_m, color="k", ls=":", lw=1,
                     label="success tolerance")
+    rotate = len(names) > 6 or max((len(s) for s in names), default=0) > 10
     for ax in axes:
+        ax.set_xticks(np.arange(len(names)), names, rotation=45 if rotate else 0,
+                      ha="right" if rotate else "center", fontsize=8)
         ax.set_xlabel("walk")
         ax.legend(fontsize=8)
-    return save_figure(fig, path, dpi=100)
+    fig.tight_layout()
+    return fig
 
 
-__all__ = ["BASELINES", "CONDITIONS", "Controller", "FAMILIES", "METRICS", "SuccessCriteria",
-           "condition_name", "evaluate", "load_policy", "markdown_table", "plot_results", "run_episode",
-           "summarise", "walk_family", "wilson_interval"]
+def plot_results(results: Sequence[dict], path: str | Path) -> Path:
+    """Write :func:`per_walk_figure` to ``path`` (PNG, atomically: a temporary file renamed)."""
+    from planner.plots import save_figure
+    return save_figure(per_walk_figure(results), path, dpi=100)
+
+
+__all__ = ["BASELINES", "CONDITIONS", "Controller", "EpisodeStore", "EvaluationInterrupted",
+           "FAMILIES", "METRICS", "PolicyFileError", "PolicyNotFoundError", "SettingsMismatch",
+           "SuccessCriteria", "condition_name", "env_spaces", "episode_seed", "evaluate",
+           "evaluation_settings", "file_sha256", "load_policy", "load_references",
+           "markdown_table", "per_walk_figure", "plot_results", "run_episode", "summarise",
+           "summary_line", "walk_family", "walk_names", "wilson_interval", "write_json"]

@@ -23,6 +23,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from _cli import (EXIT_BAD_ARGUMENT, ArgumentParser, existing_dir, fail,  # noqa: E402
+                  output_file)
+
 from policies.evaluation import FAMILIES, wilson_interval  # noqa: E402
 
 
@@ -78,34 +81,82 @@ def plot_seeds(groups: list[tuple[str, list[dict]]], path: Path, title: str) -> 
     ax.legend(fontsize=7, bbox_to_anchor=(1.01, 1.0), loc="upper left")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")  # the suffix picks the format
+    try:
+        fig.savefig(tmp, dpi=100)
+        tmp.replace(path)
+    finally:
+        plt.close(fig)
     return path
 
 
-def main(argv=None) -> str:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+class BadInput(SystemExit):
+    """Exit status 2 (a bad argument) whose text is its one-line message, printed before it
+    is raised."""
+
+    def __init__(self, prog: str, message: str):
+        fail(prog, message, EXIT_BAD_ARGUMENT)
+        super().__init__(EXIT_BAD_ARGUMENT)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(__doc__, prog=Path(__file__).name)
     parser.add_argument("--method", nargs=2, action="append", default=[], metavar=("NAME", "GLOB"),
-                        help="a method and the glob of its seeds' results.json")
-    parser.add_argument("--baselines", type=Path, action="append", default=[],
-                        help="an evaluate.py --baselines output folder")
-    parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--plot", type=Path, default=None, help="bar chart (PNG) of the table")
+                        help="a method's name and the glob of its seeds' results.json "
+                             "(repeatable; quote the glob)")
+    parser.add_argument("--baselines", type=existing_dir, action="append", default=[],
+                        help="an evaluate.py --baselines output folder (repeatable)")
+    parser.add_argument("--out", type=output_file(".md"), default=None,
+                        help="write the markdown table to this file (it is printed either way)")
+    parser.add_argument("--plot", type=output_file(".png"), default=None,
+                        help="bar chart (PNG) of the table")
+    return parser
+
+
+def _read_results(prog: str, flag: str, path: Path) -> dict:
+    """A results.json of evaluate.py, refused (exit 2, naming the flag and the file) unless
+    it is one of a finished run."""
+    try:
+        r = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise BadInput(prog, f"argument {flag}: {path} is not JSON ({exc})") from None
+    missing = [k for k in ("policy", "condition", "summary", "families")
+               if not isinstance(r, dict) or k not in r]
+    if missing:
+        raise BadInput(prog, f"argument {flag}: {path} is not a results.json of evaluate.py "
+                             f"(it has no {', '.join(missing)})")
+    if r.get("partial") or r["summary"] is None:
+        raise BadInput(prog, f"argument {flag}: {path} holds the partial results of an "
+                             "interrupted evaluate.py run; finish that run first")
+    return r
+
+
+def main(argv=None) -> str:
+    parser = build_parser()
     args = parser.parse_args(argv)
-    groups: list[tuple[str, list[dict]]] = []
+    prog = parser.prog
+    for name, _ in args.method:
+        if not name.strip():
+            parser.error("argument --method: NAME must not be empty")
     if not args.method and not args.baselines:
-        raise SystemExit("give at least one --method or --baselines")
+        raise BadInput(prog, "give at least one --method or --baselines")
+    groups: list[tuple[str, list[dict]]] = []
     families = (*FAMILIES, "all")
     lines = ["| policy | condition | family | success per seed | mean | min | pooled (95 % CI) |",
              "|---|---|---|---|---|---|---|"]
     conditions = set()
     for folder in args.baselines:
         files = [folder / "results.json", *sorted((folder / "baselines").glob("*.json"))]
+        if not files[0].is_file():
+            raise BadInput(prog, f"argument --baselines: {files[0]} not found (give the --out "
+                                 "folder of an evaluate.py --baselines run)")
         seen = set()
         for f in files:
-            if not f.is_file():
-                raise SystemExit(f"{f} not found")
-            r = json.loads(f.read_text())
+            r = _read_results(prog, "--baselines", f)
             if r["policy"] in seen:
                 continue
             seen.add(r["policy"])
@@ -115,21 +166,29 @@ def main(argv=None) -> str:
     for name, pattern in args.method:
         paths = sorted(glob.glob(pattern))
         if not paths:
-            raise SystemExit(f"--method {name}: no file matches {pattern!r}")
-        results = [json.loads(Path(p).read_text()) for p in paths]
+            raise BadInput(prog, f"argument --method: {name}: no file matches {pattern!r}")
+        results = [_read_results(prog, "--method", Path(p)) for p in paths]
         conditions |= {r["condition"] for r in results}
         groups.append((name, results))
         lines += seed_rows(f"{name} ({len(results)} seed{'s' if len(results) != 1 else ''})",
                            results, families)
     if len(conditions) > 1:
-        raise SystemExit(f"results of different conditions: {sorted(conditions)}")
+        raise BadInput(prog, f"argument --method/--baselines: results of different conditions: "
+                             f"{sorted(conditions)}; tabulate one condition at a time")
     table = "\n".join(lines) + "\n"
+    print(table, end="")
+    written = []
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(table)
+        tmp = args.out.with_name(f".{args.out.name}.tmp")
+        tmp.write_text(table)
+        tmp.replace(args.out)
+        written.append(args.out)
     if args.plot is not None:
-        plot_seeds(groups, args.plot, f"success on the shipped suites, {sorted(conditions)[0]}")
-    print(table, end="")
+        written.append(plot_seeds(groups, args.plot,
+                                  f"success on the shipped suites, {sorted(conditions)[0]}"))
+    if written:
+        print("wrote", ", ".join(map(str, written)))
     return table
 
 

@@ -1,61 +1,111 @@
 """Choose the policy to ship among training seeds, on validation walks only.
 
-    python scripts/select_policy.py --candidates runs/ppo_w0/model.zip runs/ppo_w1/model.zip \
+    python scripts/select_policy.py --candidates runs/ppo_w0/model.zip runs/ppo_w1/model.zip \\
         --references walks_whole/val --out out/selection.json --ship policies/pretrained/hrp2walk.zip
 
 Each candidate is evaluated on the same validation walks and reset seeds under each
 ``--conditions`` (default: randomised + pushes, then nominal); the best by
 ``policies.selection.validation_score`` is written to ``--out`` with every candidate's
-summaries and, with ``--ship``, copied there.
+summaries and, with ``--ship``, copied there. Every candidate file is checked (an SB3 PPO zip
+for this env's spaces) and every walk loaded before the first episode.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import shutil
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from policies.evaluation import CONDITIONS  # noqa: E402
+from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, nonnegative_int,  # noqa: E402
+                  output_file, positive_int)
+
+from policies.evaluation import (CONDITIONS, PolicyFileError, load_policy,  # noqa: E402
+                                 load_references, write_json)
 from policies.selection import select_best  # noqa: E402
 
 
-def main(argv=None) -> dict:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--candidates", type=Path, nargs="+", required=True,
-                        help="PPO zips (one per training seed or method)")
-    parser.add_argument("--references", type=Path, required=True,
-                        help="validation walks: a folder of .npz (never the evaluation walks)")
+def _walks(text: str) -> Path:
+    """A walking reference (.npz) or a folder of them, that exists."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{path} does not exist")
+    if path.is_file() and path.suffix != ".npz":
+        raise argparse.ArgumentTypeError(f"{path} is not a walking reference (.npz) nor a folder")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = ArgumentParser(__doc__, prog=Path(__file__).name)
+    parser.add_argument("--candidates", type=existing_file, nargs="+", required=True,
+                        metavar="ZIP", help="PPO zips (one per training seed or method)")
+    parser.add_argument("--references", type=_walks, required=True,
+                        help="validation walks: a folder of .npz or one .npz (never the "
+                             "evaluation walks)")
     parser.add_argument("--conditions", nargs="+", default=["randomized_push", "nominal"],
-                        choices=tuple(CONDITIONS))
-    parser.add_argument("--episodes", type=int, default=2)
-    parser.add_argument("--seed", type=int, default=500)
-    parser.add_argument("--workers", type=int, default=1, help="candidates evaluated in parallel")
-    parser.add_argument("--out", type=Path, required=True, help="selection JSON")
-    parser.add_argument("--ship", type=Path, default=None, help="copy the best zip here")
+                        choices=tuple(CONDITIONS),
+                        help="evaluation conditions, the first deciding the score, the others "
+                             "breaking ties (policies.selection.validation_score)")
+    parser.add_argument("--episodes", type=positive_int, default=2,
+                        help="episodes per walk and condition")
+    parser.add_argument("--seed", type=nonnegative_int, default=500,
+                        help="reset seed of the first episode (episode e of walk w: SEED + "
+                             "1000 w + e), the same for every candidate")
+    parser.add_argument("--workers", type=positive_int, default=1,
+                        help="candidates evaluated in parallel processes")
+    parser.add_argument("--out", type=output_file(".json"), required=True,
+                        help="the selection: every candidate's score and summaries, and the best")
+    parser.add_argument("--ship", type=output_file(".zip"), default=None,
+                        help="copy the best candidate's zip to this file")
+    return parser
+
+
+def main(argv=None) -> dict:
+    parser = build_parser()
     args = parser.parse_args(argv)
-    missing = [str(c) for c in args.candidates if not c.is_file()]
-    if missing:
-        raise SystemExit(f"candidate policies not found: {missing}")
-    references = (sorted(args.references.glob("*.npz")) if args.references.is_dir()
-                  else [args.references])
-    if not references:
-        raise SystemExit(f"--references {args.references} holds no .npz file")
-    result = select_best(args.candidates, references, args.conditions, args.episodes,
-                         args.seed, progress=args.workers == 1, workers=args.workers)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=2, default=float) + "\n")
+    if args.references.is_dir():
+        references = sorted(args.references.glob("*.npz"))
+        if not references:
+            parser.error(f"argument --references: {args.references} holds no .npz file")
+    else:
+        references = [args.references]
+    if args.ship is not None:
+        ship = args.ship.resolve()
+        if any(ship == c.resolve() for c in args.candidates):
+            parser.error(f"argument --ship: {args.ship} is one of the --candidates; it would be "
+                         "overwritten")
+    for candidate in args.candidates:
+        try:
+            load_policy(candidate)
+        except PolicyFileError as exc:
+            parser.error(f"argument --candidates: {exc}")
+    from planner.reference import ReferenceFileError
+    try:
+        load_references(references)
+    except ReferenceFileError as exc:
+        parser.error(f"argument --references: {exc}")
+    try:
+        result = select_best(args.candidates, references, args.conditions, args.episodes,
+                             args.seed, progress=args.workers == 1, workers=args.workers)
+    except KeyboardInterrupt:
+        print(f"{parser.prog}: interrupted before every candidate was evaluated; nothing "
+              "written (the selection is written at the end)", file=sys.stderr)
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    write_json(args.out, result)
+    written = [args.out]
     if args.ship is not None:
         args.ship.parent.mkdir(parents=True, exist_ok=True)
         tmp = args.ship.with_name(f".{args.ship.name}.tmp")
         shutil.copyfile(result["best"], tmp)
         tmp.replace(args.ship)
+        written.append(args.ship)
     for row in result["candidates"]:
         print(row["policy"], [round(x, 4) for x in row["score"]])
     print("best:", result["best"])
+    print("wrote", ", ".join(map(str, written)) + (f" (a copy of {result['best']})"
+                                                   if args.ship is not None else ""))
     return result
 
 

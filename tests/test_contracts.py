@@ -1408,8 +1408,9 @@ def test_evaluation_figure_plots_each_policys_rates_per_walk(tmp_path, monkeypat
 
     monkeypatch.setitem(planner.plots.__dict__, "_saved", planner.plots.save_figure)
     monkeypatch.setattr(planner.plots, "save_figure", keep)
-    results = [{"policy": name, "walks": [{"summary": {"success_rate": c, "final_position_error_m": r}}
-                                          for c, r in walks]}
+    results = [{"policy": name, "walks": [{"reference": f"walk_{w}",
+                                           "summary": {"success_rate": c, "final_position_error_m": r}}
+                                          for w, (c, r) in enumerate(walks)]}
                for name, walks in (("expert", [(1.0, 0.002), (0.5, 0.004), (0.25, 0.001)]),
                                    ("clone", [(0.75, 0.010), (0.0, 0.020), (1.0, 0.003)]))]
     path = plot_results(results, tmp_path / "fig" / "per_walk.png")
