@@ -1,6 +1,7 @@
-"""The HRP-2 lower-limb robot: its one MJCF file, its names, and both simulators' views of it.
+"""The default robot (the HRP-2 legs, ``envs.robots.HRP2_LEGS``) under module names, and the
+one tested place where states are converted between MuJoCo and Pinocchio (for every robot).
 
-Robot facts live here and in ``assets/hrp2_legs.xml``; everything else looks things up by name.
+Robot facts live in ``envs.robots`` and the MJCF files; everything else looks things up by name.
 
 Conventions (the one tested place where they are converted):
 
@@ -27,28 +28,29 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-ASSETS = Path(__file__).resolve().parent / "assets"
-ROBOT_XML = ASSETS / "hrp2_legs.xml"
+from envs.robots import FLOOR_GEOM, HRP2_LEGS
 
-BASE_BODY = "BODY"
-LEG_JOINTS = ("JOINT0", "JOINT1", "JOINT2", "JOINT3", "JOINT4", "JOINT5")
-"""hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
-JOINT_NAMES = tuple(f"RLEG_{j}" for j in LEG_JOINTS) + tuple(f"LLEG_{j}" for j in LEG_JOINTS)
-LEFT_SOLE = "LLEG_SOLE"
-RIGHT_SOLE = "RLEG_SOLE"
-SOLE_FRAMES = (LEFT_SOLE, RIGHT_SOLE)
+ROBOT = HRP2_LEGS
+"""The default robot, whose facts this module's names hold (other robots: ``envs.robots``)."""
+ASSETS = ROBOT.mjcf_path().parent
+ROBOT_XML = ROBOT.mjcf_path()
+
+BASE_BODY = ROBOT.base_body
+JOINT_NAMES = ROBOT.joint_names
+"""right leg then left leg: hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll."""
+LEFT_SOLE, RIGHT_SOLE = ROBOT.sole_frames
+SOLE_FRAMES = ROBOT.sole_frames
 """Sole frames (MuJoCo sites, Pinocchio frames), in the planner's order [left, right]."""
-SOLE_GEOMS = ("LLEG_sole", "RLEG_sole")
-LEG_GEOMS = (("LLEG_thigh", "LLEG_shank", "LLEG_ankle", "LLEG_sole"),
-             ("RLEG_thigh", "RLEG_shank", "RLEG_ankle", "RLEG_sole"))
+SOLE_GEOMS = ROBOT.sole_geoms
+LEG_GEOMS = ROBOT.leg_geoms
 """Each leg's collision geoms, [left, right]. MuJoCo collides every robot geom with the floor
 and one leg's geoms with the other leg's (contype/conaffinity, see ``assets/hrp2_legs.xml``);
 no other pair of the robot's geoms collides."""
-SOLE_HALF_SIZE = (0.115, 0.07)
+SOLE_HALF_SIZE = ROBOT.sole_half_size
 """Half length and half width of the rectangular sole [m]."""
-FLOOR_GEOM = "floor"
-HALF_SITTING = "half_sitting"
-NQ, NV, NJ = 19, 18, 12
+FLOOR_GEOM = FLOOR_GEOM
+HALF_SITTING = ROBOT.keyframe
+NQ, NV, NJ = ROBOT.nq, ROBOT.nv, ROBOT.nj
 
 
 def robot_sha256(path: Path = ROBOT_XML) -> str:
