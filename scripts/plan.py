@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Plan a walk of the HRP-2 legs with the ADMM consensus planner (or a baseline).
+"""Plan a walk of a robot (by default the HRP-2 legs) with the ADMM consensus planner (or a baseline).
 
     python scripts/plan.py --steps 3 --step-length 0.4 --out out/walk.npz --plots out/figures
+    python scripts/plan.py --robot g1_legs --out out/g1_walk.npz             # Unitree G1's legs
     python scripts/plan.py --steps 6 --turn 15 --out out/turn90.npz          # 90 deg to the left
     python scripts/plan.py --steps 4 --lateral 0.05 --out out/sideways.npz   # 0.2 m to the left
 
@@ -29,6 +30,8 @@ from _cli import (EXIT_BAD_ARGUMENT, EXIT_INTERRUPTED, ArgumentParser, fail,  # 
 from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
 from planner.errors import PlanningError  # noqa: E402
 from planner.gait import GaitParameters, validate  # noqa: E402
+
+from envs.robots import HRP2_LEGS, ROBOTS  # noqa: E402
 
 DEFAULT = GaitParameters()
 SCRIPT = "plan.py"
@@ -66,8 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step-length", type=nonnegative_float, default=DEFAULT.step_length,
                    metavar="M", help="swing-foot displacement of a full step [m] (first and last "
                                      "are halves)")
-    p.add_argument("--step-width", type=positive_float, default=DEFAULT.step_width, metavar="M",
-                   help="lateral spacing of the soles [m]")
+    p.add_argument("--robot", choices=sorted(ROBOTS), default=HRP2_LEGS.name,
+                   help="the robot (envs.robots); its gait defaults, e.g. --step-width, follow it")
+    p.add_argument("--step-width", type=positive_float, default=None, metavar="M",
+                   help="lateral spacing of the soles [m] (default: the robot's, 0.20 for the HRP-2 legs)")
     p.add_argument("--step-height", type=positive_float, default=DEFAULT.step_height, metavar="M",
                    help="swing-foot apex above the floor [m]")
     p.add_argument("--single-support", type=positive_float, default=DEFAULT.single_support,
@@ -130,24 +135,25 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     say = (lambda *a, **k: None) if args.quiet else print
     callback = None if args.quiet else print_iteration
-    gait = GaitParameters(n_steps=args.steps, step_length=args.step_length,
-                          step_width=args.step_width, step_height=args.step_height,
-                          single_support=args.single_support, double_support=args.double_support,
-                          dt=args.dt, turn=args.turn, lateral=args.lateral)
+    robot = ROBOTS[args.robot]
+    gait = robot.gait(n_steps=args.steps, step_length=args.step_length,
+                      step_width=args.step_width if args.step_width is not None else robot.step_width,
+                      step_height=args.step_height, single_support=args.single_support,
+                      double_support=args.double_support, dt=args.dt, turn=args.turn,
+                      lateral=args.lateral)
     written: list[Path] = []
     try:
         # the gait, then its fit to the robot (leg reach, sole clearance), before any solve
         validate(gait)
-        from _hrp2 import hrp2_planner_arguments
         settings = PlannerSettings(admm=ADMMSettings(max_iterations=args.max_admm_iterations,
                                                      dual_initialization=args.dual_init))
-        arguments = hrp2_planner_arguments()
+        arguments = robot.planner_arguments()
         planner = ConsensusPlanner(**arguments, gait=gait, settings=settings)
     except ValueError as exc:
         return fail(SCRIPT, name_flags(str(exc), GAIT_FLAGS), EXIT_BAD_ARGUMENT)
     try:
         say(f"planning {args.steps} steps of {args.step_length} m (turn {args.turn} deg, lateral "
-            f"{args.lateral} m a step) with {args.method}", flush=True)
+            f"{args.lateral} m a step) of the {robot.title} with {args.method}", flush=True)
         result = planner.plan(args.method, callback=callback)
         baselines = {}
         if args.compare:
@@ -159,10 +165,9 @@ def main(argv=None) -> int:
         written.append(path)
         print(f"wrote {path} ({result.wall_time:.2f} s of planning; "
               f"{result.reference.meta['stop_reason']})")
-        from envs import robot
         from planner.audit import audit
-        report = audit(arguments["model"], result.reference, robot.SOLE_FRAMES,
-                       ("RLEG_JOINT3", "LLEG_JOINT3"), sole_half_size=robot.SOLE_HALF_SIZE)
+        report = audit(arguments["model"], result.reference, robot.sole_frames,
+                       robot.knee_joints, sole_half_size=robot.sole_half_size)
         print(f"audit (Pinocchio, from the saved q, v): knees >= {report.min_knee_flexion:.2f} rad, "
               f"CoM height within {100 * report.com_height_peak_to_peak:.1f} cm, stance soles "
               f"still to {1e3 * report.stance_sole_drift:.2f} mm, touch-down speed "
