@@ -8,7 +8,9 @@ state with ``env.unwrapped.expert_action()``, aggregates the new states with all
 Each round is written as it finishes, atomically (a folder ``round_XXX.tmp`` renamed to
 ``round_XXX``): the round's new states (``data.npz``, with the simulator states they were
 labelled at), the policy after the round (``model.zip``) and ``round.json``. A killed run
-resumes from the last complete round with the same arguments.
+resumes from the last complete round with the same arguments; rounds written with other
+arguments are refused (:func:`check_run_folder`, :class:`RunMismatchError`) rather than mixed
+with this run's.
 
 **The best round, not the last.** The aggregate's validation MSE can keep falling while the
 policy walks worse (a round's refit fits states the next rounds' policy never visits). Given
@@ -166,6 +168,49 @@ def _round_dir(out: Path, i: int) -> Path:
     return out / f"round_{i:03d}"
 
 
+class RunMismatchError(ValueError):
+    """A run folder holding rounds of a DAgger run with other settings than this one's."""
+
+
+def _validation_walks(validation_references, validation_episodes: int,
+                      validation_condition: str) -> dict | None:
+    return (None if validation_references is None else
+            {"walks": [Path(r).name for r in validation_references],
+             "episodes": int(validation_episodes), "condition": validation_condition})
+
+
+def check_run_folder(out: str | Path, init_model_path: str | Path, config: DAggerConfig,
+                     initial_states: int = 0, validation_references=None,
+                     validation_episodes: int = 1, validation_condition: str = "nominal"
+                     ) -> list[int]:
+    """The complete rounds in ``out`` that :func:`run_dagger` with these arguments would read
+    back, after checking that each was written by a run with the same ones (the DAgger
+    settings but for ``rounds``, the initial policy's path, the number of initial states, the
+    validation walks); raises :class:`RunMismatchError` naming the first difference."""
+    out = Path(out)
+    run = {"dagger": _jsonable(asdict(config)), "initial_states": int(initial_states),
+           "init": str(init_model_path),
+           "validation_walks": _validation_walks(validation_references, validation_episodes,
+                                                 validation_condition)}
+    found = []
+    for i in range(config.rounds):
+        folder = _round_dir(out, i)
+        if not (folder / "round.json").exists():
+            continue
+        saved = json.loads((folder / "round.json").read_text())
+        # a round written without validation walks has no "validation_walks": None, so
+        # that a run with them does not pick its best round among unscored ones
+        saved.setdefault("validation_walks", None)
+        for key, value in run.items():
+            if key in saved and saved[key] != value and not (key == "dagger" and _same_but_rounds(
+                    saved[key], value)):
+                raise RunMismatchError(f"{folder} was written by a run with {key}={saved[key]!r}, "
+                                       f"this run has {value!r}: use another --out or the same "
+                                       "settings to resume")
+        found.append(i)
+    return found
+
+
 def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAggerConfig,
                bc_config: BCConfig = BCConfig(), initial: Demonstrations | None = None,
                progress: bool = False, extra_config: dict | None = None,
@@ -187,17 +232,19 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
             ``config.seed + 900_000``) and condition (``policies.evaluation.CONDITIONS``).
     """
     from stable_baselines3 import PPO
+    from policies.policy_file import load_ppo
     out = Path(out)
+    dataset = initial if initial is not None else Demonstrations.empty(
+        env.observation_space.shape[0], env.action_space.shape[0])
+    n_initial = len(dataset)
+    done = check_run_folder(out, init_model_path, config, n_initial, validation_references,
+                            validation_episodes, validation_condition)
+    model = load_ppo(init_model_path, env.observation_space, env.action_space)
     out.mkdir(parents=True, exist_ok=True)
     for stale in out.glob("round_*.tmp"):
         shutil.rmtree(stale)
-    dataset = initial if initial is not None else Demonstrations.empty(
-        env.observation_space.shape[0], env.action_space.shape[0])
-    model = PPO.load(str(init_model_path), device="cpu")
-    n_initial = len(dataset)
-    validation_walks = (None if validation_references is None else
-                        {"walks": [Path(r).name for r in validation_references],
-                         "episodes": int(validation_episodes), "condition": validation_condition})
+    validation_walks = _validation_walks(validation_references, validation_episodes,
+                                         validation_condition)
     history: list[dict] = []
     iterator = range(config.rounds)
     if progress:
@@ -205,19 +252,7 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
         iterator = tqdm(iterator, desc="DAgger rounds")
     for i in iterator:
         folder = _round_dir(out, i)
-        if (folder / "round.json").exists():  # resume
-            saved = json.loads((folder / "round.json").read_text())
-            run = {"dagger": _jsonable(asdict(config)), "initial_states": n_initial,
-                   "init": str(init_model_path), "validation_walks": validation_walks}
-            # a round written without validation walks has no "validation_walks": None, so
-            # that a run with them does not pick its best round among unscored ones
-            saved.setdefault("validation_walks", None)
-            for key, value in run.items():
-                if key in saved and saved[key] != value and not (key == "dagger" and _same_but_rounds(
-                        saved[key], value)):
-                    raise ValueError(f"{folder} was written by a run with {key}={saved[key]!r}, "
-                                     f"this run has {value!r}: use another --out or the same "
-                                     "settings to resume")
+        if i in done:  # resume (checked against this run's settings above)
             data = Demonstrations.load(folder / "data.npz")
             dataset = dataset.concatenate(data) if len(dataset) else data
             model = PPO.load(str(folder / "model.zip"), device="cpu")
@@ -260,4 +295,5 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
     return DAggerResult(model, history, dataset, int(best["round"]))
 
 
-__all__ = ["DAggerConfig", "DAggerResult", "RoundData", "collect_round", "run_dagger"]
+__all__ = ["DAggerConfig", "DAggerResult", "RoundData", "RunMismatchError", "check_run_folder",
+           "collect_round", "run_dagger"]

@@ -8,16 +8,34 @@ Behaviour cloning and DAgger consume :class:`Demonstrations`. They come from
 - or a direct rollout of the expert with DART noise (:func:`collect_demonstrations`), which the
   tests use so that they do not depend on the datasets branch;
 - or an ``.npz`` written by :meth:`Demonstrations.save`.
+
+A file that cannot be read (truncated, corrupt, not an ``.npz`` or not a Minari dataset, arrays
+of the wrong shape) raises :class:`DatasetFileError` naming it, when it is loaded: before any
+training starts.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Iterable, NamedTuple
 
 import numpy as np
+
+_ARRAYS = ("observations", "labels", "episode_ids")
+_SETTINGS_KEY = "settings_json"
+"""The optional member of a :meth:`Demonstrations.save` file holding how it was made (JSON)."""
+_UNREADABLE = (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile, zlib.error)
+"""What numpy, zipfile, h5py and Minari raise for a truncated, corrupt or foreign file."""
+
+
+class DatasetFileError(ValueError):
+    """A demonstrations ``.npz`` or a Minari dataset that cannot be read (truncated, corrupt, not
+    that format), whose arrays do not fit together, or whose stored settings are another run's.
+    The message names the file."""
 
 
 class Demonstrations(NamedTuple):
@@ -44,29 +62,79 @@ class Demonstrations(NamedTuple):
                               np.concatenate([self.labels, other.labels]),
                               np.concatenate([self.episode_ids, other.episode_ids + shift]))
 
-    def save(self, path: str | Path) -> Path:
-        """Write an ``.npz`` atomically (a temporary file in the same folder, then renamed)."""
+    def save(self, path: str | Path, settings: dict | None = None) -> Path:
+        """Write an ``.npz`` atomically (a temporary file in the same folder, then renamed).
+
+        ``settings`` (JSON-able), if given, is stored beside the arrays: how the demonstrations
+        were made, so that a resumed run can tell whether a file on disk is the one it would
+        make (:meth:`read_settings`)."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        os.close(fd)
-        with open(tmp, "wb") as f:
-            np.savez(f, observations=self.observations, labels=self.labels,
-                     episode_ids=self.episode_ids)
-        os.replace(tmp, path)
+        extra = ({} if settings is None
+                 else {_SETTINGS_KEY: np.array(json.dumps(settings, sort_keys=True))})
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # (umask's permissions)
+        try:
+            with open(tmp, "wb") as f:
+                np.savez(f, observations=self.observations, labels=self.labels,
+                         episode_ids=self.episode_ids, **extra)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> "Demonstrations":
-        with np.load(path, allow_pickle=False) as data:
-            missing = {"observations", "labels", "episode_ids"} - set(data.files)
-            if missing:
-                raise ValueError(f"{path} is not a Demonstrations file: it lacks {sorted(missing)}")
-            return cls(data["observations"], data["labels"], data["episode_ids"])
+        """The demonstrations of an ``.npz`` written by :meth:`save` (never unpickles), checked:
+        raises :class:`DatasetFileError` naming ``path`` when it is truncated, corrupt, not an
+        ``.npz``, lacks an array, or holds arrays that do not fit together."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                missing = set(_ARRAYS) - set(data.files)
+                if missing:
+                    raise DatasetFileError(f"{path} is not a Demonstrations file: it lacks "
+                                           f"{sorted(missing)}")
+                arrays = [data[k] for k in _ARRAYS]  # reads (and CRC-checks) every member
+        except DatasetFileError:
+            raise
+        except _UNREADABLE as exc:
+            raise DatasetFileError(f"demonstrations file {path} could not be read as an .npz "
+                                   f"(truncated or corrupt?): {type(exc).__name__}: {exc}") from exc
+        return cls(*_checked(path, *arrays))
+
+    @staticmethod
+    def read_settings(path: str | Path) -> dict | None:
+        """The ``settings`` a file was saved with (None: none, or the file is unreadable)."""
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if _SETTINGS_KEY not in data.files:
+                    return None
+                return json.loads(str(data[_SETTINGS_KEY]))
+        except _UNREADABLE:
+            return None
 
     @classmethod
     def empty(cls, obs_dim: int, act_dim: int = 12) -> "Demonstrations":
         return cls(np.zeros((0, obs_dim)), np.zeros((0, act_dim), np.float32), np.zeros(0, int))
+
+
+def _checked(path, observations, labels, episode_ids) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three arrays, or :class:`DatasetFileError` naming ``path`` if they do not fit."""
+    if observations.ndim != 2 or labels.ndim != 2 or episode_ids.ndim != 1:
+        raise DatasetFileError(f"{path}: observations, labels and episode_ids must be 2-D, 2-D "
+                               f"and 1-D, got shapes {observations.shape}, {labels.shape} and "
+                               f"{episode_ids.shape}")
+    if not len(observations) == len(labels) == len(episode_ids):
+        raise DatasetFileError(f"{path}: {len(observations)} observations, {len(labels)} labels "
+                               f"and {len(episode_ids)} episode ids (one of each per sample)")
+    for name, array, kinds in (("observations", observations, "fiu"), ("labels", labels, "fiu"),
+                               ("episode_ids", episode_ids, "iu")):
+        if array.dtype.kind not in kinds:
+            raise DatasetFileError(f"{path}: {name} has dtype {array.dtype}, expected "
+                                   f"{'integers' if kinds == 'iu' else 'numbers'}")
+    if not (np.all(np.isfinite(observations)) and np.all(np.isfinite(labels))):
+        raise DatasetFileError(f"{path}: observations or labels hold NaN or infinite entries")
+    return observations, labels, episode_ids
 
 
 def from_episodes(episodes: Iterable) -> Demonstrations:
@@ -131,39 +199,119 @@ def dataset_sha256(folder: str | Path) -> str:
 
 def load_minari(source: str | Path, root: str | Path | None = None) -> Demonstrations:
     """All episodes of a Minari dataset (a folder or an id under ``root``, see
-    :func:`minari_dataset_folder`) as :class:`Demonstrations`."""
-    from minari.dataset.minari_dataset import MinariDataset
-    dataset = MinariDataset(minari_dataset_folder(source, root) / "data")
-    return from_episodes(dataset.iterate_episodes())
+    :func:`minari_dataset_folder`) as :class:`Demonstrations`.
+
+    Raises ``FileNotFoundError`` when there is no such dataset and :class:`DatasetFileError`
+    naming the dataset's files when they cannot be read (a truncated HDF5 file, a damaged
+    ``metadata.json``) or lack the expert's labels."""
+    folder = minari_dataset_folder(source, root)
+    files = ", ".join(str(f) for f in sorted((folder / "data").iterdir()) if f.is_file()) or "none"
+    try:
+        from minari.dataset.minari_dataset import MinariDataset
+        dataset = MinariDataset(folder / "data")
+        demos = from_episodes(dataset.iterate_episodes())
+    except _UNREADABLE as exc:
+        raise DatasetFileError(f"Minari dataset {folder} could not be read (its files: {files}; "
+                               f"truncated or corrupt?): {type(exc).__name__}: {exc}") from exc
+    return Demonstrations(*_checked(folder, *demos))
 
 
 def load_demonstrations(source: str | Path, root: str | Path | None = None) -> Demonstrations:
     """An ``.npz`` path (:meth:`Demonstrations.save`), or a Minari dataset: a folder or an id
-    under ``root`` (:func:`minari_dataset_folder`)."""
+    under ``root`` (:func:`minari_dataset_folder`). Raises ``FileNotFoundError`` for a missing
+    one and :class:`DatasetFileError` for one that cannot be read."""
     if str(source).endswith(".npz"):
         if not Path(source).exists():
             raise FileNotFoundError(f"demonstrations file {source} does not exist")
         return Demonstrations.load(source)
+    path = Path(source)
+    if path.is_file():
+        hint = (f": here {path.parent.parent}" if path.parent.name == "data"
+                and (path.parent.parent / "data").is_dir() else "")
+        raise DatasetFileError(f"{path} is a file but not an .npz: give a demonstrations .npz, "
+                               f"a Minari dataset folder (the one holding data/{hint}) or a "
+                               "dataset id")
     return load_minari(source, root)
 
 
+def settings_difference(saved: dict | None, wanted: dict) -> str:
+    """The entries where two settings dicts differ, as ``key=saved (this run: wanted)``."""
+    saved = saved or {}
+    return ", ".join(f"{k}={saved.get(k)!r} (this run: {wanted.get(k)!r})"
+                     for k in sorted(set(wanted) | set(saved)) if saved.get(k) != wanted.get(k))
+
+
+def _episode_file(folder: Path, e: int) -> Path:
+    return folder / f"episode_{e:05d}.npz"
+
+
+def stored_episodes(folder: str | Path, settings: dict | None) -> dict[int, Path]:
+    """The episode files :func:`collect_demonstrations` left in ``folder`` (episode index ->
+    path), after checking that each was collected with ``settings``; raises
+    :class:`DatasetFileError` naming the first that was not (another run's episodes)."""
+    folder = Path(folder)
+    found: dict[int, Path] = {}
+    for f in sorted(folder.glob("episode_[0-9][0-9][0-9][0-9][0-9].npz")):
+        e = int(f.stem.removeprefix("episode_"))
+        have = Demonstrations.read_settings(f)
+        want = {**(settings or {}), "episode": e}
+        if have != want:
+            raise DatasetFileError(f"{f} was collected with other settings: "
+                                   f"{settings_difference(have, want)}; use another --out, or "
+                                   "the same settings to resume")
+        found[e] = f
+    return found
+
+
 def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: int = 0,
-                           progress: bool = False) -> Demonstrations:
+                           progress: bool = False, episodes_dir: str | Path | None = None,
+                           settings: dict | None = None) -> Demonstrations:
     """Roll the env's expert out ``n_episodes`` times with DART noise ``noise_std``
     (:class:`envs.wrappers.ExpertNoiseInjection`), labelling each observation (the terminal
     one included) with ``expert_action()``; episode ``e`` is reset with seed ``seed + e``.
 
     The episodes are :func:`demos.walk.rollout`'s, the one rollout of the datasets: a
-    demonstration collected here equals the same episode of a generated dataset."""
+    demonstration collected here equals the same episode of a generated dataset.
+
+    With ``episodes_dir``, each episode is saved there as it finishes (atomically, with
+    ``settings`` and its index), and the episodes already there are read back instead of
+    rolled out again: an interrupted collection resumes where it stopped, and, each episode
+    being a function of its own seed, gives the same demonstrations as an uninterrupted one.
+    ``settings`` describes what else makes an episode (the env's walks, random starts; the
+    caller's to choose); a file saved with other settings raises :class:`DatasetFileError`."""
     from demos.walk import rollout
     from envs.wrappers import ExpertNoiseInjection
     wrapped = ExpertNoiseInjection(env, noise_std)
-    episodes = range(n_episodes)
+    folder = None if episodes_dir is None else Path(episodes_dir)
+    done = {} if folder is None else stored_episodes(folder, settings)
+    bar = None
     if progress:
         from tqdm import tqdm
-        episodes = tqdm(episodes, desc="demonstrations")
-    return from_episodes(rollout(wrapped, seed + e) for e in episodes)
+        bar = tqdm(total=n_episodes, desc="demonstrations",
+                   initial=sum(e in done for e in range(n_episodes)))
+    parts = []
+    try:
+        for e in range(n_episodes):
+            if e in done:
+                parts.append(Demonstrations.load(done[e]))
+                continue
+            one = from_episodes([rollout(wrapped, seed + e)])
+            one = Demonstrations(one.observations, one.labels, np.full(len(one), e, dtype=int))
+            if folder is not None:
+                one.save(_episode_file(folder, e), settings={**(settings or {}), "episode": e})
+            parts.append(one)
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    if not parts:
+        raise ValueError("no episodes")
+    return Demonstrations(np.concatenate([p.observations for p in parts]),
+                          np.concatenate([p.labels for p in parts]),
+                          np.concatenate([p.episode_ids for p in parts]))
 
 
-__all__ = ["Demonstrations", "collect_demonstrations", "dataset_sha256", "from_episodes",
-           "load_demonstrations", "load_minari", "minari_dataset_folder"]
+__all__ = ["DatasetFileError", "Demonstrations", "collect_demonstrations", "dataset_sha256",
+           "from_episodes", "load_demonstrations", "load_minari", "minari_dataset_folder",
+           "settings_difference", "stored_episodes"]

@@ -13,6 +13,7 @@ with the actor free, PPO's first updates then move the cloned actor along that n
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -187,9 +188,12 @@ def make_vec_env(reference, config: PPOConfig, n_envs: int | None = None):
 def build_finetune_model(init_model_path: str | Path, vec_env, config: PPOConfig,
                          tensorboard_log: str | Path | None = None):
     """A new PPO (the settings of ``config``) holding the clone's policy: same
-    ``policy_kwargs`` (normalisation included) and the same weights."""
+    ``policy_kwargs`` (normalisation included) and the same weights. The clone's file is
+    checked first (:func:`policies.policy_file.load_ppo`: an SB3 zip made for ``vec_env``'s
+    spaces, else :class:`~policies.policy_file.PolicyFileError` naming it)."""
     from stable_baselines3 import PPO
-    init = PPO.load(str(init_model_path), device="cpu")
+    from policies.policy_file import load_ppo
+    init = load_ppo(init_model_path, vec_env.observation_space, vec_env.action_space)
     model = PPO("MlpPolicy", vec_env, policy_kwargs=init.policy_kwargs,
                 learning_rate=config.learning_rate, n_steps=config.n_steps,
                 batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
@@ -226,8 +230,13 @@ def finetune(init_model_path: str | Path, reference, config: PPOConfig,
                                         config.warmup_critic_epochs, config.batch_size), log], progress_bar=progress,
                     tb_log_name="ppo")
         wall = time.perf_counter() - start
-    finally:
-        vec_env.close()
+    except BaseException:
+        # the workers may be gone already (Ctrl-C in a terminal reaches them too): the error
+        # that stopped the run is the one to see, not the closing's broken pipe
+        with contextlib.suppress(EOFError, OSError):
+            vec_env.close()
+        raise
+    vec_env.close()
     return FinetuneResult(model, log.episodes, wall)
 
 

@@ -252,7 +252,7 @@ def test_evaluate_script_on_expert_completes_two_walks(two_walks, tmp_path):
     assert (out / "per_walk.png").exists()
 
 
-def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path):
+def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path, capsys):
     sys.path.insert(0, str(REPO / "scripts"))
     import train as train_script
     from stable_baselines3 import PPO
@@ -264,8 +264,10 @@ def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path):
     assert model.training_config["command"].startswith("scripts/train.py --algo bc")
     assert (out / "learning_curve.png").exists() and (out / "dataset.npz").exists()
     assert list((out / "tb").rglob("events.out.tfevents.*"))
-    with pytest.raises(SystemExit, match="needs --init"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
         train_script.main(["--algo", "ppo", "--out", str(tmp_path / "ppo")])
+    assert exit_info.value.code == 2 and "needs --init" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -378,7 +380,7 @@ def test_load_minari_reads_the_datasets_format(tmp_path, monkeypatch):
     assert len(digest) == 64 and digest == dataset_sha256(folder)
 
 
-def test_ppo_push_force_reaches_the_training_envs_and_is_checked():
+def test_ppo_push_force_reaches_the_training_envs_and_is_checked(bc_zip, tmp_path, capsys):
     """PPOConfig.push_force: the vectorised envs push with that range; without push, or with a
     bad range, the config is refused; train.py refuses --push-force without --push."""
     from envs.robustness import PushSettings
@@ -397,6 +399,9 @@ def test_ppo_push_force_reaches_the_training_envs_and_is_checked():
         PPOConfig(push=True, push_force=(250.0, 150.0))
     sys.path.insert(0, str(REPO / "scripts"))
     import train as train_script
-    with pytest.raises(SystemExit, match="needs --push"):
-        train_script.main(["--algo", "ppo", "--init", "x.zip", "--out", "/tmp/unused",
-                           "--push-force", "100", "200"])
+    with pytest.raises(SystemExit) as exit_info:
+        train_script.main(["--algo", "ppo", "--init", str(bc_zip[0]), "--out",
+                           str(tmp_path / "ppo"), "--push-force", "100", "200"])
+    assert exit_info.value.code == 2
+    assert "argument --push-force: needs --push" in capsys.readouterr().err
+    assert not (tmp_path / "ppo").exists()
