@@ -70,7 +70,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from policies.policy_file import PolicyFileError, check_spaces, load_ppo
+from policies.policy_file import PolicyFileError, check_policy_file, load_ppo
 
 METRICS = ("success_rate", "completion_rate", "falls", "final_position_error_m",
            "final_heading_error_deg", "com_rms_m", "mean_return", "joint_error_rad",
@@ -252,10 +252,10 @@ def load_policy(spec, observation_space=None, action_space=None) -> Controller:
         if not path.exists():
             raise PolicyNotFoundError(f"policy {path} does not exist (give a PPO .zip or one of "
                                       f"{', '.join(BASELINES)})")
-        model = load_ppo(path)  # the format first: a wrong file fails before any env is built
+        check_policy_file(path)  # the format first: a wrong file fails before any env is built
         if observation_space is None and action_space is None:
             observation_space, action_space = env_spaces()
-        check_spaces(path, model, observation_space, action_space)
+        model = load_ppo(path, observation_space, action_space)  # stored shapes before SB3 loads
         name = path.parent.name if path.stem == "model" else path.stem  # runs/NAME/model.zip
         return _model_controller(name, model, file_sha256(path))
     if hasattr(spec, "predict"):

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["PolicyFileError", "load_ppo", "check_spaces"]
+__all__ = ["PolicyFileError", "check_policy_file", "load_ppo", "check_spaces"]
 
 _SB3_MEMBERS = ("data", "policy.pth")
 
@@ -35,10 +35,33 @@ def check_spaces(path, model, observation_space, action_space) -> None:
                                   f"({have} against {want})")
 
 
-def load_ppo(path, observation_space=None, action_space=None):
-    """The SB3 ``PPO`` model saved at ``path`` (on the CPU), after checking that the file is an
-    SB3 zip and, where given, that the model's spaces are ``observation_space`` and
-    ``action_space``. Raises :class:`PolicyFileError` naming the file and what is wrong."""
+def _check_stored_shapes(path, archive: zipfile.ZipFile, observation_space, action_space) -> None:
+    """The spaces' shapes as SB3 writes them in the zip's ``data`` JSON, checked before SB3 and
+    torch are imported (seconds): a policy of another env fails at once."""
+    import json
+    try:
+        data = json.loads(archive.read("data"))
+    except (ValueError, KeyError) as exc:
+        raise PolicyFileError(f"policy file {path} is a zip but its SB3 data is damaged: {exc}") from exc
+    for what, want in (("observation", observation_space), ("action", action_space)):
+        shape = getattr(want, "shape", None)
+        stored = data.get(f"{what}_space", {}) if isinstance(data, dict) else {}
+        stored_shape = stored.get("_shape") if isinstance(stored, dict) else None
+        if shape is None or stored_shape is None:
+            continue
+        try:
+            have = tuple(json.loads(stored_shape) if isinstance(stored_shape, str) else stored_shape)
+        except (ValueError, TypeError):
+            continue  # another SB3 layout: the full check after loading decides
+        if have != tuple(shape):
+            raise PolicyFileError(f"{path}: the policy's {what} space has shape {have}, the env's "
+                                  f"{tuple(shape)}; it was trained for another env or another version of it")
+
+
+def check_policy_file(path, observation_space=None, action_space=None) -> Path:
+    """Check, without importing SB3 or torch (a fraction of a second), that ``path`` is an SB3
+    zip and, where given, that the space shapes it stores are those of ``observation_space``
+    and ``action_space``; :class:`PolicyFileError` naming the file and what is wrong."""
     path = Path(path)
     if not path.is_file():
         raise PolicyFileError(f"policy file {path} does not exist" if not path.exists()
@@ -48,9 +71,18 @@ def load_ppo(path, observation_space=None, action_space=None):
                               "model.save() is expected)")
     with zipfile.ZipFile(path) as archive:
         missing = [m for m in _SB3_MEMBERS if m not in archive.namelist()]
-    if missing:
-        raise PolicyFileError(f"policy file {path} is a zip but not an SB3 model (it has no "
-                              f"{', '.join(missing)})")
+        if missing:
+            raise PolicyFileError(f"policy file {path} is a zip but not an SB3 model (it has no "
+                                  f"{', '.join(missing)})")
+        _check_stored_shapes(path, archive, observation_space, action_space)
+    return path
+
+
+def load_ppo(path, observation_space=None, action_space=None):
+    """The SB3 ``PPO`` model saved at ``path`` (on the CPU), after :func:`check_policy_file`
+    and, once loaded, :func:`check_spaces` (bounds included) where the spaces are given.
+    Raises :class:`PolicyFileError` naming the file and what is wrong."""
+    path = check_policy_file(path, observation_space, action_space)
     from stable_baselines3 import PPO
     try:
         model = PPO.load(str(path), device="cpu")

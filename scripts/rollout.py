@@ -55,8 +55,11 @@ def main(argv=None) -> dict:
     except ReferenceFileError as exc:
         parser.error(f"argument --reference: {exc}")
     try:
+        if args.policy is not None:  # an SB3 zip, made for this env's spaces
+            from policies.policy_file import check_policy_file
+            check_policy_file(args.policy, env.observation_space, env.action_space)
         policy = expert_policy(env) if args.policy is None else sb3_policy(args.policy)
-    except ValueError as exc:
+    except ValueError as exc:  # PolicyFileError is one
         env.close()
         parser.error(f"argument --policy: {exc}")
     name = "expert" if args.policy is None else args.policy.stem

@@ -247,9 +247,9 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> _Inputs
                   if args.validation_references.is_dir() else [args.validation_references])
     init = None
     if args.init is not None:  # its format first: a file that is no SB3 zip fails at once
-        from policies.policy_file import PolicyFileError, check_spaces, load_ppo
+        from policies.policy_file import PolicyFileError, check_policy_file, load_ppo
         try:
-            init = load_ppo(args.init)
+            check_policy_file(args.init)
         except PolicyFileError as exc:
             parser.error(f"argument --init: {exc}")
 
@@ -268,9 +268,9 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> _Inputs
             parser.error(f"argument --validation-references: {exc}")
     if demos is not None:
         _check_dims(parser, "--dataset", args.dataset, demos, env)
-    if init is not None:
+    if args.init is not None:  # the spaces: from the zip's stored shapes before SB3 loads it
         try:
-            check_spaces(args.init, init, env.observation_space, env.action_space)
+            init = load_ppo(args.init, env.observation_space, env.action_space)
         except PolicyFileError as exc:
             parser.error(f"argument --init: {exc}")
 

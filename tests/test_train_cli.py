@@ -225,8 +225,7 @@ def test_missing_or_contradictory_flags_are_refused(argv, flag, says, files, tmp
 @pytest.mark.parametrize("name, says", [
     ("text_zip", "is not a zip file"),
     ("not_sb3", "is a zip but not an SB3 model (it has no data, policy.pth)"),
-    ("other_spaces", "the policy's observation space is Box(-inf, inf, (3,), float64), the env's "
-                     f"is Box(-inf, inf, ({OBS_DIM},), float64)"),
+    ("other_spaces", f"the policy's observation space has shape (3,), the env's ({OBS_DIM},)"),
 ])
 def test_a_bad_init_policy_is_refused_before_training(algo, name, says, files, tmp_path, capsys):
     line = _refused(["--algo", algo, "--init", files[name], "--out", tmp_path / "run"], capsys)
