@@ -17,6 +17,8 @@ with 130, and the same command resumes from the epoch it stopped at.
 
 from __future__ import annotations
 
+import argparse
+
 import dataclasses
 import json
 import os
@@ -317,7 +319,10 @@ def test_help_documents_every_flag_with_its_default():
         if not action.option_strings or action.dest == "help":
             continue
         assert action.help and len(action.help) > 15, action.option_strings
-    assert " ".join(text.split()).count("(default: ") == len(parser._actions) - 1  # but --help
+    with_default = [a for a in parser._actions if a.dest != "help" and not a.required
+                    and a.default not in (None, False, argparse.SUPPRESS)]
+    assert with_default  # a default is shown for every flag that has one (not switches, not None)
+    assert " ".join(text.split()).count("(default: ") == len(with_default)
     for flag, unit in (("--push-force", "[N]"), ("--noise-std", "[normalised torque]"),
                        ("--net-arch", "[units]"), ("--max-epochs", "[passes"),
                        ("--timesteps", "[control steps of 20 ms]"),
