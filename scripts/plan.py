@@ -123,6 +123,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
+def gait_from_args(args: argparse.Namespace) -> GaitParameters:
+    """The gait the flags ask for, on the robot's defaults (its step width unless given)."""
+    robot = ROBOTS[args.robot]
+    return robot.gait(n_steps=args.steps, step_length=args.step_length,
+                      step_width=args.step_width if args.step_width is not None else robot.step_width,
+                      step_height=args.step_height, single_support=args.single_support,
+                      double_support=args.double_support, dt=args.dt, turn=args.turn,
+                      lateral=args.lateral)
+
+
 def print_iteration(record) -> None:
     print(f"[{record.iteration:2d}] primal {record.primal:.3e}  dual {record.dual:.3e}  "
           f"CoM {1e3 * record.com:7.3f} mm  lin.mom {record.linear_momentum:.2e}  "
@@ -136,11 +146,7 @@ def main(argv=None) -> int:
     say = (lambda *a, **k: None) if args.quiet else print
     callback = None if args.quiet else print_iteration
     robot = ROBOTS[args.robot]
-    gait = robot.gait(n_steps=args.steps, step_length=args.step_length,
-                      step_width=args.step_width if args.step_width is not None else robot.step_width,
-                      step_height=args.step_height, single_support=args.single_support,
-                      double_support=args.double_support, dt=args.dt, turn=args.turn,
-                      lateral=args.lateral)
+    gait = gait_from_args(args)
     written: list[Path] = []
     try:
         # the gait, then its fit to the robot (leg reach, sole clearance), before any solve

@@ -277,8 +277,10 @@ def test_sigint_to_the_command_keeps_its_episodes_and_a_rerun_completes(tmp_path
     out = tmp_path / "eval"
     command = [sys.executable, str(REPO / "scripts" / "evaluate.py"), "--policy", "expert",
                "--references", str(folder), "--episodes", "5", "--out", str(out), "--quiet"]
+    # SIGINT at its default disposition in the child, as under a terminal: a shell without job
+    # control starts background jobs (e.g. `make test &`) with SIGINT ignored, which Python keeps
     proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         while proc.poll() is None and not list((out / "episodes").glob("*__*.json")):
             time.sleep(0.01)

@@ -393,11 +393,14 @@ def test_a_ctrl_c_while_the_best_model_is_written_waits_for_the_checkpoint(tmp_p
         if model.training_config["best_epoch"] == 0:
             os.kill(os.getpid(), signal.SIGINT)
     bc.save_model = save_then_ctrl_c
+    # Python's own SIGINT handler, even where the test runner was started with SIGINT ignored
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         with pytest.raises(KeyboardInterrupt):
             bc.train_bc(x, y, ids, config, env=_BoxEnv(), checkpoint=ck, best_model=best)
     finally:
         bc.save_model = save
+        signal.signal(signal.SIGINT, previous)
     saved = bc.read_checkpoint(ck)
     assert saved.epochs == 1 and saved.best_epoch == 0
     assert PPO.load(str(best), device="cpu").training_config["best_epoch"] == 0
@@ -420,7 +423,10 @@ def test_ctrl_c_during_bc_keeps_the_best_model_and_the_same_command_resumes(tmp_
     command = [sys.executable, str(REPO / "scripts" / "train.py"), "--algo", "bc", "--dataset",
                str(demos), "--net-arch", "32", "--max-epochs", "15", "--patience", "15",
                "--batch-size", "32", "--out", str(out), "--quiet"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT at its default disposition in the child, as under a terminal: a shell without job
+    # control starts background jobs (e.g. `make test &`) with SIGINT ignored, which Python keeps
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         _wait_for_epochs(process, out / "bc_checkpoint.pt", 1)
         process.send_signal(signal.SIGINT)

@@ -425,15 +425,21 @@ def _plan_script():
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--steps", "6", "--turn", "15", "--step-width", "0.16"], "'turn'.*intersect"),
-    (["--step-width", "0.12"], "'step_width'.*intersect"),  # straight, soles overlapping
-    (["--turn", "nan", "--step-width", "0.2"], "'turn'.*finite"),
-    (["--lateral", "0.2", "--step-width", "0.16"], "'lateral'.*reach"),
+    (["--steps", "6", "--turn", "15", "--step-width", "0.16"], "--turn.*intersect"),
+    (["--step-width", "0.12"], "--step-width.*intersect"),  # straight, soles overlapping
+    (["--turn", "nan", "--step-width", "0.2"], "--turn.*finite"),
+    (["--lateral", "0.2", "--step-width", "0.16"], "--lateral.*reach"),
 ])
 def test_plan_script_refuses_bad_turns_before_solving(argv, match, tmp_path, capsys):
+    """Refused before any solve, exit status 2, the message naming the flag (a value that is
+    not a number at all already by the parser)."""
     plan = _plan_script()
     out = tmp_path / "walk.npz"
-    assert plan.main(argv + ["--out", str(out)]) == 2
+    try:
+        status = plan.main(argv + ["--out", str(out)])
+    except SystemExit as exc:
+        status = exc.code
+    assert status == 2
     import re
     assert re.search(match, capsys.readouterr().err)
     assert not out.exists()
@@ -450,9 +456,9 @@ def test_plan_script_turns_and_steps_sideways_at_the_default_width():
     plan = _plan_script()
     for argv, walk in ((["--steps", "6", "--turn", "15"], "turn90"),
                        (["--steps", "4", "--lateral", "0.05"], "lateral0.2")):
-        args = plan.parse_args(argv)
-        assert args.step_width == GaitParameters().step_width
-        assert TURNING_WALKS[walk] == GaitParameters(n_steps=args.steps, turn=args.turn, lateral=args.lateral)
+        gait = plan.gait_from_args(plan.parse_args(argv))
+        assert gait.step_width == GaitParameters().step_width  # the HRP-2 legs' default
+        assert TURNING_WALKS[walk] == gait
         _gait(TURNING_WALKS[walk])  # accepted with the clearance check
 
 
