@@ -6,9 +6,10 @@ the expert in the loop at ≥ 50 % of the ``mj_step`` rate). ``tests/test_expert
 against numpy computations of the same quantities.
 
 The layout of the KKT system (the names of ``InverseDynamicsController``): variables
-x = [a (NV); f (12)], the wrenches [f_L, τ_L, f_R, τ_R] in world axes; the task stack S
-(rows: posture NV, wrench 12, CoM 3, swing left 6, swing right 6, torque NJ); z the state part
-of the task targets and equality right-hand sides, [r; b] = w ⊙ ρ − G z.
+x = [a (nv); f (12)], the wrenches [f_L, τ_L, f_R, τ_R] in world axes; the task stack S
+(rows: posture nv, wrench 12, CoM 3, swing left 6, swing right 6, torque nj); z the state part
+of the task targets and equality right-hand sides, [r; b] = w ⊙ ρ − G z. The sizes are the
+robot's (:class:`KKTLayout`): each kernel reads nv from its arrays.
 """
 
 from __future__ import annotations
@@ -18,23 +19,81 @@ import math
 import numba
 import numpy as np
 
-from envs.robot import NJ, NV
+from typing import NamedTuple
 
-Z_DIFF, Z_V, Z_COM, Z_JCOMV, Z_ACOM, Z_JV, Z_P, Z_LOG, Z_DRIFT, Z_H, NZ = (
-    np.cumsum([0, NV, NV, 3, 3, 3, 12, 6, 6, 12, NV]).tolist())
-"""Where each part of z starts: ⊖(q_ref, q) (NV), v (NV), c, J_c v, J̇_c v (3 each), J_i v (12),
-sole positions (6), log(R_ref,i R_iᵀ) (6), J̇_i v (12), h (NV); NZ its length."""
-N_DIAG = NV + 12
-"""The first rows of S (posture, wrench): a constant diagonal d, one per variable."""
-ROW_COM = N_DIAG
-ROW_SWING = ROW_COM + 3
-ROW_TAU = ROW_SWING + 12
-N_R = ROW_TAU + NJ
-"""Rows of the task stack S."""
-N_RB = N_R + 18
-"""Rows of [r; b] (b: 6 floating-base rows, then 6 rows per sole)."""
-N_X = NV + 12
-"""Variables x = [a; f]."""
+
+class KKTLayout(NamedTuple):
+    """Where each part of the expert's KKT system lies, for a robot of ``nv`` velocities
+    (``nj = nv − 6`` actuated joints; two soles of 6-D wrenches). Every size follows from ``nv``:
+    :func:`kkt_layout` gives it to Python, and the kernels compute it from their arrays' shapes
+    (:func:`_offsets`)."""
+
+    z_diff: int
+    """z: ⊖(q_ref, q) (nv)."""
+    z_v: int
+    """z: v (nv)."""
+    z_com: int
+    """z: c (3)."""
+    z_jcomv: int
+    """z: J_c v (3)."""
+    z_acom: int
+    """z: J̇_c v (3)."""
+    z_jv: int
+    """z: J_i v of both soles (12)."""
+    z_p: int
+    """z: sole positions (6)."""
+    z_log: int
+    """z: log(R_ref,i R_iᵀ) of both soles (6)."""
+    z_drift: int
+    """z: J̇_i v of both soles (12)."""
+    z_h: int
+    """z: h = nle(q, v) (nv)."""
+    nz: int
+    """length of z."""
+    n_diag: int
+    """the first rows of S (posture nv, wrench 12): a constant diagonal d, one per variable."""
+    row_com: int
+    row_swing: int
+    row_tau: int
+    n_r: int
+    """rows of the task stack S (… CoM 3, swing left 6, swing right 6, torque nj)."""
+    n_rb: int
+    """rows of [r; b] (b: 6 floating-base rows, then 6 rows per sole)."""
+    n_x: int
+    """variables x = [a (nv); f (12)]."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _offsets(nv):
+    """The fields of :class:`KKTLayout` for ``nv`` velocities, as a tuple (callable in kernels)."""
+    nj = nv - 6
+    z_diff = 0
+    z_v = z_diff + nv
+    z_com = z_v + nv
+    z_jcomv = z_com + 3
+    z_acom = z_jcomv + 3
+    z_jv = z_acom + 3
+    z_p = z_jv + 12
+    z_log = z_p + 6
+    z_drift = z_log + 6
+    z_h = z_drift + 12
+    nz = z_h + nv
+    n_diag = nv + 12
+    row_com = n_diag
+    row_swing = row_com + 3
+    row_tau = row_swing + 12
+    n_r = row_tau + nj
+    n_rb = n_r + 18
+    return (z_diff, z_v, z_com, z_jcomv, z_acom, z_jv, z_p, z_log, z_drift, z_h, nz, n_diag,
+            row_com, row_swing, row_tau, n_r, n_rb, nv + 12)
+
+
+def kkt_layout(nv: int) -> KKTLayout:
+    """The :class:`KKTLayout` of a robot of ``nv`` velocities (a free flyer, nv − 6 joints)."""
+    if nv < 7:
+        raise ValueError(f"the expert needs a free flyer and at least one joint (nv >= 7), "
+                         f"got nv = {nv}")
+    return KKTLayout(*_offsets.py_func(int(nv)))
 
 
 @numba.njit(cache=True, nogil=True)
@@ -95,7 +154,7 @@ def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_
     the state rows of ``S``, the torque map ``T`` = [M_j, −J_f,jᵀ] (τ = T x + h_j) and ``z``)
     from Pinocchio's terms at the state: ``M`` (its upper triangle, as CRBA fills it; the lower
     one is filled in place), ``h`` = nle(q, v), ``J_com``, ``com``, ``acom`` (J̇_c v), ``v``,
-    ``diff`` = ⊖(q_ref, q), ``jac_f`` (12, NV) the soles' Jacobians (LOCAL_WORLD_ALIGNED),
+    ``diff`` = ⊖(q_ref, q), ``jac_f`` (12, nv) the soles' Jacobians (LOCAL_WORLD_ALIGNED),
     ``sole_p`` (2, 3), ``log`` (2, 3), ``drift`` (2, 6) J̇_i v.
 
     [r; b] = w ⊙ (rb_k + s rb_dk) − G z with G in CSR form (``g_ptr``, ``g_col``, ``g_val``)
@@ -104,45 +163,46 @@ def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_
     stance sole its Jacobian rows (a swinging sole's rows f_i = 0 are the constant ones written
     by ``InverseDynamicsController._set_mode``, as are the zeroed rows of S)."""
     nv = M.shape[0]
-    n = N_X
+    (z_diff, z_v, z_com, z_jcomv, z_acom, z_jv, z_p, z_log, z_drift, z_h, _, n_diag, row_com,
+     row_swing, row_tau, n_r, n_rb, n) = _offsets(nv)
     for i in range(1, nv):  # CRBA fills the upper triangle only
         for j in range(i):
             M[i, j] = M[j, i]
     # z, the state part
     for i in range(nv):
-        z[Z_DIFF + i] = diff[i]
-        z[Z_V + i] = v[i]
-        z[Z_H + i] = h[i]
+        z[z_diff + i] = diff[i]
+        z[z_v + i] = v[i]
+        z[z_h + i] = h[i]
     for i in range(3):
-        z[Z_COM + i] = com[i]
-        z[Z_ACOM + i] = acom[i]
+        z[z_com + i] = com[i]
+        z[z_acom + i] = acom[i]
         acc = 0.0
         for j in range(nv):
             acc += J_com[i, j] * v[j]
-        z[Z_JCOMV + i] = acc
+        z[z_jcomv + i] = acc
     for i in range(12):
         acc = 0.0
         for j in range(nv):
             acc += jac_f[i, j] * v[j]
-        z[Z_JV + i] = acc
-        z[Z_DRIFT + i] = drift[i // 6, i % 6]
+        z[z_jv + i] = acc
+        z[z_drift + i] = drift[i // 6, i % 6]
     for i in range(6):
-        z[Z_P + i] = sole_p[i // 3, i % 3]
-        z[Z_LOG + i] = log[i // 3, i % 3]
+        z[z_p + i] = sole_p[i // 3, i % 3]
+        z[z_log + i] = log[i // 3, i % 3]
     # [r; b]: r the task targets, b into rhs[n:]
-    r = np.empty(N_R)
-    for i in range(N_RB):
+    r = np.empty(n_r)
+    for i in range(n_rb):
         acc = w[i] * (rb_k[i] + s * rb_dk[i])
         for p in range(g_ptr[i], g_ptr[i + 1]):
             acc -= g_val[p] * z[g_col[p]]
-        if i < N_R:
+        if i < n_r:
             r[i] = acc
         else:
-            rhs[n + i - N_R] = acc
+            rhs[n + i - n_r] = acc
     # the state rows of S and A, and T
     for i in range(3):
         for j in range(nv):
-            S[ROW_COM + i, j] = J_com[i, j] * s_com
+            S[row_com + i, j] = J_com[i, j] * s_com
     A0 = n  # A = K[n:, :n]
     for i in range(6):
         for j in range(nv):
@@ -156,7 +216,7 @@ def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_
                 if stance:
                     K[A0 + 6 + 6 * side + i, j] = jac_f[6 * side + i, j]
                 else:
-                    S[ROW_SWING + 6 * side + i, j] = jac_f[6 * side + i, j] * s_sw
+                    S[row_swing + 6 * side + i, j] = jac_f[6 * side + i, j] * s_sw
     n_tau = T.shape[0]
     for a in range(n_tau):
         for j in range(nv):
@@ -164,19 +224,19 @@ def assemble_kkt(M, h, J_com, com, acom, v, diff, jac_f, sole_p, log, drift, rb_
         for c in range(12):
             T[a, nv + c] = -jac_f[c, 6 + a]
         for j in range(n):
-            S[ROW_TAU + a, j] = T[a, j] * s_tau
+            S[row_tau + a, j] = T[a, j] * s_tau
     # H = diag(d²) + UᵀU and Sᵀr; rows of U that are zero (a stance sole's swing rows) or zero
     # beyond the first nv columns (CoM, swing) are summed over their nonzero part only
     for i in range(n):
         for j in range(i, n):
             K[i, j] = 0.0
         rhs[i] = d[i] * r[i]
-    for row in range(N_DIAG, N_R):
-        if ROW_SWING <= row < ROW_TAU:
-            side = (row - ROW_SWING) // 6
+    for row in range(n_diag, n_r):
+        if row_swing <= row < row_tau:
+            side = (row - row_swing) // 6
             if (side == 0 and left) or (side == 1 and right):
                 continue
-        width = n if row >= ROW_TAU else nv
+        width = n if row >= row_tau else nv
         r_row = r[row]
         for i in range(width):
             u = S[row, i]

@@ -24,14 +24,16 @@ errors [rad] and the base tilt [rad]."""
 
 @numba.njit(cache=True, nogil=True)
 def observe(src, cur_index, obs_index, segments, rotated_index, preview_joint_index,
-            heading_index, packed_k, diff_k, s, rot, preview_rows_k, preview_joints_k,
-            t, duration, contact_left, contact_right, terms, k_sole_orientation,
-            obs, cur, ref, out):
-    """Fill ``obs`` (OBS_DIM,), ``cur`` and ``ref`` (48,) and ``out`` (:data:`N_OUT`,) in place.
+            heading_index, scalar_index, packed_k, diff_k, s, rot, preview_rows_k,
+            preview_joints_k, t, duration, contact_left, contact_right, terms,
+            k_sole_orientation, obs, cur, ref, out):
+    """Fill ``obs`` (the observation), ``cur`` and ``ref`` (the packed reward layout,
+    24 + 2 nj) and ``out`` (:data:`N_OUT`,) in place, for a robot of nj joints
+    (nj = ``preview_joints_k.shape[1]``; nq = 7 + nj).
 
-    ``src``: the state read once ([qpos (19), qvel (18), CoM (3), left sole, right sole (3 each),
-    sole quaternions (8)], MuJoCo's conventions, world frame). ``cur = src[cur_index]`` is the
-    state in the packed reward layout and ``ref = packed_k + s diff_k`` the reference there,
+    ``src``: the state read once ([qpos (nq), qvel (nq − 1), CoM (3), left sole, right sole (3
+    each), sole quaternions (8)], MuJoCo's conventions, world frame). ``cur = src[cur_index]``
+    is the state in the packed reward layout and ``ref = packed_k + s diff_k`` the reference there,
     linearly interpolated at fraction ``s`` of knot interval k. Per part (``segments``: the
     starts of the parts): e² = Σ (cur − ref)², and for the quaternion parts the angle
     2 acos(|cur · ref| / ‖ref‖) [rad]. Rewards w exp(−k x) with ``terms`` (5, 2) = (w, k) of the
@@ -39,9 +41,11 @@ def observe(src, cur_index, obs_index, segments, rotated_index, preview_joint_in
     gathered at ``obs_index``, then the rows [−e_z, base linear velocity, preview points minus
     the base position] times ``rot`` (the base rotation, world from base: rows @ R gives
     base-frame vectors) at ``rotated_index``, the preview soles' x-axis headings in the base frame
-    at ``heading_index``, the preview joint errors at ``preview_joint_index``, the phase,
-    the time left [s] and the reference contact flags.
+    at ``heading_index``, the preview joint errors at ``preview_joint_index``, and at
+    ``scalar_index`` (5,) the phase (sine, cosine), the time left [s] and the reference
+    contact flags [left, right].
     """
+    nq = 7 + preview_joints_k.shape[1]
     n_seg = segments.shape[0]
     sq = np.zeros(n_seg)
     dots = np.zeros(n_seg)
@@ -84,7 +88,7 @@ def observe(src, cur_index, obs_index, segments, rotated_index, preview_joint_in
         if row == 0:  # gravity direction −e_z
             y0, y1, y2 = 0.0, 0.0, -1.0
         elif row == 1:  # base linear velocity (world)
-            y0, y1, y2 = src[19], src[20], src[21]
+            y0, y1, y2 = src[nq], src[nq + 1], src[nq + 2]
         else:  # a preview point minus the base position
             y0 = preview_rows_k[row - 2, 0] - src[0]
             y1 = preview_rows_k[row - 2, 1] - src[1]
@@ -103,8 +107,8 @@ def observe(src, cur_index, obs_index, segments, rotated_index, preview_joint_in
         for b in range(preview_joint_index.shape[1]):
             obs[preview_joint_index[a, b]] = preview_joints_k[a, b] - src[7 + b]
     phase = 2.0 * math.pi * t / duration
-    obs[34] = math.sin(phase)
-    obs[35] = math.cos(phase)
-    obs[36] = duration - t
-    obs[37] = contact_left
-    obs[38] = contact_right
+    obs[scalar_index[0]] = math.sin(phase)
+    obs[scalar_index[1]] = math.cos(phase)
+    obs[scalar_index[2]] = duration - t
+    obs[scalar_index[3]] = contact_left
+    obs[scalar_index[4]] = contact_right

@@ -1,13 +1,23 @@
-"""Where the env's default walking reference comes from, and a standing reference for tests.
+"""Where each robot's default walking reference comes from, and a standing reference for tests.
 
-``gym.make("HRP2Walk-v0")`` never plans: it loads the small shipped file
-``envs/assets/default_walk.npz`` (:func:`default_reference_path`, :func:`load_default_reference`).
-That file is the ADMM consensus plan (``planner.admm.plan_walk``) of the default gait (3 steps of
-0.40 m, 190 intervals of 20 ms), made offline by ``scripts/make_default_reference.py``;
-``tests/test_env.py`` re-plans it and checks that the shipped file is up to date.
-The env itself never imports the planner's solvers (only ``planner.reference``/``errors``/``gait``).
+HRP-2 (the default robot): ``gym.make("HRP2Walk-v0")`` never plans: it loads the small shipped
+file ``envs/assets/default_walk.npz`` (:func:`default_reference_path`,
+:func:`load_default_reference`). That file is the ADMM consensus plan
+(``planner.admm.plan_walk``) of the default gait (3 steps of 0.40 m, 190 intervals of 20 ms),
+made offline by ``scripts/make_default_reference.py``; ``tests/test_env.py`` re-plans it and
+checks that the shipped file is up to date. HRP-2's env never imports the planner's solvers
+(only ``planner.reference``/``errors``/``gait``).
 
-:func:`standing_reference` builds, without the planner, half-sitting held still with
+Another robot (``TalosWalk-v0``, ``G1Walk-v0``): no walk is shipped (Talos's model may not be
+redistributed, nor anything derived from it). Its default walk is the ADMM plan of the robot's
+default gait, ``plan_walk(**robot.planner_arguments(), gait=robot.gait())``, planned at first use
+(5-15 s) and kept in the cache, ``envs.robots.cache_dir() / "references" /
+f"{robot.name}_default_walk.npz"`` (written atomically). A cached walk is used while it was
+planned for the robot as it is now (its model file's SHA-256 and Pinocchio fingerprint,
+``robot.identity()``); one for a changed model, or a damaged file, is planned again. Planning
+is deterministic, so every process that plans it writes the same walk.
+
+:func:`standing_reference` builds, without the planner, the robot's half-sitting held still with
 gravity-compensating torques and half the weight on each sole (contact inverse dynamics).
 """
 
@@ -19,37 +29,68 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from envs.robot import (ASSETS, SOLE_FRAMES, half_sitting_configuration, load_pinocchio_model,
-                        robot_identity, robot_sha256)
+from envs.robots import ASSETS, HRP2_LEGS, Robot, cache_dir, get_robot
 from planner.errors import ReferenceFileError
 from planner.reference import WalkingReference
 
 DEFAULT_REFERENCE = ASSETS / "default_walk.npz"
+"""The default robot's (HRP-2's) shipped default walk."""
 
 
-def default_reference_path() -> Path:
-    """Path of the shipped default walk (``envs/assets/default_walk.npz``)."""
-    return DEFAULT_REFERENCE
+def cached_reference_path(robot: str | Robot) -> Path:
+    """Where ``robot``'s planned default walk is kept: ``envs.robots.cache_dir() / "references" /
+    f"{robot.name}_default_walk.npz"``."""
+    return cache_dir() / "references" / f"{get_robot(robot).name}_default_walk.npz"
 
 
-def load_default_reference() -> WalkingReference:
-    """The shipped default walk, checked against the installed robot file's SHA-256."""
-    return WalkingReference.load(default_reference_path(), **robot_identity())
+def plan_default_walk(robot: str | Robot) -> WalkingReference:
+    """The ADMM plan of ``robot``'s default gait, ``plan_walk(**robot.planner_arguments(),
+    gait=robot.gait())`` with the default settings (5-15 s; deterministic)."""
+    from planner.admm import PlannerSettings, plan_walk
+    robot = get_robot(robot)
+    result = plan_walk(**robot.planner_arguments(), gait=robot.gait(), method="admm",
+                       settings=PlannerSettings())
+    return result.reference
 
 
-def _meta(source: str, **extra) -> dict:
-    return {"robot": {"file": "hrp2_legs.xml", "sha256": robot_sha256()}, "source": source, **extra}
+def default_reference_path(robot: str | Robot = HRP2_LEGS) -> Path:
+    """The file of ``robot``'s default walk: HRP-2's the shipped ``envs/assets/default_walk.npz``;
+    another robot's :func:`cached_reference_path`, planned first (:func:`plan_default_walk`,
+    written atomically) when it is missing, damaged or planned for another version of the
+    robot's model (see the module docstring)."""
+    robot = get_robot(robot)
+    if robot == HRP2_LEGS:
+        return DEFAULT_REFERENCE
+    path = cached_reference_path(robot)
+    try:
+        WalkingReference.load(path, **robot.identity())
+    except ReferenceFileError:
+        plan_default_walk(robot).save(path)  # (atomic: a temporary file renamed over path)
+    return path
+
+
+def load_default_reference(robot: str | Robot = HRP2_LEGS) -> WalkingReference:
+    """``robot``'s default walk (:func:`default_reference_path`), checked against its model
+    (``robot.identity()``)."""
+    robot = get_robot(robot)
+    return WalkingReference.load(default_reference_path(robot), **robot.identity())
+
+
+def _meta(robot: Robot, source: str, **extra) -> dict:
+    return {"robot": {"file": robot.mjcf, "sha256": robot.sha256()}, "source": source, **extra}
 
 
 def contact_inverse_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray,
-                             a: np.ndarray, contacts, share: float = 0.5
+                             a: np.ndarray, contacts, share: float = 0.5,
+                             sole_frames: tuple[str, str] = HRP2_LEGS.sole_frames
                              ) -> tuple[np.ndarray, np.ndarray]:
-    """Joint torques (12,) and sole wrenches (2, 6) realising acceleration ``a`` at (q, v).
+    """Joint torques (nj,) and sole wrenches (2, 6) realising acceleration ``a`` at (q, v), the
+    soles being the frames ``sole_frames`` [left, right] (by default the default robot's).
 
     The wrenches satisfy the floating-base rows exactly; in double support, among those, the one
     closest (least squares) to ``share`` of the needed force on the left sole, the rest on the right.
     """
-    ids = [model.getFrameId(name) for name in SOLE_FRAMES]
+    ids = [model.getFrameId(name) for name in sole_frames]
     tau_full = pin.rnea(model, data, q, v, a)
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
@@ -70,20 +111,24 @@ def contact_inverse_dynamics(model: pin.Model, data: pin.Data, q: np.ndarray, v:
     return tau, wrenches
 
 
-def _sole_positions(model, data, q):
+def _sole_positions(model, data, q, sole_frames):
     pin.framesForwardKinematics(model, data, q)
-    return np.array([data.oMf[model.getFrameId(name)].translation for name in SOLE_FRAMES])
+    return np.array([data.oMf[model.getFrameId(name)].translation for name in sole_frames])
 
 
-def standing_reference(duration: float = 2.0, dt: float = 0.02) -> WalkingReference:
-    """Half-sitting held still for ``duration`` [s], gravity compensated, both soles in contact."""
-    model = load_pinocchio_model()
+def standing_reference(duration: float = 2.0, dt: float = 0.02,
+                       robot: str | Robot = HRP2_LEGS) -> WalkingReference:
+    """``robot``'s half-sitting held still for ``duration`` [s], gravity compensated, both soles
+    in contact."""
+    robot = get_robot(robot)
+    model = robot.pinocchio_model()
     data = model.createData()
-    q0 = half_sitting_configuration()
+    q0 = robot.half_sitting_configuration()
     n = int(round(duration / dt))
     zero = np.zeros(model.nv)
-    tau, wrenches = contact_inverse_dynamics(model, data, q0, zero, zero, (True, True))
-    soles = _sole_positions(model, data, q0)
+    tau, wrenches = contact_inverse_dynamics(model, data, q0, zero, zero, (True, True),
+                                             sole_frames=robot.sole_frames)
+    soles = _sole_positions(model, data, q0, robot.sole_frames)
     com = pin.centerOfMass(model, data, q0)
     return WalkingReference(
         t=dt * np.arange(n + 1), q=np.tile(q0, (n + 1, 1)), v=np.zeros((n + 1, model.nv)),
@@ -92,7 +137,7 @@ def standing_reference(duration: float = 2.0, dt: float = 0.02) -> WalkingRefere
         momentum=np.zeros((n + 1, 6)), centroidal_com=np.tile(com, (n + 1, 1)),
         centroidal_momentum=np.zeros((n + 1, 6)), centroidal_wrenches=np.tile(wrenches, (n, 1, 1)),
         footsteps=soles[None], sole_positions=np.tile(soles, (n + 1, 1, 1)),
-        meta=_meta("standing_reference", duration=duration, dt=dt))
+        meta=_meta(robot, "standing_reference", duration=duration, dt=dt))
 
 
 def main(argv=None) -> None:
@@ -106,7 +151,8 @@ def main(argv=None) -> None:
 
 
 __all__ = ["ReferenceFileError", "default_reference_path", "load_default_reference",
-           "standing_reference", "contact_inverse_dynamics"]
+           "cached_reference_path", "plan_default_walk", "standing_reference",
+           "contact_inverse_dynamics"]
 
 if __name__ == "__main__":
     main()

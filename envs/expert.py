@@ -11,9 +11,14 @@ Each call reads the simulator state, converts it to Pinocchio's convention
                  A_cone (R_iᵀ f_i) ∈ [lb, ub]                     (friction pyramid + CoP + yaw, 17 rows each)
                  −τ_max ≤ τ(a, f) = M_j a + h_j − Σ_i J_{i,j}ᵀ f_i ≤ τ_max
 
-with variables a ∈ R¹⁸ (generalised acceleration) and f = [f_left; f_right] ∈ R¹² (contact
-wrenches [force; torque] at the sole origins, world-aligned axes, the reference's convention);
-the torques τ are eliminated.
+with variables a ∈ R^nv (generalised acceleration; nv = 6 + nj, 18 for 12 leg joints) and
+f = [f_left; f_right] ∈ R¹² (contact wrenches [force; torque] at the sole origins,
+world-aligned axes, the reference's convention); the torques τ are eliminated.
+
+The robot (``robot=``, an :class:`envs.robots.Robot`, HRP-2's legs by default) gives the model,
+the sole frames and their size (the CoP box), the torque limits τ_max and the scale of the two
+weights in force units (:meth:`ExpertGains.for_robot`); every size of the QP follows from its
+nv (:class:`envs._expert_kernels.KKTLayout`).
 
 Rotated soles (turning walks, issue 8): R_i is sole i's orientation at the current state
 (forward kinematics of the measured q), so its cone, CoP box and yaw-torque rows are those of
@@ -94,6 +99,8 @@ since :meth:`~InverseDynamicsController.reset` (the env resets it every episode)
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import os
 import tempfile
@@ -106,11 +113,9 @@ import pinocchio as pin
 from envs._proxsuite import proxsuite
 from scipy.linalg import lapack
 
-from envs._expert_kernels import (N_DIAG, N_R, N_RB, NZ, ROW_COM, ROW_SWING, ROW_TAU, Z_ACOM, Z_COM,
-                                  Z_DIFF, Z_DRIFT, Z_H, Z_JCOMV, Z_JV, Z_LOG, Z_P, Z_V,
-                                  assemble_kkt, feasible, interpolate_configuration,
-                                  joint_torques, mujoco_to_pinocchio)
-from envs.robot import NJ, NV, SOLE_FRAMES, SOLE_HALF_SIZE, load_pinocchio_model, torque_limits
+from envs._expert_kernels import (assemble_kkt, feasible, interpolate_configuration,
+                                  joint_torques, kkt_layout, mujoco_to_pinocchio)
+from envs.robots import HRP2_LEGS, Robot, get_robot
 from planner.reference import WalkingReference
 
 _BIG = 1e20
@@ -126,10 +131,12 @@ def _csr(G: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return ptr, cols.astype(np.int64), G[rows, cols].copy()
 
 
-def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def wrench_cone(mu: float, half_size: tuple[float, float] = HRP2_LEGS.sole_half_size
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(17, 6) linearised friction pyramid (4 facets) + CoP box + yaw-torque limits, A w in [lb, ub].
 
-    ``w`` = [force; torque] in the sole frame. Same rows as ``crocoddyl.WrenchCone(np.eye(3), mu,
+    ``w`` = [force; torque] in the sole frame; ``half_size`` [m] the sole's half length and half
+    width (default: the default robot's). Same rows as ``crocoddyl.WrenchCone(np.eye(3), mu,
     [2 lx, 2 ly], 4, True)``, built here to avoid the dependency.
     """
     lx, ly = half_size
@@ -152,9 +159,24 @@ def wrench_cone(mu: float, half_size=SOLE_HALF_SIZE) -> tuple[np.ndarray, np.nda
     return a, lb, ub
 
 
+@functools.lru_cache(maxsize=16)
+def _size_ratios(robot: Robot) -> tuple[float, float]:
+    """(m_HRP-2 / m, m_HRP-2 l_HRP-2 / (m l)) for ``robot`` of mass m and leg length l: how its
+    forces (∝ m g) and joint torques (∝ m g l) compare with HRP-2's, inverted."""
+    mass = HRP2_LEGS.mass() / robot.mass()
+    return mass, mass * (HRP2_LEGS.leg_length() / robot.leg_length())
+
+
 @dataclass
 class ExpertGains:
-    """Gains and weights of the ID expert (SI units; K_d = 2 √K_p)."""
+    """Gains and weights of the ID expert (SI units; K_d = 2 √K_p), tuned on HRP-2.
+
+    The stiffnesses [1/s²] and the weights of the acceleration tasks (posture, CoM, swing
+    [(m/s²)⁻², (rad/s²)⁻²]) do not depend on the robot's size. ``w_wrench`` [N⁻²] and
+    ``w_torque`` [(N m)⁻²] weigh quantities that scale with it: :meth:`for_robot` scales them so
+    that those terms weigh the same against the acceleration tasks on any robot (the
+    controller's default; on HRP-2 it changes nothing).
+    """
 
     kp_joint: float = 200.0
     """Joint configuration stiffness [1/s²]."""
@@ -174,6 +196,15 @@ class ExpertGains:
     w_torque: float = 1e-5
     friction: float = 0.7
     """Friction coefficient of the pyramids (the floor's is 1.0)."""
+
+    def for_robot(self, robot: str | Robot) -> "ExpertGains":
+        """These gains, given for HRP-2, for ``robot`` (a name or a :class:`~envs.robots.Robot`)
+        of mass m and leg length l: ``w_wrench`` times (m_HRP-2 / m)² (contact wrenches scale
+        with m g) and ``w_torque`` times (m_HRP-2 l_HRP-2 / (m l))² (joint torques with m g l);
+        the rest unchanged. Exactly these gains for HRP-2 (both ratios are 1)."""
+        mass, torque = _size_ratios(get_robot(robot))
+        return dataclasses.replace(self, w_wrench=self.w_wrench * mass ** 2,
+                                   w_torque=self.w_torque * torque ** 2)
 
 
 @dataclass(frozen=True)
@@ -242,9 +273,12 @@ class InverseDynamicsController:
 
     Args:
         reference: the walk to track.
-        gains: :class:`ExpertGains`.
-        model: Pinocchio model of the robot (default: :func:`envs.robot.load_pinocchio_model`).
+        gains: :class:`ExpertGains` (default: ``ExpertGains().for_robot(robot)``; given ones are
+            used as they are).
+        model: Pinocchio model of the robot (default: ``robot.pinocchio_model()``).
         solver: :class:`SolverSettings` (the QP's iteration cap, time limit and slack weight).
+        robot: the robot (a name or an :class:`envs.robots.Robot`; default HRP-2's legs): its
+            sole frames and sole size, torque limits and default model and gains.
 
     Call :meth:`torques` (``[N m]``) or :meth:`action` (normalised by the torque limits, in
     [-1, 1]) with MuJoCo's ``qpos``, ``qvel`` and the reference time ``t`` [s]; both always
@@ -258,21 +292,24 @@ class InverseDynamicsController:
     """
 
     def __init__(self, reference: WalkingReference, gains: ExpertGains | None = None,
-                 model: pin.Model | None = None, solver: SolverSettings | None = None):
-        self.model = model if model is not None else load_pinocchio_model()
+                 model: pin.Model | None = None, solver: SolverSettings | None = None,
+                 robot: str | Robot = HRP2_LEGS):
+        self.robot = robot = get_robot(robot)
+        self.model = model if model is not None else robot.pinocchio_model()
         self.data = self.model.createData()
-        self.gains = g = gains or ExpertGains()
+        self.gains = g = gains or ExpertGains().for_robot(robot)
         self.solver = solver or SolverSettings()
-        self.tau_max = torque_limits()
-        self.sole_ids = [self.model.getFrameId(name) for name in SOLE_FRAMES]
+        self.tau_max = robot.torque_limits()
+        self.sole_ids = [self.model.getFrameId(name) for name in robot.sole_frames]
         nv = self.model.nv
-        if nv != NV:
-            raise ValueError(f"the expert's model must have nv = {NV} (a free flyer and 12 leg "
-                             f"joints, envs.robot), got {nv}")
+        if nv != robot.nv:
+            raise ValueError(f"the expert's model must have nv = {robot.nv} (a free flyer and "
+                             f"{robot.nj} joints, {robot.name}), got {nv}")
         self.nv, self.nj = nv, nv - 6
+        self._layout = L = kkt_layout(nv)
         self.n = n = nv + 12
         self.n_eq = 6 + 12
-        self.cone_a, self.cone_lb, self.cone_ub = wrench_cone(g.friction)
+        self.cone_a, self.cone_lb, self.cone_ub = wrench_cone(g.friction, robot.sole_half_size)
         self._nc = nc = self.cone_a.shape[0]
         self.n_in = 2 * nc + self.nj
         self.failures = 0
@@ -291,13 +328,13 @@ class InverseDynamicsController:
 
         # weighted task stack S x ≈ r: H = SᵀS, g = −Sᵀr (rows: posture, wrench, CoM, swing L,
         # swing R, torque)
-        # (the row layout is envs._expert_kernels': ROW_COM, ROW_SWING, ROW_TAU, N_R)
-        self._r_sw = [slice(ROW_SWING, ROW_SWING + 6), slice(ROW_SWING + 6, ROW_TAU)]
-        self._S = np.zeros((N_R, n))
+        # (the row layout is envs._expert_kernels.KKTLayout's: row_com, row_swing, row_tau, n_r)
+        self._r_sw = [slice(L.row_swing, L.row_swing + 6), slice(L.row_swing + 6, L.row_tau)]
+        self._S = np.zeros((L.n_r, n))
         self._sw_post = np.sqrt(w)
         self._S[:nv, :nv] = np.diag(self._sw_post)
         self._S[nv:nv + 12, nv:] = np.sqrt(g.w_wrench) * np.eye(12)
-        # those rows are S[:N_DIAG] = diag(d): SᵀS = diag(d²) + UᵀU, U the other rows
+        # those rows are S[:n_diag] = diag(d): SᵀS = diag(d²) + UᵀU, U the other rows
         self._d = np.concatenate([self._sw_post, np.full(12, np.sqrt(g.w_wrench))])
         self._d2 = self._d * self._d
         self._s_com = np.sqrt(g.w_com)
@@ -340,7 +377,7 @@ class InverseDynamicsController:
         self._rhs_maps = {mode: self._rhs_map(mode) for mode in
                           ((True, True), (True, False), (False, True), (False, False))}
         self._rhs_csr = {mode: (w, *_csr(G)) for mode, (w, G) in self._rhs_maps.items()}
-        self._z = np.zeros(NZ)
+        self._z = np.zeros(L.nz)
         self._tables: dict[int, tuple] = {}
         self.set_reference(reference)
 
@@ -357,37 +394,37 @@ class InverseDynamicsController:
         - torque: r = √w_τ (τ_ref − h_j);
         - b: −h_b (floating base), −(J̇_i v + K_c J_i v) (stance sole i), 0 (swinging).
         """
-        g, nv, nj = self.gains, self.nv, self.nj
-        w = np.zeros(N_RB)
-        G = np.zeros((N_RB, NZ))
+        g, nv, nj, L = self.gains, self.nv, self.nj, self._layout
+        w = np.zeros(L.n_rb)
+        G = np.zeros((L.n_rb, L.nz))
         j = np.arange(nv)
         w[:nv] = self._sw_post
-        G[j, Z_DIFF + j] = -self._sw_post * self._kp
-        G[j, Z_V + j] = self._sw_post * self._kd
+        G[j, L.z_diff + j] = -self._sw_post * self._kp
+        G[j, L.z_v + j] = self._sw_post * self._kd
         w[nv:nv + 12] = self._s_wr
         c = np.arange(3)
-        rows = ROW_COM + c
+        rows = L.row_com + c
         w[rows] = self._s_com
-        G[rows, Z_COM + c] = self._s_com * g.kp_com
-        G[rows, Z_JCOMV + c] = self._s_com * self._kd_com
-        G[rows, Z_ACOM + c] = self._s_com
+        G[rows, L.z_com + c] = self._s_com * g.kp_com
+        G[rows, L.z_jcomv + c] = self._s_com * self._kd_com
+        G[rows, L.z_acom + c] = self._s_com
         six = np.arange(6)
         for i in range(2):
             if not contacts[i]:
-                rows = ROW_SWING + 6 * i + six
+                rows = L.row_swing + 6 * i + six
                 w[rows] = self._s_sw
-                G[rows, Z_JV + 6 * i + six] = self._s_sw * self._kd_swing
-                G[rows, Z_DRIFT + 6 * i + six] = self._s_sw
-                G[rows[:3], Z_P + 3 * i + c] = self._s_sw * g.kp_swing
-                G[rows[3:], Z_LOG + 3 * i + c] = -self._s_sw * g.kp_swing
+                G[rows, L.z_jv + 6 * i + six] = self._s_sw * self._kd_swing
+                G[rows, L.z_drift + 6 * i + six] = self._s_sw
+                G[rows[:3], L.z_p + 3 * i + c] = self._s_sw * g.kp_swing
+                G[rows[3:], L.z_log + 3 * i + c] = -self._s_sw * g.kp_swing
             else:
-                rows = N_R + 6 + 6 * i + six
-                G[rows, Z_DRIFT + 6 * i + six] = 1.0
-                G[rows, Z_JV + 6 * i + six] = g.kd_contact
-        rows = ROW_TAU + np.arange(nj)
+                rows = L.n_r + 6 + 6 * i + six
+                G[rows, L.z_drift + 6 * i + six] = 1.0
+                G[rows, L.z_jv + 6 * i + six] = g.kd_contact
+        rows = L.row_tau + np.arange(nj)
         w[rows] = self._s_tau
-        G[rows, Z_H + 6 + np.arange(nj)] = self._s_tau
-        G[N_R + six, Z_H + six] = 1.0
+        G[rows, L.z_h + 6 + np.arange(nj)] = self._s_tau
+        G[L.n_r + six, L.z_h + six] = 1.0
         return w, G
 
     _VIEW_KEYS = ("_A", "_b", "_A_rows_f", "_S_sw", "_jac_rows", "_sole_R", "_sole_p")
@@ -528,23 +565,23 @@ class InverseDynamicsController:
 
         self._q_diff = diff(q)
         # the reference part of [r; b] (see _rhs_map), unweighted, and its change per knot
-        g, nv = self.gains, model.nv
+        g, nv, L = self.gains, model.nv, self._layout
         kd, kd_com, kd_sw = self._kd, self._kd_com, self._kd_swing
-        rt = np.zeros((n1, N_RB))
-        rd = np.zeros((n1, N_RB))
+        rt = np.zeros((n1, L.n_rb))
+        rd = np.zeros((n1, L.n_rb))
         dv, dcom, dvcom, dpos, dvel = diff(v), diff(com), diff(vcom), diff(pos), diff(vel)
         rt[:, :nv] = a + kd * v
         rd[:, :nv] = kd * dv
         rt[:len(self._wrenches), nv:nv + 12] = self._wrenches  # (per interval: k < n)
-        rt[:, ROW_COM:ROW_SWING] = self._acom + g.kp_com * com + kd_com * vcom
-        rd[:, ROW_COM:ROW_SWING] = g.kp_com * dcom + kd_com * dvcom
+        rt[:, L.row_com:L.row_swing] = self._acom + g.kp_com * com + kd_com * vcom
+        rd[:, L.row_com:L.row_swing] = g.kp_com * dcom + kd_com * dvcom
         for i in range(2):
-            rows = slice(ROW_SWING + 6 * i, ROW_SWING + 6 + 6 * i)
+            rows = slice(L.row_swing + 6 * i, L.row_swing + 6 + 6 * i)
             rt[:, rows] = acc[:, i] + kd_sw * vel[:, i]
             rd[:, rows] = kd_sw * dvel[:, i]
             rt[:, rows.start:rows.start + 3] += g.kp_swing * pos[:, i]
             rd[:, rows.start:rows.start + 3] += g.kp_swing * dpos[:, i]
-        rt[:len(self._tau), ROW_TAU:N_R] = self._tau
+        rt[:len(self._tau), L.row_tau:L.n_r] = self._tau
         self._rb_table, self._rb_diff = rt, rd
 
     def reset(self) -> None:
@@ -564,12 +601,12 @@ class InverseDynamicsController:
 
     # ----------------------------------------------------------------- control
     def action(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
-        """(12,) normalised torques τ / τ_max, clipped to [-1, 1]."""
+        """(nj,) normalised torques τ / τ_max, clipped to [-1, 1]."""
         # (the torques are within ±τ_max, so each ratio is within [-1, 1]: x / x = 1 exactly)
         return np.divide(self.torques(qpos, qvel, t), self.tau_max)
 
     def torques(self, qpos: np.ndarray, qvel: np.ndarray, t: float) -> np.ndarray:
-        """(12,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
+        """(nj,) joint torques [N m] from MuJoCo's state and the reference at time ``t`` [s]."""
         # MuJoCo -> Pinocchio (what envs.robot.mj_to_pin returns, compiled)
         q, v = np.empty(self.model.nq), np.empty(self.nv)
         mujoco_to_pinocchio(np.asarray(qpos, dtype=float), np.asarray(qvel, dtype=float), q, v)
@@ -587,7 +624,7 @@ class InverseDynamicsController:
         self._mode = contacts
 
     def torques_pin(self, q: np.ndarray, v: np.ndarray, t: float) -> np.ndarray:
-        """(12,) joint torques [N m] from a Pinocchio state (q, v)."""
+        """(nj,) joint torques [N m] from a Pinocchio state (q, v)."""
         model, data = self.model, self.data
         t = min(max(float(t), self._t_first), self._t_last)
         k, s = self._knot(t)

@@ -1,26 +1,30 @@
-"""``HRP2Walk-v0``: the HRP-2 lower limbs in MuJoCo, rewarded for tracking a planned walk."""
+"""``HRP2Walk-v0`` (and ``TalosWalk-v0``, ``G1Walk-v0``): a biped's legs in MuJoCo, rewarded for
+tracking a planned walk; HRP-2's lower limbs by default, any :class:`envs.robots.Robot` with
+``robot=``."""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import os
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from envs.robot import (BASE_BODY, FLOOR_GEOM, JOINT_NAMES, NJ, SOLE_FRAMES, SOLE_GEOMS,
-                        build_mujoco_model, pin_to_mj, robot_identity, torque_limits)
+from envs.robot import pin_to_mj
+from envs.robots import FLOOR_GEOM, HRP2_LEGS, Robot, get_robot
 from envs._observation_kernel import N_OUT as N_KERNEL_OUT
 from envs._observation_kernel import observe as observe_kernel
 from envs.reference_checks import check_reference
 from envs.rendering import (CAMERA_AZIMUTH, CAMERA_DISTANCE, CAMERA_ELEVATION,  # noqa: F401
                             CAMERA_LOOKAT_DROP, HumanViewer, RenderBackendError,
-                            ViewerUnavailableError, draw_footsteps, make_renderer,
+                            ViewerUnavailableError, camera_scale, draw_footsteps, make_renderer,
                             tracking_camera)
 from envs.robustness import DomainRandomization, ModelRandomizer, PushSettings, as_settings
 from planner.errors import ReferenceFileError
@@ -39,70 +43,113 @@ PPO (exploration std 1, actions clipped to ±1) keeps the expert walking: under 
 expert completes 10/10 episodes of the default walk at 0.03, 0.05 and 0.07, 8/10 at 0.06, 5/10
 at 0.08 and 0/10 at 0.1 (issue 9: at 1, no episode lasted 13 steps)."""
 RESET_OPTIONS = ("start_time",)
-_SEGMENTS = np.array([0, 3, 6, 9, 13, 25, 37, 40, 44])
-"""Starts of the CoM, left sole, right sole, base quaternion, joints, rates, base position,
-left and right sole quaternion parts of the env's packed reward vector (``_Track.packed``)."""
-_N_PACKED = 48
-
-OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = (
-    ("base_height", 1, "m", "base height above the floor"),
-    ("gravity", 3, "-", "gravity direction (unit vector) in the base frame"),
-    ("base_linear_velocity", 3, "m/s", "base linear velocity, base frame"),
-    ("base_angular_velocity", 3, "rad/s", "base angular velocity, base frame"),
-    ("joint_angles", NJ, "rad", "joint angles, JOINT_NAMES order"),
-    ("joint_velocities", NJ, "rad/s", "joint velocities"),
-    ("phase", 2, "-", "sin(2π t/T), cos(2π t/T); t reference time, T its duration"),
-    ("time_left", 1, "s", "T − t"),
-    ("contacts", 2, "-", "reference contact flags now [left, right] (1 in contact)"),
-    ("preview", N_PREVIEW * (NJ + 3 + 6), "rad, m", "next reference knots k+1..k+3 (see docstring)"),
-    ("preview_sole_headings", N_PREVIEW * 2, "rad",
-     "reference sole headings at knots k+1..k+3 in the base frame, [left, right] per knot"),
-)
-"""The observation's named parts, in order: (name, size, unit, meaning)."""
 
 
-def _layout_slices() -> dict[str, slice]:
+def observation_layout(nj: int) -> tuple[tuple[str, int, str, str], ...]:
+    """The observation's named parts for a robot of ``nj`` joints, in order: (name, size, unit,
+    meaning). Its length is 5 nj + 48 (108 for 12 leg joints)."""
+    return (
+        ("base_height", 1, "m", "base height above the floor"),
+        ("gravity", 3, "-", "gravity direction (unit vector) in the base frame"),
+        ("base_linear_velocity", 3, "m/s", "base linear velocity, base frame"),
+        ("base_angular_velocity", 3, "rad/s", "base angular velocity, base frame"),
+        ("joint_angles", nj, "rad", "joint angles, the robot's joint_names order"),
+        ("joint_velocities", nj, "rad/s", "joint velocities"),
+        ("phase", 2, "-", "sin(2π t/T), cos(2π t/T); t reference time, T its duration"),
+        ("time_left", 1, "s", "T − t"),
+        ("contacts", 2, "-", "reference contact flags now [left, right] (1 in contact)"),
+        ("preview", N_PREVIEW * (nj + 3 + 6), "rad, m",
+         "next reference knots k+1..k+3 (see docstring)"),
+        ("preview_sole_headings", N_PREVIEW * 2, "rad",
+         "reference sole headings at knots k+1..k+3 in the base frame, [left, right] per knot"),
+    )
+
+
+def observation_slices(nj: int) -> dict[str, slice]:
+    """``observation_slices(nj)[name]``: where each part of :func:`observation_layout` lies in
+    the observation of a robot of ``nj`` joints."""
     out, start = {}, 0
-    for name, size, _, _ in OBS_LAYOUT:
+    for name, size, _, _ in observation_layout(nj):
         out[name] = slice(start, start + size)
         start += size
     return out
 
 
-OBS_SLICES: dict[str, slice] = _layout_slices()
-"""``OBS_SLICES[name]``: where each part of :data:`OBS_LAYOUT` lies in the observation."""
+OBS_LAYOUT: tuple[tuple[str, int, str, str], ...] = observation_layout(HRP2_LEGS.nj)
+"""The default robot's (HRP-2's legs) :func:`observation_layout`; an env's own is
+``env.obs_layout``."""
+OBS_SLICES: dict[str, slice] = observation_slices(HRP2_LEGS.nj)
+"""``OBS_SLICES[name]``: where each part of :data:`OBS_LAYOUT` lies in the default robot's
+observation (an env's own: ``env.obs_slices``)."""
 OBS_DIM = OBS_SLICES["preview_sole_headings"].stop
-_HEADINGS = OBS_SLICES["preview_sole_headings"]
-_HEADING_INDEX = np.arange(_HEADINGS.start, _HEADINGS.stop)
-_PREVIEW = OBS_SLICES["preview"]
+"""The default robot's observation size (an env's own: ``env.observation_space.shape[0]``)."""
 
 
-def _gather_indices() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Index arrays of the observation step (see ``HRP2WalkEnv._observe``).
+class _ObservationIndex(NamedTuple):
+    """Index arrays of the observation step of a robot of ``nj`` joints (see
+    ``HRP2WalkEnv._observe``), built by :func:`_observation_index`.
 
-    The state is read as one vector ``src`` = [qpos (19), qvel (18), CoM (3), left sole (3),
-    right sole (3), sole quaternions (8)]; returns (where the packed reward layout reads ``src``,
-    where the observation reads it (its other entries are overwritten), where the first
-    2 + 3 N_PREVIEW rows of ``Y @ R`` go in the observation, where the (N_PREVIEW, 12) preview
-    joint errors go)."""
-    qpos, qvel, com, soles, squat = 0, 19, 37, 40, 46
-    cur = np.r_[com:com + 3, soles:soles + 6, qpos + 3:qpos + 19, qvel + 6:qvel + 18,
+    The state is read as one vector ``src`` = [qpos (nq), qvel (nv), CoM (3), left sole (3),
+    right sole (3), sole quaternions (8)]; the reward compares the state and the reference in
+    the packed layout [CoM (3), soles (6), base quaternion (4), joints (nj), joint rates (nj),
+    base position (3), sole quaternions (8)]."""
+
+    nj: int
+    src_size: int
+    """length of ``src``."""
+    obs_dim: int
+    n_packed: int
+    """length of the packed reward vectors (24 + 2 nj)."""
+    segments: np.ndarray
+    """starts of the packed vector's parts: CoM, left sole, right sole, base quaternion,
+    joints, rates, base position, left and right sole quaternions."""
+    cur: np.ndarray
+    """where the packed layout reads ``src``."""
+    obs: np.ndarray
+    """where the observation reads ``src`` (its other entries are overwritten)."""
+    rotated: np.ndarray
+    """where the first 2 + 3 N_PREVIEW rows of ``Y @ R`` go in the observation."""
+    preview_joint: np.ndarray
+    """where the (N_PREVIEW, nj) preview joint errors go."""
+    heading: np.ndarray
+    """where the preview sole headings go."""
+    scalars: np.ndarray
+    """where the phase (sine, cosine), the time left and the two contact flags go."""
+    base_position: slice
+    """the base position's part of the packed vectors."""
+
+
+@functools.lru_cache(maxsize=8)
+def _observation_index(nj: int) -> _ObservationIndex:
+    """The :class:`_ObservationIndex` of a robot of ``nj`` joints."""
+    nq, nv = 7 + nj, 6 + nj
+    slices = observation_slices(nj)
+    obs_dim = slices["preview_sole_headings"].stop
+    qpos, qvel, com, soles = 0, nq, nq + nv, nq + nv + 3
+    squat = soles + 6
+    segments = np.cumsum([0, 3, 3, 3, 4, nj, nj, 3, 4])
+    cur = np.r_[com:com + 3, soles:soles + 6, qpos + 3:qpos + nq, qvel + 6:qvel + nv,
                 qpos:qpos + 3, squat:squat + 8]
-    assert len(cur) == _N_PACKED
-    obs = np.zeros(OBS_DIM, dtype=np.intp)  # entries not read from the state: computed
-    obs[OBS_SLICES["base_height"]] = qpos + 2
-    obs[OBS_SLICES["base_angular_velocity"]] = np.arange(qvel + 3, qvel + 6)
-    obs[OBS_SLICES["joint_angles"]] = np.arange(qpos + 7, qpos + 19)
-    obs[OBS_SLICES["joint_velocities"]] = np.arange(qvel + 6, qvel + 18)
-    per_knot = np.arange(_PREVIEW.start, _PREVIEW.stop).reshape(N_PREVIEW, NJ + 9)
-    rotated = np.concatenate([np.arange(OBS_SLICES["gravity"].start, OBS_SLICES["gravity"].stop),
-                              np.arange(OBS_SLICES["base_linear_velocity"].start,
-                                        OBS_SLICES["base_linear_velocity"].stop),
-                              per_knot[:, NJ:].ravel()])
-    return cur, obs, rotated.reshape(-1, 3), np.ascontiguousarray(per_knot[:, :NJ])
-
-
-_CUR_INDEX, _OBS_INDEX, _ROTATED_INDEX, _PREVIEW_JOINT_INDEX = _gather_indices()
+    n_packed = 24 + 2 * nj
+    assert len(cur) == n_packed and segments[-1] + 4 == n_packed
+    obs = np.zeros(obs_dim, dtype=np.intp)  # entries not read from the state: computed
+    obs[slices["base_height"]] = qpos + 2
+    obs[slices["base_angular_velocity"]] = np.arange(qvel + 3, qvel + 6)
+    obs[slices["joint_angles"]] = np.arange(qpos + 7, qpos + nq)
+    obs[slices["joint_velocities"]] = np.arange(qvel + 6, qvel + nv)
+    preview = slices["preview"]
+    per_knot = np.arange(preview.start, preview.stop).reshape(N_PREVIEW, nj + 9)
+    rotated = np.concatenate([np.arange(slices["gravity"].start, slices["gravity"].stop),
+                              np.arange(slices["base_linear_velocity"].start,
+                                        slices["base_linear_velocity"].stop),
+                              per_knot[:, nj:].ravel()])
+    headings = slices["preview_sole_headings"]
+    scalars = np.r_[slices["phase"].start:slices["phase"].stop, slices["time_left"].start,
+                    slices["contacts"].start:slices["contacts"].stop].astype(np.intp)
+    base = slice(int(segments[6]), int(segments[7]))
+    return _ObservationIndex(nj, squat + 8, obs_dim, n_packed, segments, cur, obs,
+                             rotated.reshape(-1, 3), np.ascontiguousarray(per_knot[:, :nj]),
+                             np.arange(headings.start, headings.stop), scalars, base)
 
 
 @dataclass(frozen=True)
@@ -118,7 +165,7 @@ class RewardWeights:
     soles: float = 0.20
     base_orientation: float = 0.15
     k_joint_pos: float = 2.0
-    """[1/rad²], err² = Σ_j (q_j − q̂_j)² over the 12 joints."""
+    """[1/rad²], err² = Σ_j (q_j − q̂_j)² over the joints."""
     k_joint_vel: float = 0.1
     """[s²/rad²], err² = Σ_j (q̇_j − q̂̇_j)²."""
     k_com: float = 100.0
@@ -166,15 +213,16 @@ class _Track:
         self.soles = np.asarray(reference.sole_positions, dtype=float)
         self.contacts = np.asarray(reference.contacts, dtype=bool)
         self.n = len(self.t) - 1
-        # observation preview rows per knot: joints (12), CoM (3), soles (6), padded with the
+        nj = self.joints.shape[1]
+        # observation preview rows per knot: joints (nj), CoM (3), soles (6), padded with the
         # last knot so that rows k+1..k+N_PREVIEW always exist
         pre = np.concatenate([self.joints, self.com, self.soles.reshape(-1, 6)], axis=1)
         self.preview = np.vstack([pre, np.repeat(pre[-1:], N_PREVIEW, axis=0)])
-        # the same, split: joint angles (n+1+N, 12) and points (n+1+N, 3, 3): CoM, soles
-        self.preview_joints = np.ascontiguousarray(self.preview[:, :NJ])
-        self.preview_points = np.ascontiguousarray(self.preview[:, NJ:]).reshape(-1, 3, 3)
+        # the same, split: joint angles (n+1+N, nj) and points (n+1+N, 3, 3): CoM, soles
+        self.preview_joints = np.ascontiguousarray(self.preview[:, :nj])
+        self.preview_points = np.ascontiguousarray(self.preview[:, nj:]).reshape(-1, 3, 3)
         # everything the reward interpolates, in one table (one lerp per step): CoM (3), soles
-        # (6), base quaternion (w, x, y, z) (4), joints (12), joint rates (12), base position
+        # (6), base quaternion (w, x, y, z) (4), joints (nj), joint rates (nj), base position
         # (3); the layout of the env's "current" vector (see HRP2WalkEnv._observe)
         # sole orientations (w, x, y, z) [left, right], hemisphere-continuous
         rotations = np.asarray(reference.sole_rotations, dtype=float)
@@ -254,13 +302,32 @@ by ``_views``)."""
 
 
 class HRP2WalkEnv(gym.Env):
-    """HRP-2's legs (12 torque-controlled joints, 58 kg) walking on flat ground in MuJoCo.
+    """A biped's legs (torque-controlled joints) walking on flat ground in MuJoCo: by default
+    HRP-2's (12 joints, 58 kg), any :class:`envs.robots.Robot` with ``robot=``.
 
-    The robot must track a :class:`~planner.reference.WalkingReference` (by default the shipped
-    ADMM plan of 3 steps of 0.40 m, ``envs/assets/default_walk.npz``, made by
-    ``scripts/make_default_reference.py``; the env only loads it). The reward is DeepMimic-style
-    imitation; an inverse-dynamics expert (:meth:`expert_action`) that walks the reference is
-    available for imitation learning, residual learning or as a baseline.
+    The robot must track a :class:`~planner.reference.WalkingReference`. By default that is the
+    robot's default walk (:mod:`envs.default_reference`): for HRP-2 the shipped ADMM plan of 3
+    steps of 0.40 m, ``envs/assets/default_walk.npz``, made by
+    ``scripts/make_default_reference.py`` (the env only loads it); for another robot the ADMM
+    plan of its default gait, planned at the first use (5-15 s) and kept in the cache. The
+    reward is DeepMimic-style imitation; an inverse-dynamics expert (:meth:`expert_action`) that
+    walks the reference is available for imitation learning, residual learning or as a baseline.
+
+    ## Robots
+
+    | id              | ``robot``          | joints | mass    | fall height | default push |
+    |-----------------|--------------------|--------|---------|-------------|--------------|
+    | ``HRP2Walk-v0`` | ``"hrp2_legs"``    | 12     | 58.0 kg | 0.45 m      | 50-150 N     |
+    | ``TalosWalk-v0``| ``"talos_legs"``   | 12     | 48.7 kg | 0.707 m     | 42-126 N     |
+    | ``G1Walk-v0``   | ``"g1_legs"``      | 12     | 33.3 kg | 0.53 m      | 29-86 N      |
+
+    Every robot fact comes from ``robot`` (:class:`envs.robots.Robot`): the MuJoCo model
+    (``robot.build_mujoco_model``; with the visual meshes only when ``render_mode`` is set:
+    they carry no mass and collide with nothing), the joints and their order, the sole sites and
+    geoms, the base body, the torque limits, the fall height, the identity a reference must
+    record (``robot.identity()``) and the expert's Pinocchio model. The sizes below are for
+    12 joints; with nj joints the action has nj entries and the observation 5 nj + 48
+    (:attr:`obs_layout`, :attr:`obs_slices`).
 
     ## Simulation
 
@@ -288,8 +355,9 @@ class HRP2WalkEnv(gym.Env):
 
     ## Action space
 
-    ``Box(-1, 1, (12,), float32)``, joints in ``envs.robot.JOINT_NAMES`` order (right leg hip yaw,
-    hip roll, hip pitch, knee, ankle pitch, ankle roll, then the left leg). ``action_mode``:
+    ``Box(-1, 1, (nj,), float32)`` (nj = 12), joints in the robot's ``joint_names`` order (for
+    HRP-2: right leg hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll, then the left
+    leg). ``action_mode``:
 
     | mode                  | meaning of ``a_j``                                                     |
     |-----------------------|------------------------------------------------------------------------|
@@ -300,14 +368,17 @@ class HRP2WalkEnv(gym.Env):
     |                       | step ``τ = τ̂ + K_p (target − q) − K_d q̇``, clipped to ``±τ_max``,    |
     |                       | ``K_p = τ_max / 0.25 rad`` [N m/rad], ``K_d = K_p / 50`` [N m s/rad]   |
 
-    ``τ_max`` = (80, 200, 250, 300, 200, 120) N m per leg; ``τ̂``, ``q̂`` the reference's torque and
-    joint angles at the step's start. Actions outside [−1, 1] are clipped; a wrong shape or a
+    ``τ_max`` the robot's torque limits (``robot.torque_limits()``; HRP-2: (80, 200, 250, 300,
+    200, 120) N m per leg); ``τ̂``, ``q̂`` the reference's torque and joint angles at the step's
+    start. Actions outside [−1, 1] are clipped; a wrong shape or a
     non-finite entry raises ``ValueError``.
 
     ## Observation space
 
-    ``Box(-inf, inf, (108,), float64)``; "base frame" = the waist body's frame. Named slices:
-    :data:`OBS_SLICES` (from :data:`OBS_LAYOUT`).
+    ``Box(-inf, inf, (108,), float64)`` for 12 joints (5 nj + 48); "base frame" = the frame of
+    the robot's ``base_body`` (HRP-2's waist). Named slices: :attr:`obs_slices` (from
+    :attr:`obs_layout`; for 12 joints :data:`OBS_SLICES` and :data:`OBS_LAYOUT`), indices below
+    for 12 joints.
 
     | index   | name                      | observation                                      | unit  |
     |---------|---------------------------|--------------------------------------------------|-------|
@@ -344,18 +415,19 @@ class HRP2WalkEnv(gym.Env):
 
     ## Episode end
 
-    Terminated when the base height drops below ``min_base_height`` (0.45 m; half-sitting is
-    0.65 m), the base tilts more than ``max_tilt`` (0.6 rad) from upright, or a geom other
-    than a sole touches the floor (the legs touching each other is reported as
+    Terminated when the base height drops below ``min_base_height`` (the robot's by default,
+    0.694 of its half-sitting base height: HRP-2 0.45 m of 0.65 m), the base tilts more than
+    ``max_tilt`` (0.6 rad) from upright, or a geom of the robot other than a sole
+    (``robot.sole_geoms``) touches the floor (the legs touching each other is reported as
     ``info["leg_collision"]``, not as a fall). Truncated when less than one control step of the reference
     is left (at its end for a start on the control grid) or after ``max_episode_steps`` steps.
-    ``HRP2Walk-v0`` is registered without a ``TimeLimit``, so an episode made by ``gym.make``
+    Each id is registered without a ``TimeLimit``, so an episode made by ``gym.make``
     also ends at its own reference's end, whatever the reference's length. Calling :meth:`step` after a terminal step (or before :meth:`reset`)
     raises ``RuntimeError``: call :meth:`reset`.
 
     ## Expert
 
-    :meth:`expert_action` (float32 (12,), normalised like the ``"torque"`` action) is the
+    :meth:`expert_action` (float32 (nj,), normalised like the ``"torque"`` action) is the
     inverse-dynamics QP of :class:`envs.expert.InverseDynamicsController` at the current state.
     It returns in bounded time at any state (iteration cap and time limit, slack on the stance
     rows: :class:`envs.expert.SolverSettings`), always finite and in [−1, 1]. Calling it twice
@@ -367,7 +439,11 @@ class HRP2WalkEnv(gym.Env):
     ``domain_randomization`` (:class:`envs.robustness.DomainRandomization`): floor friction,
     link masses and CoMs, actuator strength, drawn at every reset; ``push``
     (:class:`envs.robustness.PushSettings`): random horizontal pushes on the base.
-    :meth:`apply_push` pushes on demand.
+    :meth:`apply_push` pushes on demand. The defaults in absolute units are HRP-2's scaled to
+    the robot (:mod:`envs.robustness`): push forces 50-150 N times the robot's mass over
+    HRP-2's, CoM offsets 5 mm times its leg length over HRP-2's; forces or offsets given
+    explicitly are used as given. ``domain_randomization`` and ``push_settings`` hold the
+    values in use.
 
     ## Info
 
@@ -382,20 +458,23 @@ class HRP2WalkEnv(gym.Env):
     iterations), ``expert_relaxed`` and ``expert_failed`` (this episode's counts),
     ``push_force`` (3,) [N, world] applied during the step; with domain randomisation
     ``floor_friction``, ``mass_scale`` (nbody,), ``com_offset_m`` (nbody, 3) and
-    ``actuator_strength`` (12,).
+    ``actuator_strength`` (nj,).
 
     ## Arguments
 
-    ``gym.make("HRP2Walk-v0", **kwargs)`` or ``HRP2WalkEnv(**kwargs)``; a value out of range
-    raises ``ValueError`` naming the argument:
+    ``gym.make("HRP2Walk-v0", **kwargs)`` (or ``"TalosWalk-v0"``, ``"G1Walk-v0"``: the same
+    keywords) or ``HRP2WalkEnv(**kwargs)``; a value out of range raises ``ValueError`` naming
+    the argument:
 
     | keyword                 | default      | meaning                                             |
     |-------------------------|--------------|-----------------------------------------------------|
+    | ``robot``               | HRP-2's legs | a name of ``envs.robots.ROBOTS`` or a ``Robot``     |
     | ``reference``           | default walk | a ``WalkingReference``, a path to one ``.npz``, or a|
     |                         |              | folder of ``.npz`` (one drawn per reset with        |
     |                         |              | ``np_random``); checked by                          |
     |                         |              | :func:`envs.reference_checks.check_reference`       |
-    |                         |              | (``ReferenceFileError`` naming the key)             |
+    |                         |              | (``ReferenceFileError`` naming the key); made for   |
+    |                         |              | this robot (``robot.identity()``)                   |
     | ``frame_skip``          | 10           | physics steps per env step (integer >= 1)           |
     | ``timestep``            | 0.002        | physics step [s], in (0, 0.01]                      |
     | ``reset_noise_scale``   | 0.01         | uniform noise ±scale on joint angles [rad] and all  |
@@ -405,12 +484,14 @@ class HRP2WalkEnv(gym.Env):
     | ``random_start``        | False        | probability (or bool) of a random start time        |
     | ``reward_weights``      | defaults     | :class:`RewardWeights` or a dict of its fields      |
     | ``max_episode_steps``   | None         | truncate after this many steps (None: reference end)|
-    | ``min_base_height``     | 0.45         | termination height [m], >= 0                        |
+    | ``min_base_height``     | None         | termination height [m], >= 0 (None: the robot's,    |
+    |                         |              | ``robot.min_base_height``; HRP-2 0.45 m)            |
     | ``max_tilt``            | 0.6          | termination tilt [rad], in (0, π]                   |
     | ``domain_randomization``| None         | None/False, True (defaults), a dict or a            |
     |                         |              | :class:`~envs.robustness.DomainRandomization`       |
     | ``push``                | None         | None/False, True (defaults), a dict or a            |
-    |                         |              | :class:`~envs.robustness.PushSettings`              |
+    |                         |              | :class:`~envs.robustness.PushSettings` (default     |
+    |                         |              | force: 50-150 N × robot mass / HRP-2's)             |
     | ``expert_solver``       | defaults     | :class:`envs.expert.SolverSettings` or a dict       |
     | ``render_mode``         | None         | ``"rgb_array"`` (frames; any ``MUJOCO_GL`` backend) |
     |                         |              | or ``"human"`` (MuJoCo's viewer, real time; needs a |
@@ -422,12 +503,14 @@ class HRP2WalkEnv(gym.Env):
 
     ``"rgb_array"`` frames (``width`` × ``height``, default 640 × 480) come from a camera that
     follows the base from a three-quarter front-left view (``CAMERA_AZIMUTH`` −135°,
-    ``CAMERA_ELEVATION`` −20°, ``CAMERA_DISTANCE`` 2.2 m: the robot fills about 60 % of the
-    frame height), with the reference's footsteps drawn on the floor as translucent soles
-    (blue left, red right; drawn only, never simulated). The first frame creates MuJoCo's
-    offscreen renderer with the OpenGL backend ``MUJOCO_GL`` names (set it before Python
-    starts: ``egl`` with a GPU, ``osmesa`` without one); a missing or broken backend raises
-    ``RenderBackendError`` saying what to set.
+    ``CAMERA_ELEVATION`` −20°, ``CAMERA_DISTANCE`` 2.2 m for HRP-2: it fills about 60 % of the
+    frame height; another robot's distance and aim point scale with its leg length,
+    :func:`envs.rendering.camera_scale`), with the reference's footsteps drawn on the floor as
+    translucent soles of the robot's size (blue left, red right; drawn only, never simulated).
+    Talos's and G1's visual meshes come from the installed example-robot-data. The first frame
+    creates MuJoCo's offscreen renderer with the OpenGL backend ``MUJOCO_GL`` names (set it
+    before Python starts: ``egl`` with a GPU, ``osmesa`` without one); a missing or broken
+    backend raises ``RenderBackendError`` saying what to set.
 
     ``"human"`` opens MuJoCo's passive viewer at the first ``render()`` (never at
     construction: the env builds anywhere), with the same camera angles tracking the base and
@@ -445,7 +528,7 @@ class HRP2WalkEnv(gym.Env):
     is dropped and rebuilt on demand).
 
     The env manages its own ``MjModel``/``MjData`` instead of subclassing Gymnasium's
-    ``MujocoEnv``: the model is built in code (``envs.robot.build_mujoco_model``: floor and
+    ``MujocoEnv``: the model is built in code (``robot.build_mujoco_model``: floor and
     actuators added with ``MjSpec``), which ``MujocoEnv`` (an XML path) does not take, and the
     step needs its own substep loop for the ``"pd"`` mode.
     """
@@ -459,12 +542,14 @@ class HRP2WalkEnv(gym.Env):
                  residual_scale: float = DEFAULT_RESIDUAL_SCALE,
                  random_start: bool | float = False,
                  reward_weights: RewardWeights | dict | None = None,
-                 max_episode_steps: int | None = None, min_base_height: float = 0.45,
+                 max_episode_steps: int | None = None, min_base_height: float | None = None,
                  max_tilt: float = 0.6,
                  domain_randomization: DomainRandomization | dict | bool | None = None,
                  push: PushSettings | dict | bool | None = None,
                  expert_solver=None,
-                 render_mode: str | None = None, width: int = 640, height: int = 480):
+                 render_mode: str | None = None, width: int = 640, height: int = 480,
+                 robot: str | Robot = HRP2_LEGS):
+        self.robot = robot = get_robot(robot)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -480,6 +565,8 @@ class HRP2WalkEnv(gym.Env):
         self.random_start = _check_number("random_start", random_start, 0.0, 1.0)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else _check_int("max_episode_steps", max_episode_steps))
+        if min_base_height is None:
+            min_base_height = robot.min_base_height
         self.min_base_height = _check_number("min_base_height", min_base_height, 0.0)
         self.max_tilt = _check_number("max_tilt", max_tilt, 0.0, math.pi, low_open=True)
         if reward_weights is None:
@@ -500,18 +587,22 @@ class HRP2WalkEnv(gym.Env):
         # (w, k) of each reward term, in RewardWeights.TERMS order (the kernel's table)
         self._term_table = np.array([(getattr(reward_weights, t), getattr(reward_weights, "k_" + t))
                                      for t in RewardWeights.TERMS], dtype=float)
-        self.domain_randomization = as_settings(DomainRandomization, domain_randomization,
-                                                "domain_randomization")
-        self.push_settings = as_settings(PushSettings, push, "push")
+        # (the settings' robot-relative defaults, HRP-2's figures scaled, resolved for this robot)
+        domain_randomization = as_settings(DomainRandomization, domain_randomization,
+                                           "domain_randomization")
+        self.domain_randomization = (None if domain_randomization is None
+                                     else domain_randomization.for_robot(robot))
+        push_settings = as_settings(PushSettings, push, "push")
+        self.push_settings = None if push_settings is None else push_settings.for_robot(robot)
         self.action_mode = action_mode
         self.render_mode = render_mode
 
-        self._robot = robot_identity()
+        self._identity = robot.identity()
         self._loaded: dict[str, WalkingReference] = {}
         self._reference_pool = self._resolve_reference(reference)
         self._tracks: dict[int, _Track] = {}
 
-        self.model = build_mujoco_model(timestep=timestep)
+        self.model = robot.build_mujoco_model(timestep=timestep, meshes=render_mode is not None)
         self.data = mujoco.MjData(self.model)
         max_w, max_h = self.model.vis.global_.offwidth, self.model.vis.global_.offheight
         self.width = _check_int("width", width)
@@ -521,19 +612,30 @@ class HRP2WalkEnv(gym.Env):
                              f"buffer {max_w} x {max_h}")
         self.dt = self.model.opt.timestep * self.frame_skip
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.dt}
-        self.tau_max = torque_limits()
-        self._base_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, BASE_BODY)
+        self.tau_max = robot.torque_limits()
+        self._base_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, robot.base_body)
         self._sole_sites = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, s)
-                            for s in SOLE_FRAMES]
+                            for s in robot.sole_frames]
         self._floor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
-        allowed = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SOLE_GEOMS]
+        # the floor drawn opaque in group 0 (shown by default), whatever the robot file's default
+        # geom class gives it (a generated file puts its geoms in the hidden group 3)
+        self.model.geom_group[self._floor] = 0
+        self.model.geom_rgba[self._floor, 3] = 1.0
+        allowed = [mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, g)
+                   for g in robot.sole_geoms]
         bad_geom = np.ones(self.model.ngeom, dtype=bool)
         bad_geom[allowed] = False
         bad_geom[self._floor] = False
         self._bad_geom_list = bad_geom.tolist()  # one of these touching the floor is a fall
         self._joint_qpos = np.array([self.model.jnt_qposadr[mujoco.mj_name2id(
-            self.model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in JOINT_NAMES])
-        assert np.array_equal(self._joint_qpos, np.arange(7, 7 + NJ)), "joint order"
+            self.model, mujoco.mjtObj.mjOBJ_JOINT, n)] for n in robot.joint_names])
+        assert np.array_equal(self._joint_qpos, np.arange(7, 7 + robot.nj)), "joint order"
+        self._index = _observation_index(robot.nj)
+        self.obs_layout = observation_layout(robot.nj)
+        """This env's observation parts (:func:`observation_layout` of its robot's joints)."""
+        self.obs_slices = observation_slices(robot.nj)
+        """Where each part of :attr:`obs_layout` lies in this env's observation."""
+        self._camera_scale = camera_scale(robot)
         self.kp = self.tau_max / 0.25
         self.kd = self.kp / 50.0
         self.pd_range = 0.5
@@ -541,8 +643,9 @@ class HRP2WalkEnv(gym.Env):
         self._randomizer = ModelRandomizer(self.model, self._floor)
         self._dr_info: dict[str, Any] = {}
 
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(NJ,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(robot.nj,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self._index.obs_dim,),
+                                            dtype=np.float64)
 
         self._renderer = None
         self._viewer = None
@@ -566,29 +669,29 @@ class HRP2WalkEnv(gym.Env):
                              f"{expert_solver!r}")
         self._expert = None
         self._select_reference(0)
-        self._expert = InverseDynamicsController(self.reference, solver=expert_solver)
+        self._expert = InverseDynamicsController(self.reference, solver=expert_solver, robot=robot)
 
     # ------------------------------------------------------------------ references
     def _load(self, path: str | os.PathLike) -> WalkingReference:
         key = str(path)
         if key not in self._loaded:
             try:
-                reference = WalkingReference.load(path, **self._robot)
+                reference = WalkingReference.load(path, **self._identity)
             except ReferenceFileError:
                 raise
             except Exception as exc:  # noqa: BLE001  (a malformed array the loader chokes on)
                 raise ReferenceFileError(f"walking reference {path} is malformed: {exc}") from exc
-            check_reference(reference, str(path))
+            check_reference(reference, str(path), robot=self.robot)
             self._loaded[key] = reference
         return self._loaded[key]
 
     def _resolve_reference(self, reference) -> list:
         if reference is None:
             from envs.default_reference import default_reference_path
-            reference = default_reference_path()
+            reference = default_reference_path(self.robot)
         if isinstance(reference, WalkingReference):
-            reference.check_robot(**self._robot)
-            check_reference(reference)
+            reference.check_robot(**self._identity)
+            check_reference(reference, robot=self.robot)
             return [reference]
         if not isinstance(reference, (str, os.PathLike)):
             raise ValueError(f"reference must be None, a WalkingReference, a path or a folder, "
@@ -646,9 +749,10 @@ class HRP2WalkEnv(gym.Env):
             mujoco.mj_setConst(m, d)
         qpos, qvel = self.track.start_state(start)
         noise = self.reset_noise_scale
-        draw = rng.uniform(-noise, noise, NJ + len(qvel))  # joint angles, then velocities
-        qpos[7:] += draw[:NJ]
-        qvel += draw[NJ:]
+        nj = self.robot.nj
+        draw = rng.uniform(-noise, noise, nj + len(qvel))  # joint angles, then velocities
+        qpos[7:] += draw[:nj]
+        qvel += draw[nj:]
         mujoco.mj_resetData(m, d)
         self._qpos[:] = qpos
         self._qvel[:] = qvel
@@ -672,8 +776,9 @@ class HRP2WalkEnv(gym.Env):
 
     def _check_action(self, action) -> np.ndarray:
         action = np.array(action, dtype=np.float64)  # a copy: clipped in place below
-        if action.shape != (NJ,):
-            raise ValueError(f"action must have shape ({NJ},), got shape {action.shape}")
+        if action.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got shape "
+                             f"{action.shape}")
         if not math.isfinite(np.add.reduce(action)):  # a NaN or an infinity makes the sum non-finite
             raise ValueError(f"action must be finite, got {action}")
         return np.minimum(np.maximum(action, -1.0, out=action), 1.0, out=action)
@@ -755,7 +860,7 @@ class HRP2WalkEnv(gym.Env):
         return self._expert
 
     def expert_action(self) -> np.ndarray:
-        """(12,) the expert's normalised torque action for the current state (float32, in
+        """(nj,) the expert's normalised torque action for the current state (float32, in
         [−1, 1], finite); computed once per state (a second call returns a copy)."""
         cache = self._expert_cache
         if cache is None or cache[0] != self._version:
@@ -788,7 +893,7 @@ class HRP2WalkEnv(gym.Env):
         self._sole_quat_rows = (self._sole_quat[0], self._sole_quat[1])
         self._sole_pos = (d.site_xpos[left], d.site_xpos[right])
         self._src_parts = (d.qpos, d.qvel, self._com_row, *self._sole_pos, *quats)
-        self._src = np.empty(19 + 18 + 3 + 6 + 8)
+        self._src = np.empty(self._index.src_size)
         # the kernel's scalar outputs (rewards, errors, tilt), read back as a list each step
         self._kernel_out = np.empty(N_KERNEL_OUT)
 
@@ -807,13 +912,14 @@ class HRP2WalkEnv(gym.Env):
         for quat, xmat in zip(self._sole_quat_rows, self._sole_xmat):
             mujoco.mju_mat2Quat(quat, xmat)
         src = np.concatenate(self._src_parts, out=self._src)
-        obs, cur, ref = np.empty(OBS_DIM), np.empty(_N_PACKED), np.empty(_N_PACKED)
+        ix = self._index
+        obs, cur, ref = np.empty(ix.obs_dim), np.empty(ix.n_packed), np.empty(ix.n_packed)
         contact_left, contact_right = tr.contacts_list[kc]
         out = self._kernel_out
-        observe_kernel(src, _CUR_INDEX, _OBS_INDEX, _SEGMENTS, _ROTATED_INDEX,
-                       _PREVIEW_JOINT_INDEX, _HEADING_INDEX, tr.packed[k], tr.packed_diff[k], s,
-                       self._rot, tr.preview_rows[k], tr.preview_joints[k + 1:k + 1 + N_PREVIEW],
-                       t, tr.duration, contact_left, contact_right, self._term_table,
+        observe_kernel(src, ix.cur, ix.obs, ix.segments, ix.rotated, ix.preview_joint,
+                       ix.heading, ix.scalars, tr.packed[k], tr.packed_diff[k], s, self._rot,
+                       tr.preview_rows[k], tr.preview_joints[k + 1:k + 1 + N_PREVIEW], t,
+                       tr.duration, contact_left, contact_right, self._term_table,
                        self._k_sole_orientation, obs, cur, ref, out)
         (r0, r1, r2, r3, r4, com2, left2, right2, joint2, base2, angle, left_angle, right_angle,
          tilt) = out.tolist()
@@ -825,11 +931,11 @@ class HRP2WalkEnv(gym.Env):
             "com_error_m": math.sqrt(com2),
             "sole_error_m": 0.5 * (math.sqrt(left2) + math.sqrt(right2)),
             "sole_orientation_error_rad": 0.5 * (left_angle + right_angle),
-            "joint_error_rad": math.sqrt(joint2 / NJ), "base_orientation_error_rad": angle,
+            "joint_error_rad": math.sqrt(joint2 / ix.nj), "base_orientation_error_rad": angle,
             "base_position_error_m": math.sqrt(base2),
             "com": cur[0:3], "com_ref": ref[0:3], "soles": cur[3:9].reshape(2, 3),
-            "soles_ref": ref[3:9].reshape(2, 3), "base_position": cur[37:40],
-            "base_position_ref": ref[37:40], "tilt_rad": tilt,
+            "soles_ref": ref[3:9].reshape(2, 3), "base_position": cur[ix.base_position],
+            "base_position_ref": ref[ix.base_position], "tilt_rad": tilt,
         }
         bad_floor_contact, legs_touch = self._contacts()
         info["fell"] = bool(z < self.min_base_height or tilt > self.max_tilt or bad_floor_contact)
@@ -873,7 +979,7 @@ class HRP2WalkEnv(gym.Env):
     def _tracking_camera(self) -> mujoco.MjvCamera:
         """The offscreen frames' camera, aimed at the base as it is now
         (:func:`envs.rendering.tracking_camera`)."""
-        self._camera = tracking_camera(self._camera, self.data, self._base_id)
+        self._camera = tracking_camera(self._camera, self.data, self._base_id, self._camera_scale)
         return self._camera
 
     def render(self):
@@ -891,10 +997,12 @@ class HRP2WalkEnv(gym.Env):
             if self._renderer is None:
                 self._renderer = make_renderer(self.model, self.width, self.height)
             self._renderer.update_scene(self.data, camera=self._tracking_camera())
-            draw_footsteps(self._renderer.scene, reference.footsteps, reference.footstep_yaws)
+            draw_footsteps(self._renderer.scene, reference.footsteps, reference.footstep_yaws,
+                           self.robot.sole_half_size)
             return self._renderer.render()
         if self._viewer is None:
-            self._viewer = HumanViewer(self.model, self.data, self._base_id, self.dt)
+            self._viewer = HumanViewer(self.model, self.data, self._base_id, self.dt,
+                                       self._camera_scale, self.robot.sole_half_size)
         self._viewer.show(reference.footsteps, reference.footstep_yaws)
         return None
 
@@ -918,4 +1026,5 @@ class HRP2WalkEnv(gym.Env):
 
 
 __all__ = ["HRP2WalkEnv", "RewardWeights", "N_PREVIEW", "ACTION_MODES", "OBS_LAYOUT",
-           "OBS_SLICES", "DEFAULT_RESIDUAL_SCALE", "ViewerUnavailableError", "RenderBackendError"]
+           "OBS_SLICES", "OBS_DIM", "observation_layout", "observation_slices",
+           "DEFAULT_RESIDUAL_SCALE", "ViewerUnavailableError", "RenderBackendError"]

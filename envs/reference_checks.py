@@ -1,13 +1,14 @@
-"""Checks that a :class:`~planner.reference.WalkingReference` can drive this robot in the env.
+"""Checks that a :class:`~planner.reference.WalkingReference` can drive a robot in the env.
 
 :func:`check_reference` raises :class:`planner.ReferenceFileError` naming the key (and the
 source) for every malformed reference the env could otherwise accept silently or fail on with
 a raw numpy error (issue 9):
 
-- column counts for this robot: ``q`` has ``NQ`` (19), ``v`` ``NV`` (18), ``tau`` ``NJ`` (12)
-  columns; ``contacts`` is (N+1, 2); ``wrenches`` (N, 2, 6); ``com`` (N+1, 3);
-  ``sole_positions`` (N+1, 2, 3); ``sole_rotations`` (N+1, 2, 3, 3); ``footsteps`` (S+1, 2, 3)
-  with S ≥ 0 and ``footstep_yaws`` (S+1, 2);
+- column counts for the robot (``robot=``, HRP-2's legs by default): ``q`` has ``robot.nq``
+  (19 for 12 leg joints), ``v`` ``robot.nv`` (18), ``tau`` ``robot.nj`` (12) columns;
+  ``contacts`` is (N+1, 2); ``wrenches`` (N, 2, 6); ``com`` (N+1, 3); ``sole_positions``
+  (N+1, 2, 3); ``sole_rotations`` (N+1, 2, 3, 3); ``footsteps`` (S+1, 2, 3) with S ≥ 0 and
+  ``footstep_yaws`` (S+1, 2);
 - at least two knots;
 - a time grid ``t`` that starts at 0, is strictly increasing and uniform (the env and the
   expert both index the reference as ``k = ⌊t / dt⌋``);
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.robot import NJ, NQ, NV
+from envs.robots import HRP2_LEGS, Robot, get_robot
 from planner.errors import ReferenceFileError
 from planner.reference import ARRAY_KEYS, WalkingReference, field_shapes
 
@@ -32,19 +33,24 @@ def _fail(source: str, key: str, message: str) -> None:
     raise ReferenceFileError(f"walking reference {source}: key {key!r} {message}")
 
 
-def check_reference(reference: WalkingReference, source: str = "(in memory)") -> None:
-    """Raise :class:`ReferenceFileError` naming the key if ``reference`` cannot drive the env."""
+def check_reference(reference: WalkingReference, source: str = "(in memory)",
+                    robot: str | Robot = HRP2_LEGS) -> None:
+    """Raise :class:`ReferenceFileError` naming the key if ``reference`` cannot drive the env of
+    ``robot`` (a name or an :class:`envs.robots.Robot`)."""
+    robot = get_robot(robot)
+    nq, nv, nj = robot.nq, robot.nv, robot.nj
     t = np.asarray(reference.t)
     if t.ndim != 1:
         _fail(source, "t", f"must be 1-D, has shape {t.shape}")
     if len(t) < 2:
         _fail(source, "t", f"must hold at least two knots, holds {len(t)}")
     n = len(t) - 1
-    for key, shape in field_shapes(n, NQ, NV, NJ).items():
+    for key, shape in field_shapes(n, nq, nv, nj).items():
         arr = np.asarray(getattr(reference, key))
         if arr.shape != shape:
             _fail(source, key, f"has shape {arr.shape}, expected {shape} for this robot "
-                               f"(nq = {NQ}, nv = {NV}, {NJ} actuated joints) and N = {n} intervals")
+                               f"(nq = {nq}, nv = {nv}, {nj} actuated joints) and N = {n} "
+                               f"intervals ({robot.name})")
     footsteps = np.asarray(reference.footsteps)
     if footsteps.ndim != 3 or footsteps.shape[0] < 1 or footsteps.shape[1:] != (2, 3):
         _fail(source, "footsteps", f"has shape {footsteps.shape}, expected (S+1, 2, 3)")

@@ -16,6 +16,7 @@ checked first (:func:`display_problem`) and its absence raised as :class:`Viewer
 from __future__ import annotations
 
 import atexit
+import functools
 import math
 import os
 import sys
@@ -25,19 +26,22 @@ import weakref
 import mujoco
 import numpy as np
 
-from envs.robot import SOLE_HALF_SIZE
+from envs.robots import HRP2_LEGS, Robot, get_robot
 
 __all__ = ["ViewerUnavailableError", "RenderBackendError", "CAMERA_DISTANCE", "CAMERA_AZIMUTH",
            "CAMERA_ELEVATION", "CAMERA_LOOKAT_DROP", "FOOTSTEP_RGBA", "display_problem",
-           "make_renderer", "tracking_camera", "draw_footsteps", "RealTimePacer", "HumanViewer"]
+           "camera_scale", "make_renderer", "tracking_camera", "draw_footsteps", "RealTimePacer",
+           "HumanViewer"]
 
 CAMERA_DISTANCE = 2.2
-"""[m] rendering camera's distance from the base (a tracking camera)."""
+"""[m] rendering camera's distance from the base (a tracking camera), for HRP-2; another robot's
+is this times :func:`camera_scale`."""
 CAMERA_AZIMUTH = -135.0
 """[°] camera azimuth (MuJoCo's: the heading of the viewing direction; 0 looks along +x):
 looking along (−1, −1), i.e. a three-quarter view from the robot's front left."""
 CAMERA_LOOKAT_DROP = 0.25
-"""[m] the camera looks at this far below the base, near the robot's mid-height."""
+"""[m] the camera looks at this far below the base, near HRP-2's mid-height (another robot's:
+times :func:`camera_scale`)."""
 CAMERA_ELEVATION = -20.0
 """[°] camera elevation (looking down)."""
 FOOTSTEP_RGBA = (np.array([0.2, 0.4, 1.0, 0.45], dtype=np.float32),
@@ -101,6 +105,18 @@ def _close_open() -> None:
             pass
 
 
+def camera_scale(robot: str | Robot) -> float:
+    """The factor on :data:`CAMERA_DISTANCE` and :data:`CAMERA_LOOKAT_DROP` that frames
+    ``robot`` as HRP-2 is framed: its leg length over HRP-2's (exactly 1 for HRP-2)."""
+    robot = get_robot(robot)
+    return _leg_length(robot) / _leg_length(HRP2_LEGS)
+
+
+@functools.lru_cache(maxsize=8)
+def _leg_length(robot: Robot) -> float:
+    return robot.leg_length()
+
+
 def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
     """MuJoCo's offscreen renderer of ``width`` × ``height`` pixels, closed at interpreter exit
     if its owner does not close it; :class:`RenderBackendError` (one line: the backend in use,
@@ -119,28 +135,31 @@ def make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Rend
 
 
 def tracking_camera(camera: mujoco.MjvCamera | None, data: mujoco.MjData,
-                    body_id: int) -> mujoco.MjvCamera:
+                    body_id: int, scale: float = 1.0) -> mujoco.MjvCamera:
     """``camera`` (a new free camera if None) aimed at body ``body_id`` as it is in ``data``:
-    a three-quarter view from the front left at ``CAMERA_DISTANCE``, looking at a point
-    ``CAMERA_LOOKAT_DROP`` below the body. HRP-2 (~1.1 m tall) fills about 60 % of the frame
-    height there with MuJoCo's default 45° vertical field of view."""
+    a three-quarter view from the front left at ``scale`` × ``CAMERA_DISTANCE``, looking at a
+    point ``scale`` × ``CAMERA_LOOKAT_DROP`` below the body (``scale``: :func:`camera_scale` of
+    the robot, 1 for HRP-2). HRP-2 (~1.1 m tall) fills about 60 % of the frame height there with
+    MuJoCo's default 45° vertical field of view."""
     if camera is None:
         camera = mujoco.MjvCamera()
         camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        camera.distance = CAMERA_DISTANCE
+        camera.distance = scale * CAMERA_DISTANCE
         camera.elevation = CAMERA_ELEVATION
         camera.azimuth = CAMERA_AZIMUTH
     camera.lookat[:] = data.xpos[body_id]
-    camera.lookat[2] -= CAMERA_LOOKAT_DROP
+    camera.lookat[2] -= scale * CAMERA_LOOKAT_DROP
     return camera
 
 
-def draw_footsteps(scene: mujoco.MjvScene, footsteps, yaws) -> int:
+def draw_footsteps(scene: mujoco.MjvScene, footsteps, yaws,
+                   sole_half_size: tuple[float, float] = HRP2_LEGS.sole_half_size) -> int:
     """Add the footsteps (``footsteps`` (S+1, 2, 3) [m, world], ``yaws`` (S+1, 2) [rad], a
     ``WalkingReference``'s) to ``scene`` as translucent sole boxes on the floor (blue left, red
-    right), each distinct (position, side) once, as user geoms (drawn only, never simulated);
-    returns how many were added (fewer if ``scene`` is full)."""
-    half = np.array([SOLE_HALF_SIZE[0], SOLE_HALF_SIZE[1], _FOOTSTEP_HALF_THICKNESS])
+    right; ``sole_half_size`` [m] the robot's, by default the default robot's), each distinct
+    (position, side) once, as user geoms (drawn only, never simulated); returns how many were
+    added (fewer if ``scene`` is full)."""
+    half = np.array([sole_half_size[0], sole_half_size[1], _FOOTSTEP_HALF_THICKNESS])
     yaws = np.asarray(yaws, dtype=float)
     mat = np.zeros(9)
     seen = set()
@@ -190,14 +209,17 @@ class RealTimePacer:
 
 class HumanViewer:
     """MuJoCo's passive viewer on ``model``/``data``: its camera tracks body ``body_id`` from the
-    offscreen camera's angles and distance, :meth:`show` draws the footsteps in its user scene,
-    syncs it and paces to real time (``dt`` [s] of simulated time per call).
+    offscreen camera's angles and distance (``scale``: :func:`camera_scale`), :meth:`show` draws
+    the footsteps (soles of ``sole_half_size`` [m]) in its user scene, syncs it and paces to
+    real time (``dt`` [s] of simulated time per call).
 
     Construction opens the window, or raises :class:`ViewerUnavailableError` naming why it
     cannot and what to use instead. Closing the window stops the drawing and the pacing (the
     simulation then runs at full speed); :meth:`close` is idempotent."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, body_id: int, dt: float):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, body_id: int, dt: float,
+                 scale: float = 1.0,
+                 sole_half_size: tuple[float, float] = HRP2_LEGS.sole_half_size):
         problem = display_problem()
         if problem is not None:
             raise ViewerUnavailableError(
@@ -213,10 +235,11 @@ class HumanViewer:
         cam = handle.cam
         cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
         cam.trackbodyid = body_id
-        cam.distance = CAMERA_DISTANCE
+        cam.distance = scale * CAMERA_DISTANCE
         cam.azimuth = CAMERA_AZIMUTH
         cam.elevation = CAMERA_ELEVATION
         self._handle = handle
+        self._sole_half_size = sole_half_size
         self._pacer = RealTimePacer(dt)
         _OPEN.add(self)
 
@@ -229,7 +252,7 @@ class HumanViewer:
         with handle.lock():
             scene = handle.user_scn
             scene.ngeom = 0
-            draw_footsteps(scene, footsteps, yaws)
+            draw_footsteps(scene, footsteps, yaws, self._sole_half_size)
         handle.sync()
         self._pacer.wait()
 

@@ -1,4 +1,4 @@
-"""Wrappers of ``HRP2Walk-v0`` for collecting demonstrations.
+"""Wrappers of ``HRP2Walk-v0`` (and the other robots' ids) for collecting demonstrations.
 
 :class:`ExpertNoiseInjection` executes a perturbed action while recording the expert's clean
 label, as DART (Laskey et al. 2017, "DART: Noise Injection for Robust Imitation Learning") and
@@ -26,9 +26,9 @@ class ExpertNoiseInjection(gym.Wrapper):
             argument is ignored, ``None`` is fine) or ``"action"`` (``a`` is the action passed to
             :meth:`step`, e.g. a learner's, DAgger-style).
 
-    ``info`` of each step gains ``expert_action`` (12,) float32: the expert's clean label at the
+    ``info`` of each step gains ``expert_action`` (nj,) float32: the expert's clean label at the
     state the step started from (i.e. for the observation returned by the previous
-    ``reset``/``step``), and ``executed_action`` (12,): what the env executed. ε is drawn from the
+    ``reset``/``step``), and ``executed_action`` (nj,): what the env executed. ε is drawn from the
     wrapper's own generator, seeded by ``reset(seed=...)`` (or, if never seeded, from the env's
     ``np_random``), so the env's own random stream is the same with and without the wrapper.
     """

@@ -251,7 +251,8 @@ def test_each_observation_slice_holds_what_it_claims(walk):
 def test_domain_randomization_is_seeded_in_range_and_applied():
     e = HRP2WalkEnv(domain_randomization=True)
     nominal = HRP2WalkEnv()
-    dr = DomainRandomization()
+    dr = e.domain_randomization  # (the defaults, resolved for the env's robot)
+    assert dr == DomainRandomization().for_robot(e.robot)
     _, info = e.reset(seed=0)
     m, m0 = e.model, nominal.model
     lo, hi = dr.floor_friction

@@ -287,5 +287,6 @@ def test_hard_push_condition_pushes_with_its_own_force_range(monkeypatch):
     monkeypatch.setattr(envs.hrp2_walk, "HRP2WalkEnv", Recording)
     out = evaluate("stand_still", [default_reference_path()], episodes=1,
                    condition="randomized_hard_push")
-    assert seen == [((150.0, 250.0), True)] and PushSettings().force[1] <= 150.0
+    assert seen == [((150.0, 250.0), True)]
+    assert PushSettings().for_robot("hrp2_legs").force[1] <= 150.0  # (HRP-2's default range)
     assert out["condition"] == "randomized_hard_push" and "randomized_hard_push" in CONDITIONS

@@ -103,6 +103,10 @@ def urdf_reference(facts: dict) -> pin.Model:
         for name, value in facts["locked_joints"].items():
             q[full.joints[full.getJointId(name)].idx_q] = value
         model = pin.buildReducedModel(full, locked, q)
+        # the URDF gives no rotor inertia: the recipe's armature, stated in the file's header, is
+        # the one number added to the URDF's model (mujoco_menagerie's value for G1's motors)
+        model.armature = np.array(model.armature)
+        model.armature[6:] = 0.01
     if facts["source"]["srdf"]:
         srdf = Path(getModelPath(facts["source"]["srdf"])) / facts["source"]["srdf"]
         model.referenceConfigurations["srdf_half_sitting"] = readParamsFromSrdf(
@@ -450,6 +454,7 @@ def test_collision_bits(robot):
 def test_talos_is_generated_locally_and_never_shipped():
     """Talos's URDF is CC BY-NC-ND: its MJCF is made from the installed package into the cache,
     and no Talos model file is in the repository's assets (nor, so, in the wheel)."""
-    from envs.robots import TALOS_LEGS, cache_dir
+    from envs.robots import TALOS_LEGS
     assert not list(ASSETS.glob("talos*"))
-    assert TALOS_LEGS.mjcf_path().is_relative_to(cache_dir())
+    path = TALOS_LEGS.mjcf_path()  # in the cache folder of the process's first use
+    assert not path.is_relative_to(ASSETS.parents[1]) and path.parent.name == "robots"

@@ -30,7 +30,10 @@
     inertia are the whole robot's at that posture (Pinocchio's buildReducedModel of the URDF model
     with those joints locked at 0).
   - Joint ranges: the URDF's limits. Torque limits: the URDF's effort, as actuatorfrcrange.
-    Damping 0, friction loss 0. Armature: 0 (neither the URDF nor the package gives one).
+    Damping 0, friction loss 0. Armature: 0.01 on every joint: neither the URDF nor the package
+    gives rotor inertias; this is the reflected rotor inertia of G1's geared motors as
+    mujoco_menagerie's G1 model sets it (without it the light ankle links do not hold a torque
+    over a 20 ms control step).
   - Keyframe half_sitting: chosen here, the package having no SRDF for this robot:
     left_hip_pitch_joint -0.3, left_knee_joint 0.6, left_ankle_pitch_joint -0.3,
     right_hip_pitch_joint -0.3, right_knee_joint 0.6, right_ankle_pitch_joint -0.3 rad, the other
@@ -128,30 +131,30 @@
         <geom name="waist" type="box" size="0.05985 0.06785 0.06255" pos="0.00165 5e-05 -0.08985"/>
       </body>
       <body name="left_hip_pitch_link" pos="0 0.064452 -0.1027">
-        <joint name="left_hip_pitch_joint" axis="0 1 0" range="-2.5307 2.8798" actuatorfrcrange="-88 88" armature="0"/>
+        <joint name="left_hip_pitch_joint" axis="0 1 0" range="-2.5307 2.8798" actuatorfrcrange="-88 88" armature="0.01"/>
         <inertial pos="0.002741 0.047791 -0.02606" mass="1.35" fullinertia="0.001811 0.0014193 0.0012812 3.68e-05 -3.44e-05 0.000171"/>
         <geom class="visual" mesh="left_hip_pitch_link" material="dark"/>
         <body name="left_hip_roll_link" pos="0 0.052 -0.030465" quat="0.9961786849744957 0 -0.08733858026373247 0">
-          <joint name="left_hip_roll_joint" axis="1 0 0" range="-0.5236 2.9671" actuatorfrcrange="-139 139" armature="0"/>
+          <joint name="left_hip_roll_joint" axis="1 0 0" range="-0.5236 2.9671" actuatorfrcrange="-139 139" armature="0.01"/>
           <inertial pos="0.029812 -0.001045 -0.087934" mass="1.52" fullinertia="0.0023773 0.0024123 0.0016595 -3.8e-06 -0.0003908 1.84e-05"/>
           <geom class="visual" mesh="left_hip_roll_link" material="white"/>
           <geom name="LLEG_hip" class="left_leg" type="capsule" fromto="0 0 0 0.025001 0 -0.12412" size="0.048"/>
           <body name="left_hip_yaw_link" pos="0.025001 0 -0.12412">
-            <joint name="left_hip_yaw_joint" axis="0 0 1" range="-2.7576 2.7576" actuatorfrcrange="-88 88" armature="0"/>
+            <joint name="left_hip_yaw_joint" axis="0 0 1" range="-2.7576 2.7576" actuatorfrcrange="-88 88" armature="0.01"/>
             <inertial pos="-0.057709 -0.010981 -0.15078" mass="1.702" fullinertia="0.0057774 0.0076124 0.003149 -0.0005411 -0.0023948 -0.0007072"/>
             <geom class="visual" mesh="left_hip_yaw_link" material="white"/>
             <geom name="LLEG_thigh" class="left_leg" type="capsule" fromto="0 0 0 -0.078273 0.0021489 -0.17734" size="0.044"/>
             <body name="left_knee_link" pos="-0.078273 0.0021489 -0.17734" quat="0.9961786849744957 0 0.08733858026373247 0">
-              <joint name="left_knee_joint" axis="0 1 0" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0"/>
+              <joint name="left_knee_joint" axis="0 1 0" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0.01"/>
               <inertial pos="0.005457 0.003964 -0.12074" mass="1.932" fullinertia="0.011329 0.011277 0.0015168 4.82e-05 -4.49e-05 -0.0007146"/>
               <geom class="visual" mesh="left_knee_link" material="white"/>
               <geom name="LLEG_shank" class="left_leg" type="capsule" fromto="0 0 0 0 -9.4445e-05 -0.30001" size="0.035"/>
               <body name="left_ankle_pitch_link" pos="0 -9.4445e-05 -0.30001">
-                <joint name="left_ankle_pitch_joint" axis="0 1 0" range="-0.87267 0.5236" actuatorfrcrange="-35 35" armature="0"/>
+                <joint name="left_ankle_pitch_joint" axis="0 1 0" range="-0.87267 0.5236" actuatorfrcrange="-35 35" armature="0.01"/>
                 <inertial pos="-0.007269 0 0.011137" mass="0.074" fullinertia="8.4e-06 1.89e-05 1.26e-05 0 -2.9e-06 0"/>
                 <geom class="visual" mesh="left_ankle_pitch_link" material="white"/>
                 <body name="left_ankle_roll_link" pos="0 0 -0.017558">
-                  <joint name="left_ankle_roll_joint" axis="1 0 0" range="-0.2618 0.2618" actuatorfrcrange="-35 35" armature="0"/>
+                  <joint name="left_ankle_roll_joint" axis="1 0 0" range="-0.2618 0.2618" actuatorfrcrange="-35 35" armature="0.01"/>
                   <inertial pos="0.026505 0 -0.016425" mass="0.608" fullinertia="0.0002231 0.0016161 0.0016667 2e-07 8.91e-05 -1e-07"/>
                   <geom class="visual" mesh="left_ankle_roll_link" material="dark"/>
                   <geom name="LLEG_sole" class="left_sole" size="0.09 0.035 0.005" pos="0.035 0 -0.03"/>
@@ -163,30 +166,30 @@
         </body>
       </body>
       <body name="right_hip_pitch_link" pos="0 -0.064452 -0.1027">
-        <joint name="right_hip_pitch_joint" axis="0 1 0" range="-2.5307 2.8798" actuatorfrcrange="-88 88" armature="0"/>
+        <joint name="right_hip_pitch_joint" axis="0 1 0" range="-2.5307 2.8798" actuatorfrcrange="-88 88" armature="0.01"/>
         <inertial pos="0.002741 -0.047791 -0.02606" mass="1.35" fullinertia="0.001811 0.0014193 0.0012812 -3.68e-05 -3.44e-05 -0.000171"/>
         <geom class="visual" mesh="right_hip_pitch_link" material="dark"/>
         <body name="right_hip_roll_link" pos="0 -0.052 -0.030465" quat="0.9961786849744957 0 -0.08733858026373247 0">
-          <joint name="right_hip_roll_joint" axis="1 0 0" range="-2.9671 0.5236" actuatorfrcrange="-139 139" armature="0"/>
+          <joint name="right_hip_roll_joint" axis="1 0 0" range="-2.9671 0.5236" actuatorfrcrange="-139 139" armature="0.01"/>
           <inertial pos="0.029812 0.001045 -0.087934" mass="1.52" fullinertia="0.0023773 0.0024123 0.0016595 3.8e-06 -0.0003908 -1.84e-05"/>
           <geom class="visual" mesh="right_hip_roll_link" material="white"/>
           <geom name="RLEG_hip" class="right_leg" type="capsule" fromto="0 0 0 0.025001 0 -0.12412" size="0.048"/>
           <body name="right_hip_yaw_link" pos="0.025001 0 -0.12412">
-            <joint name="right_hip_yaw_joint" axis="0 0 1" range="-2.7576 2.7576" actuatorfrcrange="-88 88" armature="0"/>
+            <joint name="right_hip_yaw_joint" axis="0 0 1" range="-2.7576 2.7576" actuatorfrcrange="-88 88" armature="0.01"/>
             <inertial pos="-0.057709 0.010981 -0.15078" mass="1.702" fullinertia="0.0057774 0.0076124 0.003149 0.0005411 -0.0023948 0.0007072"/>
             <geom class="visual" mesh="right_hip_yaw_link" material="white"/>
             <geom name="RLEG_thigh" class="right_leg" type="capsule" fromto="0 0 0 -0.078273 -0.0021489 -0.17734" size="0.044"/>
             <body name="right_knee_link" pos="-0.078273 -0.0021489 -0.17734" quat="0.9961786849744957 0 0.08733858026373247 0">
-              <joint name="right_knee_joint" axis="0 1 0" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0"/>
+              <joint name="right_knee_joint" axis="0 1 0" range="-0.087267 2.8798" actuatorfrcrange="-139 139" armature="0.01"/>
               <inertial pos="0.005457 -0.003964 -0.12074" mass="1.932" fullinertia="0.011329 0.011277 0.0015168 -4.82e-05 4.49e-05 0.0007146"/>
               <geom class="visual" mesh="right_knee_link" material="white"/>
               <geom name="RLEG_shank" class="right_leg" type="capsule" fromto="0 0 0 0 9.4445e-05 -0.30001" size="0.035"/>
               <body name="right_ankle_pitch_link" pos="0 9.4445e-05 -0.30001">
-                <joint name="right_ankle_pitch_joint" axis="0 1 0" range="-0.87267 0.5236" actuatorfrcrange="-35 35" armature="0"/>
+                <joint name="right_ankle_pitch_joint" axis="0 1 0" range="-0.87267 0.5236" actuatorfrcrange="-35 35" armature="0.01"/>
                 <inertial pos="-0.007269 0 0.011137" mass="0.074" fullinertia="8.4e-06 1.89e-05 1.26e-05 0 -2.9e-06 0"/>
                 <geom class="visual" mesh="right_ankle_pitch_link" material="white"/>
                 <body name="right_ankle_roll_link" pos="0 0 -0.017558">
-                  <joint name="right_ankle_roll_joint" axis="1 0 0" range="-0.2618 0.2618" actuatorfrcrange="-35 35" armature="0"/>
+                  <joint name="right_ankle_roll_joint" axis="1 0 0" range="-0.2618 0.2618" actuatorfrcrange="-35 35" armature="0.01"/>
                   <inertial pos="0.026505 0 -0.016425" mass="0.608" fullinertia="0.0002231 0.0016161 0.0016667 -2e-07 8.91e-05 1e-07"/>
                   <geom class="visual" mesh="right_ankle_roll_link" material="dark"/>
                   <geom name="RLEG_sole" class="right_sole" size="0.09 0.035 0.005" pos="0.035 0 -0.03"/>

@@ -92,6 +92,8 @@ class Recipe:
     half_sitting: dict[str, float] | None = None
     """Leg joint angles [rad] of the keyframe; None: the SRDF's "half_sitting" group state."""
     armature_from_srdf: bool = False
+    joint_armature: float = 0.0
+    """[kg m^2] the armature of every joint when the package gives none (no SRDF rotor data)."""
     """Take each joint's armature from the SRDF's rotor parameters, as the loader does
     (rotor inertia x gear ratio^2); otherwise 0."""
     upstream: str = ""
@@ -148,6 +150,10 @@ RECIPES = {
         trunk_boxes=(("waist", "pelvis_contour_link"), ("torso", "torso_link")),
         locked={name: 0.0 for name in G1_LOCKED},
         half_sitting=G1_HALF_SITTING,
+        # the URDF gives no rotor inertias; G1's geared motors reflect about 0.01 kg m^2 at the
+        # joint (the value of mujoco_menagerie's G1 model). Without it the 0.074 kg ankle links
+        # are too light for a torque held over a 20 ms control step: the expert falls standing
+        joint_armature=0.01,
         upstream="https://github.com/unitreerobotics/unitree_ros/tree/master/robots/g1_description",
         notes=("The waist (yaw, roll, pitch), the arms and the wrists are locked at 0 (the"
                " URDF's zero posture, arms hanging): their links are bodies without a joint, so"
@@ -437,7 +443,9 @@ class _Builder:
 
     def joint_armature(self, name: str) -> float:
         """[kg m^2] see ``Recipe.armature_from_srdf``."""
-        return self.armature.get(name, 0.0) if self.recipe.armature_from_srdf else 0.0
+        if self.recipe.armature_from_srdf:
+            return self.armature.get(name, 0.0)
+        return self.recipe.joint_armature
 
     # -- geometry
     def _mesh_path(self, filename: str) -> str:
@@ -759,6 +767,10 @@ def _header(recipe: Recipe, builder: _Builder, facts: dict) -> list[str]:
     armature = ("the SRDF's rotor parameters, rotor inertia x gear ratio^2 (as the loader sets"
                 " model.armature; talos-data's README calls its rotor inertias dummy data added to"
                 " help the dynamic regularisation)." if recipe.armature_from_srdf
+                else f"{_f(recipe.joint_armature)} on every joint: neither the URDF nor the package"
+                     " gives rotor inertias; this is the reflected rotor inertia of G1's geared motors"
+                     " as mujoco_menagerie's G1 model sets it (without it the light ankle links do not"
+                     " hold a torque over a 20 ms control step)." if recipe.joint_armature
                 else "0 (neither the URDF nor the package gives one).")
     foot_geometry = "; ".join(f"{leg.foot}: " + ", ".join(sorted({g.kind for g in urdf.links[leg.foot].collisions}))
                               for leg in recipe.legs)
