@@ -4,8 +4,11 @@ rest at the end, consensus gaps, wrench cones, joint and torque limits, lift-off
 forces and torque jumps, recomputed from each file's own q, v, tau and wrenches.
 
     python scripts/audit.py out/walk.npz [more.npz ...] [--json out/audit.json]
+    python scripts/audit.py out/g1_walk.npz --robot g1_legs
 
-Prints one JSON object per file (see planner/audit.py for each quantity and its unit).
+Each walk is audited on the robot it was planned for (``--robot``, or else the robot of
+``envs.robots`` whose model the walk records). Prints one JSON object per file (see
+planner/audit.py for each quantity and its unit).
 """
 
 from __future__ import annotations
@@ -20,13 +23,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _cli import ArgumentParser, existing_file, output_file  # noqa: E402
 
-KNEES = ("RLEG_JOINT3", "LLEG_JOINT3")
+ROBOT_NAMES = ("g1_legs", "hrp2_legs", "talos_legs")
+"""``envs.robots.ROBOTS``' names (listed here so that --help needs no import; a test checks)."""
 
 
 def build_parser():
     p = ArgumentParser(__doc__)
     p.add_argument("references", type=existing_file, nargs="+", metavar="REFERENCE",
                    help="WalkingReference .npz files")
+    p.add_argument("--robot", choices=ROBOT_NAMES, default=None,
+                   help="the robot the walks are for (default: the one whose model each walk records)")
     p.add_argument("--json", type=output_file(".json"), default=None, metavar="FILE",
                    help="also write the reports here, keyed by file (none: print only)")
     return p
@@ -35,22 +41,28 @@ def build_parser():
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from envs import robot
+    from envs.robots import ROBOTS
     from planner.audit import audit
     from planner.errors import ReferenceFileError
     from planner.reference import WalkingReference
 
+    candidates = [ROBOTS[args.robot]] if args.robot else list(ROBOTS.values())
     references = {}
     for path in args.references:  # every file read before any is audited
-        try:
-            references[str(path)] = WalkingReference.load(path, **robot.robot_identity())
-        except ReferenceFileError as exc:
-            parser.error(f"argument REFERENCE: {exc}")
-    model = robot.load_pinocchio_model()
+        errors = []
+        for robot in candidates:
+            try:
+                references[str(path)] = (robot, WalkingReference.load(path, **robot.identity()))
+                break
+            except ReferenceFileError as exc:
+                errors.append(exc)
+        else:
+            parser.error(f"argument REFERENCE: {errors[0] if len(errors) == 1 else f'{path}: made for none of the robots {[r.name for r in candidates]} ({errors[-1]})'}")
     reports = {}
-    for name, reference in references.items():
-        reports[name] = audit(model, reference, robot.SOLE_FRAMES, KNEES,
-                              sole_half_size=robot.SOLE_HALF_SIZE).to_dict()
+    for name, (robot, reference) in references.items():
+        reports[name] = {"robot": robot.name, **audit(
+            robot.pinocchio_model(), reference, robot.sole_frames, robot.knee_joints,
+            sole_half_size=robot.sole_half_size).to_dict()}
         print(json.dumps({"reference": name, **reports[name]}))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -102,3 +102,15 @@ def test_a_robot_built_here_follows_the_path_to_a_planned_walk(tmp_path):
     assert walk.final_rest < 1e-2
     assert walk.com_gap < 1e-4
     assert np.isfinite(reference.tau).all()
+
+
+def test_audit_script_names_every_robot_and_audits_each_walk_on_its_own():
+    """scripts/audit.py lists the robots without importing them (fast --help): the same names as
+    envs.robots; a walk is audited on the robot whose model it records."""
+    import importlib.util
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("audit_script", root / "scripts" / "audit.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert tuple(sorted(ROBOTS)) == module.ROBOT_NAMES

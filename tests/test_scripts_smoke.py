@@ -157,6 +157,7 @@ def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_pat
     line = json.loads(lines[-1])
     report = json.loads(out.read_text())[str(path)]
     assert line == {"reference": str(path), **report}
+    assert report.pop("robot") == "hrp2_legs"  # the robot whose model the walk records
     assert set(report) == {f for f in WalkAudit.__dataclass_fields__}
     # plausible values of a planned walk (units as planner/audit.py documents them)
     assert 0.05 < report["min_knee_flexion"] < 2.0  # [rad] bent, not folded
