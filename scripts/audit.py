@@ -49,15 +49,22 @@ def main(argv=None) -> int:
     candidates = [ROBOTS[args.robot]] if args.robot else list(ROBOTS.values())
     references = {}
     for path in args.references:  # every file read before any is audited
+        try:
+            reference = WalkingReference.load(path)
+        except ReferenceFileError as exc:
+            parser.error(f"argument REFERENCE: {exc}")
         errors = []
         for robot in candidates:
             try:
-                references[str(path)] = (robot, WalkingReference.load(path, **robot.identity()))
+                reference.check_robot(**robot.identity(), source=f"walking reference {path}")
+                references[str(path)] = (robot, reference)
                 break
             except ReferenceFileError as exc:
-                errors.append(exc)
+                errors.append(str(exc))
         else:
-            parser.error(f"argument REFERENCE: {errors[0] if len(errors) == 1 else f'{path}: made for none of the robots {[r.name for r in candidates]} ({errors[-1]})'}")
+            parser.error(f"argument REFERENCE: {errors[0]}" if len(errors) == 1 else
+                         f"argument REFERENCE: walking reference {path} was planned for none of the "
+                         f"robots {', '.join(r.name for r in candidates)}")
     reports = {}
     for name, (robot, reference) in references.items():
         reports[name] = {"robot": robot.name, **audit(
