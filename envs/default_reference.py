@@ -45,26 +45,49 @@ def cached_reference_path(robot: str | Robot) -> Path:
 
 def plan_default_walk(robot: str | Robot) -> WalkingReference:
     """The ADMM plan of ``robot``'s default gait, ``plan_walk(**robot.planner_arguments(),
-    gait=robot.gait())`` with the default settings (5-15 s; deterministic)."""
-    from planner.admm import PlannerSettings, plan_walk
+    gait=robot.gait(), settings=robot.planner_settings())`` (5-30 s; deterministic)."""
+    from planner.admm import plan_walk
     robot = get_robot(robot)
     result = plan_walk(**robot.planner_arguments(), gait=robot.gait(), method="admm",
-                       settings=PlannerSettings())
+                       settings=robot.planner_settings())
     return result.reference
+
+
+def expected_plan_meta(robot: str | Robot) -> dict:
+    """``meta["version"]``, ``["gait"]`` and ``["settings"]`` of ``robot``'s default walk as
+    this planner plans it (the settings as a plan records them: the sole size is the robot's)."""
+    import dataclasses
+    import json
+
+    from planner import __version__
+    robot = get_robot(robot)
+    settings = robot.planner_settings()
+    settings = dataclasses.replace(settings, wholebody=dataclasses.replace(
+        settings.wholebody, sole_half_size=tuple(robot.sole_half_size)))
+    return json.loads(json.dumps({"version": __version__, "gait": robot.gait().to_dict(),
+                                  "settings": settings.to_dict()}))
+
+
+def _planned_as_today(robot: Robot, reference: WalkingReference) -> bool:
+    """Whether a cached walk was planned by this planner version, on the robot's default gait
+    and with its settings."""
+    return all(reference.meta.get(key) == value for key, value in expected_plan_meta(robot).items())
 
 
 def default_reference_path(robot: str | Robot = HRP2_LEGS) -> Path:
     """The file of ``robot``'s default walk: HRP-2's the shipped ``envs/assets/default_walk.npz``;
     another robot's :func:`cached_reference_path`, planned first (:func:`plan_default_walk`,
-    written atomically) when it is missing, damaged or planned for another version of the
-    robot's model (see the module docstring)."""
+    written atomically) when it is missing, damaged, planned for another version of the
+    robot's model, or by another planner version, gait or settings (see the module docstring)."""
     robot = get_robot(robot)
     if robot == HRP2_LEGS:
         return DEFAULT_REFERENCE
     path = cached_reference_path(robot)
     try:
-        WalkingReference.load(path, **robot.identity())
+        fresh = _planned_as_today(robot, WalkingReference.load(path, **robot.identity()))
     except ReferenceFileError:
+        fresh = False
+    if not fresh:
         plan_default_walk(robot).save(path)  # (atomic: a temporary file renamed over path)
     return path
 

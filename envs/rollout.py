@@ -62,8 +62,12 @@ def sb3_policy(path: str | Path) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def rollout(env, policy: Callable[[np.ndarray], np.ndarray], seed: int | None = 0,
-            render: bool = False, max_steps: int | None = None) -> Trajectory:
-    """Run one episode; ``render`` collects ``env.render()`` frames (render_mode "rgb_array")."""
+            render: bool = False, max_steps: int | None = None, render_every: int = 1) -> Trajectory:
+    """Run one episode; ``render`` collects ``env.render()`` frames (render_mode "rgb_array"):
+    the reset's, then one every ``render_every`` steps (a video of them plays at
+    ``render_fps / render_every``)."""
+    if isinstance(render_every, bool) or not isinstance(render_every, int) or render_every < 1:
+        raise ValueError(f"render_every must be an integer >= 1, got {render_every!r}")
     obs, info = env.reset(seed=seed)
     keys = ("time", "com", "com_ref", "soles", "soles_ref", "base_position", "base_position_ref")
     rec = {k: [] for k in keys}
@@ -77,9 +81,9 @@ def rollout(env, policy: Callable[[np.ndarray], np.ndarray], seed: int | None = 
         rewards.append(reward)
         for k in keys:
             rec[k].append(np.array(info[k], dtype=float))
-        if render:
-            frames.append(env.render())
         steps += 1
+        if render and steps % render_every == 0:
+            frames.append(env.render())
         if max_steps is not None and steps >= max_steps:
             break
     return Trajectory(np.array(rec["time"]), np.array(rec["com"]), np.array(rec["com_ref"]),

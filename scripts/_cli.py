@@ -38,7 +38,8 @@ class _HelpFormatter(argparse.RawDescriptionHelpFormatter, argparse.ArgumentDefa
     for a required flag, a flag without a default, or a switch)."""
 
     def _get_help_string(self, action):
-        if action.required or action.default in (None, False, argparse.SUPPRESS):
+        if action.required or action.default is None or action.default is False \
+                or action.default is argparse.SUPPRESS:
             return action.help
         return super()._get_help_string(action)
 

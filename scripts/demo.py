@@ -7,6 +7,11 @@ then plans evaluation walk 0 (``policies.walks.sample_gaits(1, seed=1)``, never 
 rolls the shipped policy ``policies/pretrained/hrp2walk.zip`` and the expert out on it
 (policy.mp4, policy_tracking.png, and expert_vs_policy.mp4: the two side by side). Videos are
 640 × 480 a panel, from a camera that follows the robot, with the footsteps on the floor.
+It ends with one walk per robot of ``envs.robots.ROBOTS``: the expert on the robot's default walk
+(``envs.default_reference.load_default_reference``: HRP-2's shipped file; another robot's planned
+at first use into the cache, 5-15 s), filmed to robots/NAME.mp4, with a summary line per robot.
+summary.json holds every rollout's summary (under "policy" and "robots" for the later ones).
+The exit status is 1 when the expert falls on the default walk or on a robot's default walk.
 """
 
 from __future__ import annotations
@@ -58,6 +63,46 @@ def _policy_rollout(args, outputs: list) -> dict:
     print(f"policy: {'fell' if summary['terminated'] else 'walked to the end'}, "
           f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm", flush=True)
     return summary
+
+
+ROBOT_VIDEO_STRIDE = 2
+"""The robots' videos show every ROBOT_VIDEO_STRIDE-th control step (25 frames/s)."""
+
+
+def _robot_walks(args, outputs: list) -> dict:
+    """Roll the expert out on each robot's default walk, filmed to robots/NAME.mp4; the
+    summaries by robot name (each with its rollout's wall time, rollout_wall_s)."""
+    from envs.default_reference import load_default_reference
+    from envs.hrp2_walk import HRP2WalkEnv
+    from envs.robots import ROBOTS
+    from envs.rollout import expert_policy, rollout, write_video
+    print("== one walk per robot: the expert on each robot's default walk", flush=True)
+    summaries = {}
+    for name, robot in ROBOTS.items():
+        start = time.perf_counter()
+        env = HRP2WalkEnv(robot=robot, reference=load_default_reference(robot),
+                          render_mode=None if args.no_video else "rgb_array",
+                          width=args.width, height=args.height)
+        try:
+            # every other frame at half the rate: software rendering of the robots' meshes
+            # costs 0.1-0.3 s a frame, which at 50 frames/s added minutes to the demo
+            trajectory = rollout(env, expert_policy(env), seed=0, render=not args.no_video,
+                                 render_every=ROBOT_VIDEO_STRIDE)
+            fps = env.metadata["render_fps"] / ROBOT_VIDEO_STRIDE
+        finally:
+            env.close()
+        summary = trajectory.summary()
+        if not args.no_video:
+            video = write_video(trajectory.frames, args.out / "robots" / f"{name}.mp4", fps=fps)
+            outputs.append(video)
+            summary["video"] = str(video)
+        summary["rollout_wall_s"] = time.perf_counter() - start
+        summaries[name] = summary
+        print(f"{robot.title}: {'fell' if summary['terminated'] else 'walked to the end'}, "
+              f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm "
+              f"({summary['duration_s']:.1f} s of walk, {summary['rollout_wall_s']:.0f} s)",
+              flush=True)
+    return summaries
 
 
 def build_parser():
@@ -123,6 +168,7 @@ def _demo(args, outputs: list) -> int:
           f"CoM RMS error {100 * summary['com_rms_m']:.2f} cm, "
           f"final base error {100 * summary['final_base_error_m']:.2f} cm")
     summary["policy"] = _policy_rollout(args, outputs)
+    summary["robots"] = _robot_walks(args, outputs)
     summary["planning_wall_s"] = result.wall_time
     summary["final_primal_residual"] = result.history[-1].primal
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -130,7 +176,8 @@ def _demo(args, outputs: list) -> int:
     print(f"== done; outputs in {args.out.resolve()}:")
     for path in outputs:
         print(f"   {path}")
-    return 1 if summary["terminated"] else 0
+    fell = summary["terminated"] or any(r["terminated"] for r in summary["robots"].values())
+    return 1 if fell else 0
 
 
 if __name__ == "__main__":

@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _cli import (EXIT_BAD_ARGUMENT, EXIT_INTERRUPTED, ArgumentParser, fail,  # noqa: E402
                   finite_float, nonnegative_float, output_dir, output_file, positive_float,
                   positive_int)
-from planner.admm import METHODS, ADMMSettings, ConsensusPlanner, PlannerSettings  # noqa: E402
+from planner.admm import METHODS, ADMMSettings, ConsensusPlanner  # noqa: E402
 from planner.errors import PlanningError  # noqa: E402
 from planner.gait import GaitParameters, validate  # noqa: E402
 
@@ -151,8 +151,10 @@ def main(argv=None) -> int:
     try:
         # the gait, then its fit to the robot (leg reach, sole clearance), before any solve
         validate(gait)
-        settings = PlannerSettings(admm=ADMMSettings(max_iterations=args.max_admm_iterations,
-                                                     dual_initialization=args.dual_init))
+        admm = {"dual_initialization": args.dual_init}
+        if args.max_admm_iterations is not None:
+            admm["max_iterations"] = args.max_admm_iterations
+        settings = robot.planner_settings(admm=admm)  # the robot's own, then the flags
         arguments = robot.planner_arguments()
         planner = ConsensusPlanner(**arguments, gait=gait, settings=settings)
     except ValueError as exc:

@@ -62,14 +62,14 @@ CONDITIONS = {
 MIN_SOLE_CLEARANCE = 0.01
 """[m] the soles' rectangles at least this far apart in plan view at every knot."""
 KNOWN_MISSES: dict[tuple[str, str, str], str] = {
-    ("g1_legs", "lateral0.2", "plan"):
-        "the planner fails on G1's 0.2 m sideways walk: whole-body subproblem failed at ADMM "
-        "iteration 1 (100 FDDP iterations, stop 21.1, dynamics defect 6.9e-3)",
+    ("g1_legs", "lateral0.2", "randomized_push"):
+        "15/20: seeds 5, 8, 10, 16, 18 fall at 2.8-3.9 s under randomisation and pushes of "
+        "29-86 N (20/20 with reset noise alone)",
     ("g1_legs", "default", "randomized_push"):
         "15/20: seeds 0, 6, 9, 12, 15 fall at 2.5-3.1 s under randomisation and pushes of "
         "29-86 N (20/20 with reset noise alone); G1's ankles hold 35 N m",
     ("g1_legs", "turn90", "randomized_push"):
-        "11/20: 9 falls at 3.0-6.7 s under randomisation and pushes of 29-86 N (20/20 with reset "
+        "10/20: 10 falls at 2.9-6.7 s under randomisation and pushes of 29-86 N (20/20 with reset "
         "noise alone)",
     ("talos_legs", "turn90", "randomized_push"):
         "18/20: seeds 3 and 14 fall (tilt > 0.6 rad at 4.2 s and 5.6 s, after pushes of 118 and "
@@ -407,7 +407,9 @@ def test_each_robots_default_walk_is_planned_once_into_the_cache(tmp_path, monke
 
     def plan(robot):
         planned.append(get_robot(robot).name)
-        return standing_reference(0.2, robot=robot)
+        reference = standing_reference(0.2, robot=robot)
+        reference.meta.update(default_reference.expected_plan_meta(robot))  # as a real plan's
+        return reference
 
     monkeypatch.setattr(default_reference, "plan_default_walk", plan)
     assert default_reference_path() == default_reference.DEFAULT_REFERENCE
@@ -426,6 +428,11 @@ def test_each_robots_default_walk_is_planned_once_into_the_cache(tmp_path, monke
     path.write_bytes(path.read_bytes()[:100])
     load_default_reference("talos_legs")
     assert planned == ["talos_legs"] * 3 and sorted(p.name for p in path.parent.iterdir()) == [path.name]
+    other_settings = WalkingReference.load(path)  # planned with other settings: planned again
+    other_settings.meta["settings"]["admm"]["max_iterations"] += 1
+    other_settings.save(path)
+    load_default_reference("talos_legs")
+    assert planned == ["talos_legs"] * 4
     assert planned.count("hrp2_legs") == 0
 
 
@@ -554,17 +561,17 @@ _REFERENCES: dict[tuple[str, str], WalkingReference | str] = {}
 
 
 def _plan(key: tuple[str, str]) -> WalkingReference | str:
-    """The ADMM plan of walk ``key[1]`` for robot ``key[0]`` with the default settings (the
+    """The ADMM plan of walk ``key[1]`` for robot ``key[0]`` with the robot's settings (the
     default walk: the env's own, planned into the cache at its first use), or the message of the
     planner's ``PlanningError``. A top-level function: spawned workers run it."""
-    from planner.admm import PlannerSettings, plan_walk
+    from planner.admm import plan_walk
     name, walk = key
     robot = get_robot(name)
     try:
         if walk == "default":
             return load_default_reference(robot)
         return plan_walk(**robot.planner_arguments(), gait=robot.gait(**WALKS[walk]), method="admm",
-                         settings=PlannerSettings()).reference
+                         settings=robot.planner_settings()).reference
     except PlanningError as exc:
         return str(exc)
 

@@ -1,4 +1,5 @@
-"""Smoke tests of ``envs/rollout.py`` and the scripts ``plan.py``, ``demo.py``, ``audit.py`` and ``rollout.py``:
+"""Smoke tests of ``envs/rollout.py`` and the scripts ``plan.py``, ``demo.py``, ``audit.py``,
+``rollout.py`` and ``robots_figure.py``:
 each runs on a short walk at a low resolution, and its outputs are checked for content (files
 present, frame counts equal to the episode's length, JSON fields with plausible physical
 values), not only for existence.
@@ -18,6 +19,9 @@ from envs.default_reference import default_reference_path, standing_reference
 from envs.hrp2_walk import HRP2WalkEnv
 
 REPO = Path(__file__).resolve().parents[1]
+ROBOT_WALK_S = 0.3
+"""[s] the demo test's stand in for each robot's default walk (filming G1's meshes in software
+takes ~0.15 s a frame even at 64 × 48)."""
 SMALL = {"width": 64, "height": 48}
 
 
@@ -179,16 +183,27 @@ def test_audit_script_reports_the_shipped_walk_and_refuses_a_broken_file(tmp_pat
 def test_demo_script_plans_walks_films_and_summarises(tmp_path, monkeypatch, capsys):
     """``make demo`` on a one-step walk (for the default walk and the evaluation walk alike) at
     64 × 48 pixels: the reference, the figures, both videos (one frame per step plus the first)
-    and a summary whose values match the rollout. Slow: it plans with ADMM and both baselines
-    (~70 s on a loaded 2-core machine)."""
+    and a summary whose values match the rollout; then one walk per robot, each robot's default
+    walk (here a stand of ROBOT_WALK_S: ``tests/test_robots_env.py`` walks the default walks),
+    walked to its end and filmed. Slow: it plans with ADMM and both baselines (~70 s on a
+    loaded 2-core machine)."""
     _scripts()
     import demo as demo_script
+    import envs.default_reference
     import policies.walks
+    from envs.robots import ROBOTS
     from planner.gait import GaitParameters
     from planner.reference import WalkingReference
     short = GaitParameters(n_steps=1, step_length=0.2)
     monkeypatch.setattr(demo_script, "GaitParameters", lambda: short)
     monkeypatch.setattr(policies.walks, "sample_gaits", lambda n, seed, distribution=None: [short] * n)
+    asked = []
+
+    def robot_walk(robot):
+        asked.append(robot.name)
+        return standing_reference(ROBOT_WALK_S, robot=robot)
+
+    monkeypatch.setattr(envs.default_reference, "load_default_reference", robot_walk)
     out = tmp_path / "demo"
     code = demo_script.main(["--out", str(out), "--width", "64", "--height", "48"])
     capsys.readouterr()
@@ -208,3 +223,42 @@ def test_demo_script_plans_walks_films_and_summarises(tmp_path, monkeypatch, cap
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert {"expert_tracking.png", "policy_tracking.png"} <= set(pngs) and len(pngs) >= 5
     assert all(_png(out / p) for p in pngs)
+    # then one walk per robot: the expert on its default walk (here a short stand), filmed
+    assert asked == list(ROBOTS) and list(summary["robots"]) == list(ROBOTS)
+    for name, robot in ROBOTS.items():
+        walked = summary["robots"][name]
+        n = round(ROBOT_WALK_S / 0.02)
+        assert not walked["terminated"] and walked["truncated"] and walked["steps"] == n, name
+        assert walked["com_rms_m"] < 0.02, name
+        assert Path(walked["video"]) == out / "robots" / f"{name}.mp4"
+        count, shape = _video_frames(out / "robots" / f"{name}.mp4")
+        # the reset's frame, then one every ROBOT_VIDEO_STRIDE steps
+        assert count == n // demo_script.ROBOT_VIDEO_STRIDE + 1 and shape == (48, 64, 3), name
+
+
+def test_robots_figure_shows_each_robot_on_the_same_walk(tmp_path, capsys):
+    """``robots_figure.py`` on a one-step walk (two ADMM iterations) at 160 × 120 pixels a frame:
+    one PNG, the frames side by side (three frames wide, a title band above them), each frame
+    a picture and each title written; a line per robot, then the file it wrote."""
+    _scripts()
+    import robots_figure
+    from PIL import Image
+    from envs.robots import ROBOTS
+    out = tmp_path / "figures" / "robots.png"
+    assert robots_figure.main(["--out", str(out), "--width", "160", "--height", "120",
+                               "--steps", "1", "--max-admm-iterations", "2"]) == 0
+    *lines, wrote = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines] == list(ROBOTS)
+    assert all("walked to the end" in line for line in lines), lines
+    assert wrote.startswith(f"wrote {out} (") and _png(out)
+    assert [p.name for p in out.parent.iterdir()] == ["robots.png"]  # no temporary file left
+    image = np.asarray(Image.open(out).convert("RGB")).astype(float)
+    assert image.shape[1] == 3 * 160 and 120 < image.shape[0] <= 2 * 120
+    band = image.shape[0] - 120
+    for i in range(3):
+        frame = image[band:, 160 * i:160 * (i + 1)]
+        title = image[:band, 160 * i:160 * (i + 1)]
+        assert frame.std() > 10, f"panel {i} is blank"
+        assert title.min() < 128 < title.max(), f"panel {i} has no title"
+    panels = [image[band:, 160 * i:160 * (i + 1)] for i in range(3)]
+    assert all(np.abs(panels[i] - panels[j]).mean() > 1 for i in range(3) for j in range(i))

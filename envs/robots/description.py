@@ -23,12 +23,16 @@ import functools
 import hashlib
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 import pinocchio as pin
+
+if TYPE_CHECKING:
+    from planner.admm import PlannerSettings
 
 ASSETS = Path(__file__).resolve().parents[1] / "assets"
 FLOOR_GEOM = "floor"
@@ -84,6 +88,13 @@ class Robot:
     licence: str = ""
     gait_overrides: dict = field(default_factory=dict, hash=False, compare=False)
     """:class:`planner.gait.GaitParameters` fields that differ from the defaults for this robot."""
+    planner_overrides: dict = field(default_factory=dict, hash=False, compare=False)
+    """:class:`planner.admm.PlannerSettings` values this robot needs, by part: ``{"admm": {...},
+    "centroidal": {...}, "wholebody": {...}}``, each a dict of that part's fields
+    (:class:`~planner.admm.ADMMSettings`, :class:`~planner.centroidal.CentroidalSettings`,
+    :class:`~planner.wholebody.WholeBodySettings`) that differ from the defaults, which are
+    tuned for HRP-2; the instance says why each value is there. Applied by
+    :meth:`planner_settings`."""
 
     # ------------------------------------------------------------------ files
     def mjcf_path(self) -> Path:
@@ -209,7 +220,9 @@ class Robot:
     def planner_arguments(self) -> dict:
         """Keyword arguments of ``planner.admm.ConsensusPlanner`` / ``plan_walk`` for this
         robot standing in its keyframe (add ``gait``, ``settings`` and, for ``plan_walk``,
-        ``method``): the one place where the planner is given the robot."""
+        ``method``): the one place where the planner is given the robot. Its settings come
+        separately, from :meth:`planner_settings`: ``plan_walk(**robot.planner_arguments(),
+        gait=robot.gait(), settings=robot.planner_settings())``."""
         return dict(model=self.pinocchio_model(), left_sole=self.sole_frames[0],
                     right_sole=self.sole_frames[1], q0=self.half_sitting_configuration(),
                     sole_half_size=self.sole_half_size,
@@ -219,6 +232,43 @@ class Robot:
         """This robot's default :class:`planner.gait.GaitParameters`, with ``overrides``."""
         from planner.gait import GaitParameters
         return GaitParameters(**{"step_width": self.step_width, **self.gait_overrides, **overrides})
+
+    def planner_settings(self, **overrides: dict) -> PlannerSettings:
+        """This robot's :class:`planner.admm.PlannerSettings`: the defaults with the robot's
+        ``planner_overrides``, then ``overrides`` merged over them field by field, per part
+        (``admm``, ``centroidal``, ``wholebody``: each a dict of that part's fields), e.g.
+        ``robot.planner_settings(admm={"max_iterations": 45})`` keeps the robot's own values
+        of every other field. Callers pass it with the robot's arguments:
+        ``plan_walk(**robot.planner_arguments(), gait=..., settings=robot.planner_settings())``;
+        a robot without overrides gets settings equal to ``PlannerSettings()``.
+
+        Raises ``ValueError`` naming an unknown part or field (of the robot's overrides or of
+        ``overrides``), ``TypeError`` when a part's overrides are not a dict.
+        """
+        from planner.admm import PlannerSettings
+        defaults = PlannerSettings()
+        parts = {f.name for f in fields(PlannerSettings)}
+        merged: dict[str, dict] = {}
+        for source, given in ((f"{self.name}'s planner_overrides", self.planner_overrides),
+                              ("planner_settings()", overrides)):
+            for part, values in given.items():
+                if part not in parts:
+                    raise ValueError(f"{source}: unknown part {part!r} of PlannerSettings; the parts "
+                                     f"are {', '.join(sorted(parts))}")
+                if not isinstance(values, dict):
+                    raise TypeError(f"{source}: {part} must be a dict of "
+                                    f"{type(getattr(defaults, part)).__name__} fields, "
+                                    f"got {type(values).__name__}")
+                names = {f.name for f in fields(getattr(defaults, part))}
+                unknown = sorted(set(values) - names)
+                if unknown:
+                    raise ValueError(f"{source}: {type(getattr(defaults, part)).__name__} has no "
+                                     f"field {', '.join(map(repr, unknown))}")
+                merged.setdefault(part, {}).update(values)
+        if not merged:
+            return defaults
+        return replace(defaults, **{part: replace(getattr(defaults, part), **values)
+                                    for part, values in merged.items()})
 
 
 # ---------------------------------------------------------------------- caches

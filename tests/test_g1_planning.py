@@ -1,0 +1,183 @@
+"""Unitree G1's legs plan with their own planner settings: ``Robot.planner_settings()``.
+
+The planner's weights are tuned for HRP-2 (58 kg). G1 (33.3 kg, 35 N m ankles) needs two values
+of its own, ``G1_LEGS.planner_overrides`` (the instance says why each is there):
+
+- the centroidal force regularisation in units of its weight (w_f (m g)² as HRP-2's), without
+  which the dual CoM gap of the default walk and the 90° turn is still over its tolerance at the
+  30-iteration cap;
+- a higher FDDP iteration limit for the first whole-body solve, which starts from a kinematic
+  warm start whose quasi-static ankle torques exceed the torque barrier's bound; without it the
+  planner fails on the 0.2 m sideways walk at ADMM iteration 1.
+
+Fast: the settings are the defaults plus the robot's overrides, merged with the caller's; the
+reasons the overrides give still hold (the rule of the force weight, the warm start's torques).
+Slow: the default walk, a 90° turn in 6 steps and the 0.2 m sideways walk in 4 steps converge
+to the physical stopping test within 30 ADMM iterations with ``G1_LEGS.planner_settings()``, and
+meet the physics bounds and consensus gaps of ``tests/test_robots_env.py``, recomputed by
+``planner.audit.audit`` from the saved q, v (and, for the wrench gap, from the two models'
+saved wrenches).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from envs.robots import G1_LEGS, HRP2_LEGS, TALOS_LEGS
+from planner.admm import ConsensusPlanner, PlannerSettings, plan_walk
+from planner.audit import audit
+from planner.centroidal import CentroidalSettings
+from planner.wholebody import WholeBodySettings
+
+WALKS = {
+    "default": {},
+    "turn90": dict(n_steps=6, turn=15.0),  # 90 degrees in 6 steps
+    "lateral0.2": dict(n_steps=4, lateral=0.05),  # 0.2 m to the left in 4 steps
+}
+"""The walks planned: ``G1_LEGS.gait(**WALKS[name])``."""
+MAX_ADMM_ITERATIONS = 30
+"""Each walk meets the physical stopping test within this many ADMM iterations (the default cap)."""
+
+
+# ---------------------------------------------------------------------- settings
+def test_a_robot_without_overrides_gets_the_default_settings():
+    assert HRP2_LEGS.planner_overrides == {} and TALOS_LEGS.planner_overrides == {}
+    assert HRP2_LEGS.planner_settings() == PlannerSettings()
+    assert TALOS_LEGS.planner_settings() == PlannerSettings()
+
+
+def test_g1_settings_are_the_defaults_with_its_overrides():
+    settings = G1_LEGS.planner_settings()
+    expected = dataclasses.replace(
+        PlannerSettings(),
+        centroidal=dataclasses.replace(CentroidalSettings(), force_weight=3.0e-4),
+        wholebody=dataclasses.replace(WholeBodySettings(), max_iterations=400))
+    assert settings == expected
+
+
+def test_callers_overrides_merge_over_the_robots_field_by_field():
+    settings = G1_LEGS.planner_settings(admm={"max_iterations": 45},
+                                        centroidal={"tolerance": 1e-9},
+                                        wholebody={"max_iterations": 500})
+    assert settings.admm.max_iterations == 45
+    assert settings.centroidal.tolerance == 1e-9
+    assert settings.centroidal.force_weight == 3.0e-4  # the robot's, kept
+    assert settings.wholebody.max_iterations == 500  # the caller's wins
+    assert G1_LEGS.planner_settings().wholebody.max_iterations == 400  # nothing was mutated
+    assert HRP2_LEGS.planner_settings(admm={"max_iterations": 45}) == dataclasses.replace(
+        PlannerSettings(), admm=dataclasses.replace(PlannerSettings().admm, max_iterations=45))
+
+
+def test_unknown_parts_and_fields_are_refused_by_name():
+    with pytest.raises(ValueError, match="unknown part 'wholebdy'"):
+        G1_LEGS.planner_settings(wholebdy={"max_iterations": 3})
+    with pytest.raises(ValueError, match="WholeBodySettings has no field 'max_iter'"):
+        G1_LEGS.planner_settings(wholebody={"max_iter": 3})
+    with pytest.raises(TypeError, match="admm must be a dict of ADMMSettings fields"):
+        G1_LEGS.planner_settings(admm=5)
+    broken = dataclasses.replace(G1_LEGS, planner_overrides={"centroidal": {"force_wieght": 1.0}})
+    with pytest.raises(ValueError, match="g1_legs's planner_overrides: CentroidalSettings has no "
+                                         "field 'force_wieght'"):
+        broken.planner_settings()
+
+
+def test_g1_force_weight_is_hrp2s_in_units_of_its_weight():
+    """w_f (m g)² as HRP-2's, to the two digits the instance gives."""
+    mine = G1_LEGS.planner_settings().centroidal.force_weight * G1_LEGS.mass() ** 2
+    hrp2 = HRP2_LEGS.planner_settings().centroidal.force_weight * HRP2_LEGS.mass() ** 2
+    assert mine == pytest.approx(hrp2, rel=0.02)
+
+
+def test_g1_warm_start_torques_exceed_the_barrier_on_the_sideways_walk():
+    """The reason for G1's first-solve iteration limit: the kinematic warm start of the sideways
+    walk's first whole-body solve has quasi-static joint torques over the torque barrier's bound
+    (G1's 35 N m ankles less the 2 N m margin); HRP-2's stay well inside its own."""
+    def largest_ratio(robot):
+        planner = ConsensusPlanner(**robot.planner_arguments(), gait=robot.gait(**WALKS["lateral0.2"]),
+                                   settings=robot.planner_settings())
+        wholebody = planner.wholebody
+        _, us = wholebody.kinematic_guess(planner.centroidal.solve_initial().com)
+        tau = np.array([us[int(i)] for i in wholebody.running_index])
+        return float((np.abs(tau) / wholebody.torque_bound).max())
+
+    assert largest_ratio(G1_LEGS) > 1.1
+    assert largest_ratio(HRP2_LEGS) < 0.6
+
+
+# ---------------------------------------------------------------------- slow: the three walks
+_PLANS: dict[str, object] = {}
+"""This session's plans, walk name -> ``PlanResult``."""
+
+
+@pytest.fixture(scope="module", params=list(WALKS))
+def planned(request):
+    """(walk name, plan result, audit) of one G1 walk planned with the robot's settings."""
+    walk = request.param
+    if walk not in _PLANS:
+        _PLANS[walk] = plan_walk(**G1_LEGS.planner_arguments(), gait=G1_LEGS.gait(**WALKS[walk]),
+                                 method="admm", settings=G1_LEGS.planner_settings())
+    result = _PLANS[walk]
+    report = audit(G1_LEGS.pinocchio_model(), result.reference, G1_LEGS.sole_frames,
+                   G1_LEGS.knee_joints, sole_half_size=G1_LEGS.sole_half_size)
+    return walk, result, report
+
+
+def _sole_clearance(reference) -> float:
+    """[m] the smallest plan-view gap between the soles' rectangles over the saved q
+    (Pinocchio's forward kinematics; a lifted sole counts as on the ground)."""
+    from tests.test_walk_physics import sole_corners, sole_polygon_gap
+    model = G1_LEGS.pinocchio_model()
+    data = model.createData()
+    ids = [model.getFrameId(frame) for frame in G1_LEGS.sole_frames]
+    gaps = []
+    for q in reference.q:
+        pin.framesForwardKinematics(model, data, q)
+        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f], G1_LEGS.sole_half_size) for f in ids)))
+    return min(gaps)
+
+
+BOUNDS = {
+    # name: (the measured figure from (reference, audit), relation, bound, unit)
+    "knees_bent": (lambda ref, a: a.min_knee_flexion, ">=", 0.3, "rad"),
+    "com_height_steady": (lambda ref, a: a.com_height_peak_to_peak, "<", 0.03, "m"),
+    "stance_soles_still": (lambda ref, a: a.stance_sole_drift, "<", 5e-4, "m"),
+    "soft_touchdowns": (lambda ref, a: a.touchdown_speed, "<", 0.15, "m/s"),
+    "ends_at_rest": (lambda ref, a: a.final_rest, "<", 1e-2, ""),
+    "soles_apart": (lambda ref, a: _sole_clearance(ref), ">=", 0.01, "m"),
+    "joint_ranges": (lambda ref, a: a.joint_range_margin, ">", 0.0, "rad"),
+    "torque_limits": (lambda ref, a: a.torque_limit_margin, ">", 0.0, "N m"),
+    "com_gap": (lambda ref, a: a.com_gap, "<", 1e-4, "m"),
+    "angular_momentum_gap": (lambda ref, a: a.angular_momentum_gap, "<", 0.005, "of its peak"),
+    "wrench_gap": (lambda ref, a: float(np.abs(np.asarray(ref.centroidal_wrenches)
+                                              - np.asarray(ref.wrenches)).max()), "<", 0.1, "N"),
+}
+"""The bounds of tests/test_robots_env.py's ``PHYSICS_GOALS``: knees, CoM height, stance drift,
+touch-downs, rest, 1 cm between the soles, the robot's joint and torque limits, and a converged
+plan's consensus gaps (CoM 0.1 mm, angular momentum 0.5 % of its peak, wrenches 0.1 N)."""
+
+
+@pytest.mark.slow
+def test_g1_walk_converges_within_30_iterations(planned):
+    walk, result, _ = planned
+    reason = result.reference.meta["stop_reason"]
+    assert reason.startswith("converged: every consensus gap under its tolerance"), f"{walk}: {reason}"
+    assert len(result.history) <= MAX_ADMM_ITERATIONS
+    assert result.history[-1].physical_test_met()
+    # the plan records the settings it was planned with: the robot's
+    settings = result.reference.meta["settings"]
+    assert settings["centroidal"]["force_weight"] == 3.0e-4
+    assert settings["wholebody"]["max_iterations"] == 400
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("bound", list(BOUNDS))
+def test_g1_walk_meets_the_physics_bounds(planned, bound):
+    walk, result, report = planned
+    measure, relation, limit, unit = BOUNDS[bound]
+    value = float(measure(result.reference, report))
+    met = {">=": value >= limit, ">": value > limit, "<": value < limit}[relation]
+    assert met, f"G1 {walk} {bound}: {value:.4g} {unit}, needs {relation} {limit:g}"
