@@ -37,6 +37,16 @@ INTEGER_FIELDS = ("n_steps",)
 """Gait parameters that are integers."""
 _WALK_STREAM = 0x3A1C
 """Tag of the walk-parameter stream in the seed sequence (distinct from the episode streams)."""
+DEFAULT_STEP_WIDTH = 0.20
+"""[m] the step width the default range is centred on: HRP-2's (``Robot.step_width``, and
+``GaitParameters``' default)."""
+STEP_WIDTH_SPREAD = 0.02
+"""[m] half width of the default step-width range around a robot's step width."""
+
+
+def _width_range(width: float) -> tuple[float, float]:
+    """``width`` ± :data:`STEP_WIDTH_SPREAD` [m], rounded to 1e-10 (0.20 − 0.02 is 0.18)."""
+    return round(width - STEP_WIDTH_SPREAD, 10), round(width + STEP_WIDTH_SPREAD, 10)
 
 
 @dataclass(frozen=True)
@@ -54,8 +64,9 @@ class WalkDistribution:
     step_length: tuple[float, float] = (0.20, 0.50)
     """Forward displacement of a swing foot in the middle steps [m]."""
     step_width: tuple[float, float] = (0.18, 0.22)
-    """Lateral distance between the soles [m]: the default 0.20 m (``GaitParameters``) ± 2 cm;
-    the HRP-2 model stands its soles 0.19 m apart in half-sitting."""
+    """Lateral distance between the soles [m]: HRP-2's default 0.20 m (``GaitParameters``,
+    ``Robot.step_width``) ± 2 cm (:data:`STEP_WIDTH_SPREAD`); the HRP-2 model stands its soles
+    0.19 m apart in half-sitting. This default range follows the robot (:meth:`for_robot`)."""
     step_height: tuple[float, float] = (0.03, 0.07)
     """Swing apex height [m]."""
     single_support: tuple[float, float] = (0.60, 0.80)
@@ -124,6 +135,24 @@ class WalkDistribution:
                 values[name] = round(round(x / self.resolution) * self.resolution, 10)
         return GaitParameters(**values)
 
+    def for_robot(self, robot) -> "WalkDistribution":
+        """This distribution for ``robot`` (a name of ``envs.robots.ROBOTS`` or a ``Robot``).
+
+        The default step-width range, HRP-2's 0.20 m ± :data:`STEP_WIDTH_SPREAD`, is the one
+        per-robot range: it becomes the robot's ``step_width`` ± the same spread (Talos legs:
+        0.20 m, unchanged; G1 legs: 0.24 m, (0.22, 0.26)), its half-sitting sole spacing
+        rounded up, which the gait validator accepts for that robot. Any other range was
+        chosen by the caller (``--distribution`` files) and is kept as it is; so is every other
+        parameter (lengths, heights, durations do not depend on the robot). A distribution
+        already for the robot is returned unchanged: the method is idempotent for HRP-2 and
+        Talos, and for others as long as the shifted range is not HRP-2's default again.
+        """
+        from envs.robots import get_robot
+        width = get_robot(robot).step_width
+        if tuple(self.step_width) != _width_range(DEFAULT_STEP_WIDTH) or width == DEFAULT_STEP_WIDTH:
+            return self
+        return dataclasses.replace(self, step_width=_width_range(width))
+
     # ------------------------------------------------------------------ I/O
     def to_dict(self) -> dict:
         return {key: (list(value) if isinstance(value, tuple) else value)
@@ -162,4 +191,5 @@ class WalkDistribution:
             raise ValueError(f"walk distribution file {str(path)!r}: {exc}") from exc
 
 
-__all__ = ["WalkDistribution", "DURATION_FIELDS", "INTEGER_FIELDS"]
+__all__ = ["WalkDistribution", "DURATION_FIELDS", "INTEGER_FIELDS", "DEFAULT_STEP_WIDTH",
+           "STEP_WIDTH_SPREAD"]

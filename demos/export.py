@@ -5,8 +5,8 @@ Minari 0.5.4's ``DataCollector`` imports ``jax`` for a tree map; the dataset is 
 ``minari.create_dataset_from_buffers`` (no episodes) instead, and the episodes are appended walk
 by walk (``MinariStorage.update_episodes``: the HDF5 file is opened in append mode), so the
 assembly holds one walk in memory at a time. The dataset's ``env_spec`` and ``eval_env_spec``
-are :func:`dataset_env_spec`: ``recover_environment()`` gives ``HRP2Walk-v0`` on the dataset's
-own references, wherever the folder is moved. Episodes
+are :func:`dataset_env_spec`: ``recover_environment()`` gives the robot's env (``HRP2Walk-v0``,
+``TalosWalk-v0``, ...) on the dataset's own references, wherever the folder is moved. Episodes
 are numbered in walk order (walk 0's K episodes, then walk 1's, ...); each episode's metadata
 (``dataset.storage.get_episode_metadata([i])``) ties it to its walk and reference:
 
@@ -30,6 +30,12 @@ have no episodes; they are listed in ``walks.jsonl`` and counted in ``summary.js
 
 The dataset folder is built under a temporary root and renamed into place, so a dataset that
 ``minari.load_dataset`` opens is always complete.
+
+**The robot.** ``summary.json`` holds ``robot``: :func:`robot_record` (name, model file and its
+SHA-256, Pinocchio fingerprint). The Minari metadata (``data/metadata.json``, what the
+dataset's hash covers) holds it under the key :data:`ROBOT_METADATA_KEY` for every robot but
+HRP-2, whose datasets keep the metadata (and hash) they had before robots were data; a dataset
+without the key is HRP-2's (:func:`dataset_robot_record`).
 """
 
 from __future__ import annotations
@@ -50,6 +56,33 @@ from demos.walk import (INFO_FIELDS, STATUS_CODES, WALK_INVALID_GAIT, WALK_OK,
                         read_walk)
 
 ALGORITHM_NAME = "ADMM consensus plan (Budhiraja et al. 2019) + inverse-dynamics expert, DART noise"
+ROBOT_METADATA_KEY = "robot"
+"""Key of :func:`robot_record` in a dataset's Minari metadata (absent: the HRP-2 legs)."""
+
+
+def robot_record(robot) -> dict:
+    """How a dataset names its robot (a name of ``envs.robots.ROBOTS`` or a ``Robot``): its
+    ``name``, model ``file``, the file's ``sha256`` and the Pinocchio ``model_fingerprint``
+    (``Robot.identity()``, what the references are checked against)."""
+    from envs.robots import get_robot
+    robot = get_robot(robot)
+    identity = robot.identity()
+    return {"name": robot.name, "file": robot.mjcf, "sha256": identity["robot_sha256"],
+            "model_fingerprint": identity["model_fingerprint"]}
+
+
+def dataset_robot_record(metadata: dict) -> dict:
+    """The robot record of a dataset from its Minari metadata (``data/metadata.json``):
+    :data:`ROBOT_METADATA_KEY`'s value, or ``{"name": "hrp2_legs"}`` when it has none (HRP-2's
+    datasets, before and since robots were data). ``ValueError`` for a record without a name."""
+    from demos.walk import DEFAULT_ROBOT
+    record = metadata.get(ROBOT_METADATA_KEY)
+    if record is None:
+        return {"name": DEFAULT_ROBOT}
+    if not isinstance(record, dict) or not isinstance(record.get("name"), str):
+        raise ValueError(f"the dataset's metadata names its robot as {record!r}, not a record "
+                         f"with a name")
+    return record
 
 
 @contextmanager
@@ -110,19 +143,22 @@ def summarise(walks: list[dict], config: GenerationConfig,
     }
 
 
-def _versions() -> dict:
+def _versions(robot="hrp2_legs") -> dict:
+    """The installed versions a dataset was made with, its robot's env id and model file's
+    SHA-256 (``robot``: a name of ``envs.robots.ROBOTS`` or a ``Robot``)."""
     from importlib import metadata
 
     import planner
+    from envs.robots import get_robot
+    robot = get_robot(robot)
     out = {"planner": planner.__version__}
     for dist in ("hrp2-consensus-walk", "minari", "mujoco", "crocoddyl", "gymnasium"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = None
-    from envs.robot import robot_sha256
-    out["env"] = "HRP2Walk-v0"
-    out["robot_sha256"] = robot_sha256()
+    out["env"] = robot.env_id
+    out["robot_sha256"] = robot.sha256()
     return out
 
 
@@ -131,7 +167,7 @@ DATASET_ENV_ENTRY_POINT = "demos.export:dataset_env"
 
 def dataset_env(dataset_id: str | None = None, dataset_dir: str | os.PathLike | None = None,
                 **kwargs):
-    """``HRP2Walk-v0`` on a dataset's own references: ``HRP2WalkEnv(reference=<dataset
+    """The robot's env on a dataset's own references: ``HRP2WalkEnv(reference=<dataset
     folder>/references, **kwargs)``, which draws one of them at each reset (``np_random``).
 
     The entry point of the datasets' ``env_spec`` and ``eval_env_spec``, so that
@@ -140,7 +176,8 @@ def dataset_env(dataset_id: str | None = None, dataset_dir: str | os.PathLike | 
     (``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``), so the folder may be moved with
     the variable pointed at its new parent. ``dataset_dir`` [path] overrides the look-up
     (``recover_environment(dataset_dir=...)``). ``kwargs``: ``HRP2WalkEnv`` keywords (the
-    spec holds the run's ``GenerationConfig.env_kwargs()``).
+    spec holds the run's ``GenerationConfig.env_kwargs()``, ``robot`` included for a robot other
+    than HRP-2).
     """
     from envs.hrp2_walk import HRP2WalkEnv
     if dataset_dir is None:
@@ -158,11 +195,13 @@ def dataset_env(dataset_id: str | None = None, dataset_dir: str | os.PathLike | 
 
 
 def dataset_env_spec(dataset_id: str, config: GenerationConfig):
-    """The ``EnvSpec`` stored as the dataset's ``env_spec`` and ``eval_env_spec``:
-    ``HRP2Walk-v0`` made by :func:`dataset_env` with the run's env keywords and no
-    ``TimeLimit`` (each reference truncates its own episodes)."""
+    """The ``EnvSpec`` stored as the dataset's ``env_spec`` and ``eval_env_spec``: the robot's
+    id (``HRP2Walk-v0``, ``TalosWalk-v0``, ...) made by :func:`dataset_env` with the run's env
+    keywords and no ``TimeLimit`` (each reference truncates its own episodes)."""
     from gymnasium.envs.registration import EnvSpec
-    return EnvSpec(id="HRP2Walk-v0", entry_point=DATASET_ENV_ENTRY_POINT,
+
+    from envs.robots import get_robot
+    return EnvSpec(id=get_robot(config.robot).env_id, entry_point=DATASET_ENV_ENTRY_POINT,
                    max_episode_steps=None, disable_env_checker=True,
                    kwargs={"dataset_id": dataset_id, **config.env_kwargs()})
 
@@ -192,8 +231,12 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
     from gymnasium import spaces
 
     from demos.generate import check_dataset_id, work_dir
-    from envs.hrp2_walk import OBS_DIM
-    from envs.robot import NJ
+    from demos.walk import DEFAULT_ROBOT
+    from envs.hrp2_walk import observation_layout
+    from envs.robots import get_robot
+
+    robot = get_robot(config.robot)
+    obs_dim = sum(size for _, size, _, _ in observation_layout(robot.nj))
 
     out = Path(out).resolve()  # Minari joins paths under MINARI_DATASETS_PATH: keep it absolute
     check_dataset_id(out, dataset_id)
@@ -218,16 +261,19 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
             warnings.filterwarnings("ignore", category=UserWarning, module="minari.utils")
             dataset = minari.create_dataset_from_buffers(
                 dataset_id, [], env=None,
-                observation_space=spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64),
-                action_space=spaces.Box(-1.0, 1.0, (NJ,), np.float32),
+                observation_space=spaces.Box(-np.inf, np.inf, (obs_dim,), np.float64),
+                action_space=spaces.Box(-1.0, 1.0, (robot.nj,), np.float32),
                 algorithm_name=ALGORITHM_NAME, data_format="hdf5",
-                description=("HRP-2 legs walking ADMM-planned walks in HRP2Walk-v0; actions: "
-                             "executed (expert + DART noise), infos['expert_action']: clean "
-                             "labels; each episode's reference in references/ (see README.md)"),
+                description=(f"{robot.title} walking ADMM-planned walks in {robot.env_id}; "
+                             "actions: executed (expert + DART noise), infos['expert_action']: "
+                             "clean labels; each episode's reference in references/ (see "
+                             "README.md)"),
                 author="hrp2-consensus-walk", requirements=["hrp2-consensus-walk"])
             storage = dataset.storage
             spec = dataset_env_spec(dataset_id, config).to_json()
             storage.update_metadata({"env_spec": spec, "eval_env_spec": spec})
+            if robot.name != DEFAULT_ROBOT:  # (HRP-2's metadata: as before robots, see above)
+                storage.update_metadata({ROBOT_METADATA_KEY: robot_record(robot)})
             refs = tmp_dataset / "references"
             refs.mkdir(parents=True, exist_ok=True)
             n_episodes = 0
@@ -248,7 +294,7 @@ def assemble_dataset(out: str | os.PathLike, dataset_id: str, config: Generation
                     shutil.copyfile(done[i] / "reference.npz", path)
                 del record, buffers
         summary = {"dataset_id": dataset_id, **summarise(walks, config, status_counts),
-                   "versions": _versions(), "run": run or {}}
+                   "robot": robot_record(robot), "versions": _versions(robot), "run": run or {}}
         _write_beside(tmp_dataset, walks, config, summary)
         final = out / dataset_id
         final.parent.mkdir(parents=True, exist_ok=True)
@@ -286,12 +332,15 @@ def _write_beside(folder: Path, walks: list[dict], config: GenerationConfig,
 
 def dataset_card(summary: dict, config: GenerationConfig) -> str:
     """The dataset folder's README.md: distribution, counts, rates, lengths, versions, fields."""
-    from envs.hrp2_walk import OBS_DIM
+    from envs.hrp2_walk import observation_layout
+    from envs.robots import get_robot
+    robot = get_robot(config.robot)
+    obs_dim = sum(size for _, size, _, _ in observation_layout(robot.nj))
     dist = config.distribution
     lines = [f"# {summary['dataset_id']}", "",
-             "Walks of the HRP-2 legs sampled from a distribution of gaits, each planned with the "
-             "ADMM consensus planner (centroidal + whole-body, Budhiraja et al. ICRA 2019) and "
-             f"rolled out {config.episodes_per_walk} times in `HRP2Walk-v0` by its "
+             f"Walks of the {robot.title} sampled from a distribution of gaits, each planned with "
+             "the ADMM consensus planner (centroidal + whole-body, Budhiraja et al. ICRA 2019) and "
+             f"rolled out {config.episodes_per_walk} times in `{robot.env_id}` by its "
              "inverse-dynamics expert with DART noise injection: the executed action is the "
              f"expert's label plus N(0, {config.noise_std}²) per joint; the clean label is "
              "`infos['expert_action']`.", "",
@@ -332,7 +381,7 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
               "the env keywords.", "- `summary.json`, `walks.png`: counts and the figure.", "",
               "## The environment", "",
               "`dataset.recover_environment()` (and `recover_environment(eval_env=True)`) gives "
-              "`HRP2Walk-v0` with this run's env keywords (`generation.json`), drawing one of "
+              f"`{robot.env_id}` with this run's env keywords (`generation.json`), drawing one of "
               "this folder's `references/` at each reset. The env spec names the dataset by its "
               "id, not by a path: the folder is found where Minari finds the dataset, so after "
               "moving it set `MINARI_DATASETS_PATH` to the folder above its namespace (or pass "
@@ -340,8 +389,8 @@ def dataset_card(summary: dict, config: GenerationConfig) -> str:
               "(`demos.export:dataset_env`). The exact env of one episode (its own reference) "
               "is `demos.export.episode_env(folder, metadata)`: `reset(seed=metadata['seed'])` "
               "then stepping the episode's `actions` reproduces its observations.", "",
-              "## Fields", "", f"- `observations` (T+1, {OBS_DIM}): `envs.hrp2_walk.OBS_LAYOUT`.",
-              "- `actions` (T, 12): executed normalised torques (label + noise, clipped).",
+              "## Fields", "", f"- `observations` (T+1, {obs_dim}): `envs.hrp2_walk.OBS_LAYOUT`.",
+              f"- `actions` (T, {robot.nj}): executed normalised torques (label + noise, clipped).",
               "- `rewards`, `terminations` (fell), `truncations` (reference ended): (T,).",
               "- episode metadata: `seed`, `walk_index`, `episode_in_walk`, `reference_sha256`, "
               "`reference_file`, `start_time`, `fell`.", "- `infos` (per observation):"]
@@ -402,8 +451,8 @@ def plot_walks(walks: list[dict], config: GenerationConfig, path: Path) -> Path:
 
 
 def episode_env(dataset_dir: str | os.PathLike, episode_metadata: dict):
-    """The bare ``HRP2WalkEnv`` an episode was recorded in (its reference, the run's env
-    keywords): ``reset(seed=metadata['seed'])`` then stepping the episode's ``actions``
+    """The bare ``HRP2WalkEnv`` an episode was recorded in (its robot and reference, the run's
+    env keywords): ``reset(seed=metadata['seed'])`` then stepping the episode's ``actions``
     reproduces its observations."""
     from demos.walk import GenerationConfig, make_env
     from planner.reference import WalkingReference
@@ -415,4 +464,5 @@ def episode_env(dataset_dir: str | os.PathLike, episode_metadata: dict):
 
 
 __all__ = ["assemble_dataset", "summarise", "dataset_card", "plot_walks", "episode_env",
-           "dataset_env", "dataset_env_spec"]
+           "dataset_env", "dataset_env_spec", "robot_record", "dataset_robot_record",
+           "ROBOT_METADATA_KEY"]

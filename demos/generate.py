@@ -56,7 +56,19 @@ from demos.walk import (WALK_OK, GenerationConfig, WalkRecord, finished_walks, p
 
 BACKENDS = ("process", "ray")
 DEFAULT_DATASET_ID = "hrp2walk/admm-expert-v0"
+"""The default dataset id of HRP-2's legs (:func:`default_dataset_id` of the others)."""
 logger = logging.getLogger("demos.generate")
+
+
+def default_dataset_id(robot: str = "hrp2_legs") -> str:
+    """The default Minari dataset id of ``robot`` (a name of ``envs.robots.ROBOTS``):
+    :data:`DEFAULT_DATASET_ID` for HRP-2's legs (the id of its datasets before robots were
+    data), ``<robot>/admm-expert-v0`` for another (``talos_legs/admm-expert-v0``), so that the
+    default datasets of two robots never share a folder."""
+    from demos.walk import DEFAULT_ROBOT
+    from envs.robots import get_robot
+    name = get_robot(robot).name
+    return DEFAULT_DATASET_ID if name == DEFAULT_ROBOT else f"{name}/admm-expert-v0"
 
 
 def check_dataset_id(out: str | os.PathLike, dataset_id: str) -> tuple[str | None, str, int]:
@@ -439,11 +451,12 @@ def run_walks(config: GenerationConfig, indices: list[int], backend: str = "proc
 
 # ---------------------------------------------------------------------- the run
 def generate(config: GenerationConfig, out: str | os.PathLike,
-             dataset_id: str = DEFAULT_DATASET_ID, backend: str = "process", workers: int = 1,
+             dataset_id: str | None = None, backend: str = "process", workers: int = 1,
              ray_address: str | None = None, progress: bool = True, assemble: bool = True,
              on_walk: Callable[[WalkRecord], None] | None = None) -> dict:
     """Generate (or resume) the dataset ``dataset_id`` under ``out``; returns the summary
-    (also written to ``out/<dataset_id>/summary.json``).
+    (also written to ``out/<dataset_id>/summary.json``). ``dataset_id`` None: the robot's
+    default, :func:`default_dataset_id` ``(config.robot)``.
 
     Each walk that fails to plan is logged (``logging``, logger ``demos.generate``) with its
     gait and reason, and counted; the run goes on. ``assemble=False`` stops after the walks
@@ -454,6 +467,8 @@ def generate(config: GenerationConfig, out: str | os.PathLike,
     thread) stops the run as Ctrl-C does: workers stopped, no half-written walk or dataset
     left, ``Terminated`` raised.
     """
+    if dataset_id is None and isinstance(config, GenerationConfig):
+        dataset_id = default_dataset_id(config.robot)
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main else None
     try:
@@ -521,4 +536,5 @@ def _generate(config, out, dataset_id, backend, workers, ray_address, progress, 
 
 
 __all__ = ["generate", "run_walks", "work_dir", "check_dataset_id", "check_run_settings",
-           "Terminated", "code_digest", "BACKENDS", "DEFAULT_DATASET_ID", "RunStats"]
+           "Terminated", "code_digest", "BACKENDS", "DEFAULT_DATASET_ID", "RunStats",
+           "default_dataset_id"]

@@ -12,15 +12,25 @@ Minari aligns them: ``observations[k]`` is the state before action ``k``):
 ==================  ============  ==============================================================
 field               shape         meaning
 ==================  ============  ==============================================================
-``observations``    (T+1, D)      env observations, D = ``OBS_DIM`` (``envs.hrp2_walk.OBS_LAYOUT``), reset first
-``actions``         (T, 12)       the action executed at ``observations[k]``: the expert's clean
+``observations``    (T+1, D)      env observations, D = the env's observation size
+                                  (``envs.hrp2_walk.observation_layout(nj)``), reset first
+``actions``         (T, nj)       the action executed at ``observations[k]``: the expert's clean
                                   label plus N(0, ``noise_std``²) noise, clipped to [−1, 1]
-                                  (normalised torques, ``envs.robot.JOINT_NAMES`` order)
+                                  (normalised torques, the robot's ``joint_names`` order; nj = 12
+                                  for the three robots of ``envs.robots``)
 ``rewards``         (T,)          env reward of step k, in [0, 1]
 ``terminations``    (T,)          True at the step where the robot fell (last step only)
 ``truncations``     (T,)          True at the step where the reference ended (last step only)
 ``infos[...]``      (T+1, ...)    per observation, see :data:`INFO_FIELDS`
 ==================  ============  ==============================================================
+
+**Robots.** ``GenerationConfig.robot`` names the robot (``envs.robots.ROBOTS``): it is planned
+with ``robot.planner_arguments()`` and ``robot.planner_settings()``, its gaits checked against
+its legs' reach and soles, and rolled out in ``HRP2WalkEnv(robot=...)``. HRP-2's legs are the default, and a config of HRP-2
+writes what it wrote before robots were data, to the byte where runs are deterministic
+(``config.json``, each walk's ``episodes.npz``, the Minari ``data/``): the robot is left out of
+the files where it is HRP-2 (:meth:`GenerationConfig.to_dict`, :meth:`GenerationConfig.env_kwargs`),
+and read back as HRP-2 where absent.
 """
 
 from __future__ import annotations
@@ -67,6 +77,8 @@ _ENV_INFO_KEYS = ("time", "com_error_m", "sole_error_m", "joint_error_rad",
                   "base_orientation_error_rad", "base_position_error_m", "fell")
 _EPISODE_STREAM = 0x7E95
 WALK_OK, WALK_PLANNING_FAILED, WALK_INVALID_GAIT = "ok", "planning_failed", "invalid_gait"
+DEFAULT_ROBOT = "hrp2_legs"
+"""The robot of a config that names none (``envs.robots.HRP2_LEGS``, the env's default)."""
 
 
 @dataclass(frozen=True)
@@ -103,6 +115,10 @@ class GenerationConfig:
     """[s] the expert's ``SolverSettings.time_limit``. The env's default (10 ms) stops a solve
     by wall-clock time, which would make labels depend on the machine's load; a dataset keeps
     only the iteration caps, so it is reproducible (each call is still bounded by them)."""
+    robot: str = DEFAULT_ROBOT
+    """Name of the robot walked (a key of ``envs.robots.ROBOTS``). The distribution's default
+    step-width range follows it (``WalkDistribution.for_robot``: the robot's step width ± 2 cm,
+    resolved at construction, so ``distribution`` is the one sampled); other ranges are kept."""
 
     def __post_init__(self) -> None:
         for name in ("n_walks", "episodes_per_walk", "frame_skip"):
@@ -130,13 +146,21 @@ class GenerationConfig:
         for name in ("domain_randomization", "push"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        from envs.robots import ROBOTS
+        if not isinstance(self.robot, str) or self.robot not in ROBOTS:
+            raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {self.robot!r}")
+        # (frozen: the resolved distribution is set once, here)
+        object.__setattr__(self, "distribution", self.distribution.for_robot(self.robot))
 
     def env_kwargs(self) -> dict:
-        """Keywords of ``HRP2WalkEnv`` (besides ``reference``) every episode is rolled out with."""
+        """Keywords of ``HRP2WalkEnv`` (besides ``reference``) every episode is rolled out with;
+        ``robot`` for a robot other than HRP-2 (the env's default, left out so that HRP-2's
+        dataset metadata, which stores these keywords, stays what it was)."""
+        robot = {} if self.robot == DEFAULT_ROBOT else {"robot": self.robot}
         return {"reset_noise_scale": self.reset_noise_scale, "random_start": self.random_start,
                 "frame_skip": self.frame_skip,
                 "domain_randomization": self.domain_randomization, "push": self.push,
-                "expert_solver": {"time_limit": self.expert_time_limit}}
+                "expert_solver": {"time_limit": self.expert_time_limit}, **robot}
 
     def episode_seed(self, index: int, episode: int) -> int:
         """Seed of ``reset`` for episode ``episode`` of walk ``index`` (from the indices only)."""
@@ -144,8 +168,13 @@ class GenerationConfig:
         return int(state.generate_state(1, np.uint32)[0])
 
     def to_dict(self) -> dict:
+        """The config as JSON-able data (``config.json``, ``generation.json``); ``robot`` only
+        for a robot other than HRP-2, so that HRP-2's files are those written before robots were
+        data and a run of then resumes (:meth:`from_dict` reads an absent robot as HRP-2)."""
         out = asdict(self)
         out["distribution"] = self.distribution.to_dict()
+        if self.robot == DEFAULT_ROBOT:
+            del out["robot"]
         return out
 
     @classmethod
@@ -230,14 +259,12 @@ def reference_sha256(reference: WalkingReference) -> str:
 
 
 # ---------------------------------------------------------------------- running one walk
-@functools.lru_cache(maxsize=1)
-def _planner_arguments() -> dict:
-    """``plan_walk``'s robot arguments for the HRP-2 legs, built once per process."""
-    from envs import robot
-    return dict(model=robot.load_pinocchio_model(), left_sole=robot.LEFT_SOLE,
-                right_sole=robot.RIGHT_SOLE, q0=robot.half_sitting_configuration(),
-                sole_half_size=robot.SOLE_HALF_SIZE,
-                robot_meta={"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()})
+@functools.lru_cache(maxsize=4)
+def _planner_arguments(robot: str = DEFAULT_ROBOT) -> dict:
+    """``plan_walk``'s robot arguments (``Robot.planner_arguments()``) for the robot named
+    ``robot``, built once per process and robot."""
+    from envs.robots import get_robot
+    return get_robot(robot).planner_arguments()
 
 
 class InvalidGait(ValueError):
@@ -245,45 +272,45 @@ class InvalidGait(ValueError):
     recorded as ``invalid_gait``. Any other ``ValueError`` is a bad setting and stops the run."""
 
 
-def _leg_length(model) -> float:
-    """Hip-to-sole distance [m] of the straight right leg at the neutral configuration: the
-    bound ``planner.gait.validate`` takes (the planner measures it the same way, from the
-    sole frame to the first joint of its leg)."""
+def _leg_length(model, right_sole: str) -> float:
+    """Hip-to-sole distance [m] of the straight right leg (its sole frame ``right_sole``) at the
+    neutral configuration: the bound ``planner.gait.validate`` takes (the planner measures it
+    the same way, from the sole frame to the first joint of its leg)."""
     import pinocchio as pin
-
-    from envs import robot
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
-    frame = model.getFrameId(robot.RIGHT_SOLE)
+    frame = model.getFrameId(right_sole)
     joint = model.frames[frame].parentJoint
     while model.parents[joint] > 1:
         joint = model.parents[joint]
     return float(np.linalg.norm(data.oMf[frame].translation - data.oMi[joint].translation))
 
 
-@functools.lru_cache(maxsize=1)
-def _gait_bounds() -> dict:
-    args = _planner_arguments()
-    return {"leg_length": _leg_length(args["model"]), "sole_half_size": args["sole_half_size"]}
+@functools.lru_cache(maxsize=4)
+def _gait_bounds(robot: str = DEFAULT_ROBOT) -> dict:
+    args = _planner_arguments(robot)
+    return {"leg_length": _leg_length(args["model"], args["right_sole"]),
+            "sole_half_size": args["sole_half_size"]}
 
 
-def check_gait(gait: GaitParameters) -> None:
+def check_gait(gait: GaitParameters, robot: str = DEFAULT_ROBOT) -> None:
     """Raise :class:`InvalidGait` when ``planner.gait.build_gait`` rejects ``gait`` for the
-    HRP-2 legs (parameter ranges, step length against the legs' reach, sole clearance of turns
-    and sideways steps); its message is the validator's. Runs before any solver."""
+    legs of ``robot`` (a name of ``envs.robots.ROBOTS``; HRP-2's by default): parameter ranges,
+    step length against the legs' reach, sole clearance of turns and sideways steps; its
+    message is the validator's. Runs before any solver."""
     from planner.gait import build_gait
     try:
-        build_gait(gait, **_gait_bounds())
+        build_gait(gait, **_gait_bounds(robot))
     except ValueError as exc:
         raise InvalidGait(str(exc)) from exc
 
 
-def planning_cost(gait: GaitParameters) -> float:
+def planning_cost(gait: GaitParameters, robot: str = DEFAULT_ROBOT) -> float:
     """A walk's expected planning time in arbitrary units, for scheduling only: its duration
     in time steps (the knots of both problems; a walk's planning time grows with them), 0 for
-    a gait :func:`check_gait` refuses (refused in milliseconds)."""
+    a gait :func:`check_gait` refuses for ``robot`` (refused in milliseconds)."""
     try:
-        check_gait(gait)
+        check_gait(gait, robot)
     except InvalidGait:
         return 0.0
     duration = (gait.initial_double_support + gait.n_steps * gait.single_support
@@ -295,27 +322,30 @@ def planning_order(config: GenerationConfig, indices) -> list[int]:
     """``indices`` longest expected walk first (:func:`planning_cost`; ties by index), the
     order a pool of workers is fed in so that no long walk starts last while the other workers
     idle (the longest-processing-time rule). The walks themselves do not depend on it."""
-    cost = {int(i): planning_cost(config.distribution.sample(config.seed, int(i))) for i in indices}
+    cost = {int(i): planning_cost(config.distribution.sample(config.seed, int(i)), config.robot)
+            for i in indices}
     return sorted(cost, key=lambda i: (-cost[i], i))
 
 
 def plan(gait: GaitParameters, config: GenerationConfig) -> WalkingReference:
-    """Plan ``gait`` with ADMM (``config.max_admm_iterations`` caps it); raises
-    ``PlanningError`` when a subproblem fails."""
-    from planner.admm import ADMMSettings, PlannerSettings, plan_walk
-    settings = PlannerSettings()
-    if config.max_admm_iterations is not None:
-        settings = PlannerSettings(admm=ADMMSettings(max_iterations=config.max_admm_iterations))
-    return plan_walk(**_planner_arguments(), gait=gait, settings=settings).reference
+    """Plan ``gait`` for ``config.robot`` with ADMM and the robot's planner settings
+    (``Robot.planner_settings()``: the defaults for HRP-2; ``config.max_admm_iterations`` caps
+    the ADMM loop); raises ``PlanningError`` when a subproblem fails."""
+    from envs.robots import get_robot
+    from planner.admm import plan_walk
+    cap = config.max_admm_iterations
+    settings = get_robot(config.robot).planner_settings(
+        **({} if cap is None else {"admm": {"max_iterations": cap}}))
+    return plan_walk(**_planner_arguments(config.robot), gait=gait, settings=settings).reference
 
 
 def _sole_contacts(env) -> np.ndarray:
-    """(2,) bool: whether each sole geom [left, right] touches the floor now (a sole touching
-    the other leg is not a floor contact)."""
+    """(2,) bool: whether each sole geom [left, right] of the env's robot touches the floor now
+    (a sole touching the other leg is not a floor contact)."""
     import mujoco
 
-    from envs.robot import FLOOR_GEOM, SOLE_GEOMS
-    ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in SOLE_GEOMS]
+    from envs.robots import FLOOR_GEOM
+    ids = [mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, g) for g in env.robot.sole_geoms]
     floor = mujoco.mj_name2id(env.model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
     pairs = env.data.contact.geom[:env.data.ncon]
     on_floor = pairs[(pairs == floor).any(axis=1)]
@@ -355,7 +385,7 @@ def rollout(env, seed: int) -> EpisodeRecord:
     out.update(expert_action=np.array(labels, dtype=np.float32),
                expert_status=np.array(statuses, dtype=np.int8),
                expert_slack=np.array(slacks, dtype=float),
-               reference_contacts=_reference_contacts(observations),
+               reference_contacts=observations[:, base.obs_slices["contacts"]] > 0.5,
                sole_contacts=np.array(soles, dtype=bool))
     return EpisodeRecord(seed=int(seed), observations=observations,
                          actions=np.array(actions, dtype=np.float32),
@@ -365,14 +395,10 @@ def rollout(env, seed: int) -> EpisodeRecord:
                          infos={key: out[key] for key in INFO_FIELDS})
 
 
-def _reference_contacts(observations: np.ndarray) -> np.ndarray:
-    from envs.hrp2_walk import OBS_SLICES
-    return observations[:, OBS_SLICES["contacts"]] > 0.5
-
-
 def make_env(reference: WalkingReference, config: GenerationConfig, noise: bool = True):
-    """The env episodes of ``config`` are rolled out in (``noise``: inside
-    ``ExpertNoiseInjection``; without it, the bare env, for replaying executed actions)."""
+    """The env episodes of ``config`` are rolled out in (``HRP2WalkEnv`` of ``config.robot``;
+    ``noise``: inside ``ExpertNoiseInjection``; without it, the bare env, for replaying executed
+    actions)."""
     from envs.hrp2_walk import HRP2WalkEnv
     from envs.wrappers import ExpertNoiseInjection
     env = HRP2WalkEnv(reference=reference, **config.env_kwargs())
@@ -380,7 +406,8 @@ def make_env(reference: WalkingReference, config: GenerationConfig, noise: bool 
 
 
 def run_walk(config: GenerationConfig, index: int) -> WalkRecord:
-    """Walk ``index`` of ``config``: sample, check the gait, plan, roll out K episodes.
+    """Walk ``index`` of ``config``: sample, check the gait (for ``config.robot``), plan, roll
+    out K episodes.
 
     A walk that cannot be planned does not raise: the record says why (``status``,
     ``reason``): ``invalid_gait`` when :func:`check_gait` rejects the sampled gait,
@@ -389,7 +416,7 @@ def run_walk(config: GenerationConfig, index: int) -> WalkRecord:
     gait = config.distribution.sample(config.seed, index)
     start = time.perf_counter()
     try:
-        check_gait(gait)
+        check_gait(gait, config.robot)
     except InvalidGait as exc:
         return WalkRecord(index, gait, WALK_INVALID_GAIT, f"ValueError: {exc}",
                           plan_seconds=time.perf_counter() - start)
@@ -555,4 +582,4 @@ def remove_partial_walks(walks_dir: Path) -> int:
 __all__ = ["GenerationConfig", "WalkRecord", "EpisodeRecord", "run_walk", "write_walk",
            "read_walk", "finished_walks", "remove_damaged_walks", "walk_damage", "file_sha256",
            "reference_sha256", "make_env", "check_gait", "InvalidGait", "INFO_FIELDS",
-           "STATUS_CODES"]
+           "STATUS_CODES", "DEFAULT_ROBOT"]

@@ -20,6 +20,7 @@ order (the file's tree order: right leg, then left leg), which ``tests/test_robo
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 from pathlib import Path
@@ -90,30 +91,10 @@ def torque_limits(path: Path = ROBOT_XML) -> np.ndarray:
 
 def build_mujoco_model(path: Path = ROBOT_XML, timestep: float = 0.002, floor_friction: float = 1.0
                        ) -> mujoco.MjModel:
-    """The robot on a floor with one torque actuator per joint, limited by its actuatorfrcrange.
-
-    Only the floor (with a light) and the actuators are added to the file's content.
-    """
-    spec = mujoco.MjSpec.from_file(str(path))
-    spec.option.timestep = timestep
-    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    spec.visual.global_.offwidth = 1280
-    spec.visual.global_.offheight = 720
-    texture = spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
-                               builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                               rgb1=[0.25, 0.3, 0.35], rgb2=[0.35, 0.4, 0.45], width=300, height=300)
-    material = spec.add_material(name="grid", texrepeat=[8, 8], reflectance=0.1)
-    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = texture.name
-    spec.worldbody.add_geom(name=FLOOR_GEOM, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05],
-                            contype=1, conaffinity=2, material="grid",
-                            friction=[floor_friction, 0.02, 0.001])
-    spec.worldbody.add_light(name="sun", pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                             diffuse=[0.7, 0.7, 0.7])
-    limits = torque_limits(path)
-    for name, limit in zip(JOINT_NAMES, limits):
-        spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                          ctrlrange=[-limit, limit], ctrllimited=True, gear=[1, 0, 0, 0, 0, 0])
-    return spec.compile()
+    """The default robot (or its description with another MJCF at ``path``) on a floor with one
+    torque actuator per joint (``envs.robots.Robot.build_mujoco_model``)."""
+    robot = ROBOT if Path(path) == ROBOT_XML else dataclasses.replace(ROBOT, mjcf=str(path))
+    return robot.build_mujoco_model(timestep=timestep, floor_friction=floor_friction)
 
 
 def half_sitting_configuration(path: Path = ROBOT_XML) -> np.ndarray:

@@ -315,8 +315,9 @@ class WalkingReference:
         if robot_sha256 is None and model_fingerprint is None:
             return
         robot = self.meta.get("robot", {}) if isinstance(self.meta.get("robot"), dict) else {}
-        replan = ("plan it again for this robot: scripts/plan.py, or plan_walk(**envs.robot."
-                  "planner_arguments(), gait=...)")
+        replan = ("plan it again for this robot: scripts/plan.py --robot NAME, or plan_walk("
+                  "**robot.planner_arguments(), gait=..., settings=robot.planner_settings()) with "
+                  "its envs.robots description")
         compared = False
         if model_fingerprint is not None and robot.get("model_fingerprint") is not None:
             if robot["model_fingerprint"] != model_fingerprint:

@@ -151,9 +151,14 @@ def _validation_score(entry: dict) -> tuple:
     return (v["success_rate"], v["completion_rate"], -v["com_rms_m"], entry["round"])
 
 
-def _validate(model, references, episodes: int, seed: int, condition: str) -> dict:
-    from policies.evaluation import evaluate
-    summary = evaluate(model, references, episodes=episodes, seed=seed, condition=condition)["summary"]
+def _validate(model, references, episodes: int, seed: int, condition: str,
+              robot: str | None = None) -> dict:
+    """The validation entries of a round: ``model`` evaluated on ``references`` (walks of
+    ``robot``, a name of ``envs.robots.ROBOTS``; None: HRP-2's)."""
+    from policies import evaluation
+    kwargs = {} if robot is None else {"robot": robot}
+    summary = evaluation.evaluate(model, references, episodes=episodes, seed=seed,
+                                  condition=condition, **kwargs)["summary"]
     return {key: summary[key] for key in ("success_rate", "completion_rate", "com_rms_m",
                                           "episodes")}
 
@@ -219,7 +224,8 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
     """Run (or resume) DAgger from the SB3 PPO zip ``init_model_path`` (e.g. a BC clone).
 
     Args:
-        env: a torque-mode ``HRP2Walk-v0`` env (its references are the training walks).
+        env: a torque-mode ``HRP2WalkEnv`` of any robot (its references are the training
+            walks; the validation walks are evaluated on its robot).
         out: the run folder; complete rounds found there are loaded, not re-run.
         config: round i collects with :func:`collect_round` (the previous round's policy, the
             initial one for round 0; seed ``config.seed + 10_000 (i + 1)``, so its episode e
@@ -232,8 +238,10 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
             ``config.seed + 900_000``) and condition (``policies.evaluation.CONDITIONS``).
     """
     from stable_baselines3 import PPO
-    from policies.policy_file import load_ppo
+    from policies.policy_file import DEFAULT_ROBOT, load_ppo
     out = Path(out)
+    robot = getattr(getattr(env.unwrapped, "robot", None), "name", DEFAULT_ROBOT)
+    robot_kwargs = {} if robot == DEFAULT_ROBOT else {"robot": robot}  # (the env's robot)
     dataset = initial if initial is not None else Demonstrations.empty(
         env.observation_space.shape[0], env.action_space.shape[0])
     n_initial = len(dataset)
@@ -275,7 +283,8 @@ def run_dagger(env, init_model_path: str | Path, out: str | Path, config: DAgger
                  "init": str(init_model_path), "validation_walks": validation_walks}
         if validation_references is not None:
             entry["validation"] = _validate(model, validation_references, validation_episodes,
-                                            config.seed + 900_000, validation_condition)
+                                            config.seed + 900_000, validation_condition,
+                                            **robot_kwargs)
         history.append(entry)
         model.training_config = {**getattr(model, "training_config", {}), "algo": "dagger",
                                  "dagger": _jsonable(asdict(config)),

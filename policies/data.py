@@ -12,6 +12,10 @@ Behaviour cloning and DAgger consume :class:`Demonstrations`. They come from
 A file that cannot be read (truncated, corrupt, not an ``.npz`` or not a Minari dataset, arrays
 of the wrong shape) raises :class:`DatasetFileError` naming it, when it is loaded: before any
 training starts.
+
+Demonstrations are of one robot: a Minari dataset names it in its metadata (HRP-2's legs where
+it names none, :func:`dataset_robot`); an ``.npz`` of ``scripts/train.py`` in its settings
+(``"robot"``, written for a robot other than HRP-2), one without settings names none.
 """
 
 from __future__ import annotations
@@ -197,6 +201,34 @@ def dataset_sha256(folder: str | Path) -> str:
     return digest.hexdigest()
 
 
+def dataset_robot(folder: str | Path) -> dict:
+    """The robot record of the Minari dataset in ``folder`` (the one holding ``data/``):
+    ``demos.export.dataset_robot_record`` of its ``data/metadata.json`` (``{"name": ...}``
+    and, for a robot other than HRP-2, the model file's SHA-256 and fingerprint it was made
+    with; ``{"name": "hrp2_legs"}`` for a dataset that names none). Raises
+    :class:`DatasetFileError` naming the file when it cannot be read or its record is bad."""
+    from demos.export import dataset_robot_record
+    path = Path(folder) / "data" / "metadata.json"
+    try:
+        metadata = json.loads(path.read_text())
+        if not isinstance(metadata, dict):
+            raise ValueError(f"holds a {type(metadata).__name__}, not an object")
+        return dataset_robot_record(metadata)
+    except (OSError, ValueError) as exc:
+        raise DatasetFileError(f"Minari metadata {path} could not be read: {exc}") from exc
+
+
+def demonstrations_robot(path: str | Path) -> str | None:
+    """The robot an ``.npz`` of :meth:`Demonstrations.save` names: its settings' ``"robot"``,
+    HRP-2's for settings without one (``scripts/train.py`` records only another robot), None
+    for a file without settings (it names no robot)."""
+    settings = Demonstrations.read_settings(path)
+    if settings is None:
+        return None
+    robot = settings.get("robot", "hrp2_legs")
+    return robot if isinstance(robot, str) else None
+
+
 def load_minari(source: str | Path, root: str | Path | None = None) -> Demonstrations:
     """All episodes of a Minari dataset (a folder or an id under ``root``, see
     :func:`minari_dataset_folder`) as :class:`Demonstrations`.
@@ -312,6 +344,7 @@ def collect_demonstrations(env, n_episodes: int, noise_std: float = 0.05, seed: 
                           np.concatenate([p.episode_ids for p in parts]))
 
 
-__all__ = ["DatasetFileError", "Demonstrations", "collect_demonstrations", "dataset_sha256",
+__all__ = ["DatasetFileError", "Demonstrations", "collect_demonstrations", "dataset_robot",
+           "dataset_sha256", "demonstrations_robot",
            "from_episodes", "load_demonstrations", "load_minari", "minari_dataset_folder",
            "settings_difference", "stored_episodes"]

@@ -53,6 +53,12 @@ results of the finished episodes, marked ``"partial": true``.
 **Walk families**: ``straight``, ``turning`` (the gait turns), ``sideways`` (it steps
 sideways and does not turn), from the reference's ``meta["gait"]``; a caller may name the
 family instead (e.g. ``out_of_distribution``).
+
+**Robots**: a policy file is evaluated on the robot it was trained for (its
+``training_config["robot"]``, :func:`policies.policy_file.policy_robot`; HRP-2 for a zip that
+records none); a baseline, which works on any robot, on the ``robot`` given (HRP-2 by
+default). The walks must have been planned for that robot (``ReferenceFileError`` naming the
+file otherwise), and the results name it (``"robot"``).
 """
 
 from __future__ import annotations
@@ -70,7 +76,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from policies.policy_file import PolicyFileError, check_policy_file, load_ppo
+from policies.policy_file import (DEFAULT_ROBOT, PolicyFileError, check_policy_file, load_ppo,
+                                  policy_robot)
 
 METRICS = ("success_rate", "completion_rate", "falls", "final_position_error_m",
            "final_heading_error_deg", "com_rms_m", "mean_return", "joint_error_rad",
@@ -165,13 +172,15 @@ class Controller:
 
     ``start(env, obs)`` is called after each reset and returns ``act(obs) -> action``.
     ``sha256`` is the policy file's hash for a controller loaded from a file (None otherwise):
-    it identifies the policy among resumed evaluations (:class:`EpisodeStore`).
+    it identifies the policy among resumed evaluations (:class:`EpisodeStore`). ``robot``: the
+    robot a policy file was trained for (None: any robot, as the baselines).
     """
 
     name: str
     action_mode: str
     start: Callable
     sha256: str | None = None
+    robot: str | None = None
 
 
 def _expert_start(env, obs):
@@ -196,10 +205,11 @@ def _stand_still_start(env, obs):
     return act
 
 
-def _model_controller(name: str, model, sha256: str | None = None) -> Controller:
+def _model_controller(name: str, model, sha256: str | None = None,
+                      robot: str | None = None) -> Controller:
     def start(env, obs):
         return lambda o: model.predict(o, deterministic=True)[0]
-    return Controller(name, "torque", start, sha256)
+    return Controller(name, "torque", start, sha256, robot)
 
 
 _BASELINE_CONTROLLERS = {
@@ -222,12 +232,18 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-@functools.lru_cache(maxsize=1)
-def env_spaces() -> tuple:
-    """``(observation_space, action_space)`` of ``HRP2WalkEnv`` in torque mode, the spaces a
-    policy file must have been trained for (they do not depend on the walk)."""
+@functools.lru_cache(maxsize=4)
+def env_spaces(robot: str = DEFAULT_ROBOT) -> tuple:
+    """``(observation_space, action_space)`` of ``HRP2WalkEnv`` of ``robot`` (a name of
+    ``envs.robots.ROBOTS``) in torque mode, the spaces a policy file of that robot must have
+    been trained for (they do not depend on the walk: another robot's env is built on its
+    standing reference, which needs no planning)."""
     from envs.hrp2_walk import HRP2WalkEnv
-    env = HRP2WalkEnv()
+    if robot == DEFAULT_ROBOT:
+        env = HRP2WalkEnv()
+    else:
+        from envs.default_reference import standing_reference
+        env = HRP2WalkEnv(robot=robot, reference=standing_reference(0.1, robot=robot))
     try:
         return env.observation_space, env.action_space
     finally:
@@ -240,8 +256,10 @@ def load_policy(spec, observation_space=None, action_space=None) -> Controller:
 
     A zip is checked before it is used (:func:`policies.policy_file.load_ppo`): that it is an
     SB3 model and that its spaces are ``observation_space`` and ``action_space`` (default: the
-    env's, :func:`env_spaces`). Raises :class:`PolicyFileError` naming the file and what is
-    wrong (:class:`PolicyNotFoundError`, also a ``FileNotFoundError``, for a missing one).
+    env's of the robot it was trained for, :func:`env_spaces` of
+    :func:`~policies.policy_file.policy_robot`, which the controller's ``robot`` names). Raises
+    :class:`PolicyFileError` naming the file and what is wrong (:class:`PolicyNotFoundError`,
+    also a ``FileNotFoundError``, for a missing one).
     """
     if isinstance(spec, Controller):
         return spec
@@ -253,11 +271,12 @@ def load_policy(spec, observation_space=None, action_space=None) -> Controller:
             raise PolicyNotFoundError(f"policy {path} does not exist (give a PPO .zip or one of "
                                       f"{', '.join(BASELINES)})")
         check_policy_file(path)  # the format first: a wrong file fails before any env is built
+        robot = policy_robot(path)
         if observation_space is None and action_space is None:
-            observation_space, action_space = env_spaces()
+            observation_space, action_space = env_spaces(robot)
         model = load_ppo(path, observation_space, action_space)  # stored shapes before SB3 loads
         name = path.parent.name if path.stem == "model" else path.stem  # runs/NAME/model.zip
-        return _model_controller(name, model, file_sha256(path))
+        return _model_controller(name, model, file_sha256(path), robot)
     if hasattr(spec, "predict"):
         return _model_controller(type(spec).__name__, spec)
     raise ValueError(f"policy must be one of {BASELINES}, a PPO .zip path, an SB3 model or a "
@@ -332,14 +351,15 @@ def summarise(episodes: Sequence[dict]) -> dict:
             "duration_s": mean("duration_s")}
 
 
-def load_references(references: Sequence[str | Path]) -> list:
-    """The :class:`planner.reference.WalkingReference` of each path, checked as the env checks
-    them (made for the installed robot, arrays of this robot's shapes). Raises
-    ``ReferenceFileError`` naming the first bad file."""
+def load_references(references: Sequence[str | Path], robot: str = DEFAULT_ROBOT) -> list:
+    """The :class:`planner.reference.WalkingReference` of each path, checked as the env of
+    ``robot`` (a name of ``envs.robots.ROBOTS``) checks them: planned for that robot as it is
+    installed (``Robot.identity()``), arrays of its shapes. Raises ``ReferenceFileError``
+    naming the first bad file (a walk of another robot among them)."""
     from envs.reference_checks import check_reference
-    from envs.robot import robot_identity
+    from envs.robots import get_robot
     from planner.reference import ReferenceFileError, WalkingReference
-    identity, loaded = robot_identity(), []
+    identity, loaded = get_robot(robot).identity(), []
     for path in references:
         try:
             reference = WalkingReference.load(path, **identity)
@@ -347,9 +367,22 @@ def load_references(references: Sequence[str | Path]) -> list:
             raise
         except Exception as exc:  # noqa: BLE001  (a malformed array the loader chokes on)
             raise ReferenceFileError(f"walking reference {path} is malformed: {exc}") from exc
-        check_reference(reference, str(path))
+        check_reference(reference, str(path), robot=robot)
         loaded.append(reference)
     return loaded
+
+
+def evaluation_robot(controller: Controller, robot: str | None = None) -> str:
+    """The robot ``controller`` is evaluated on: its own (a policy file's) or ``robot``,
+    HRP-2's where neither names one. ``ValueError`` when both do and differ, or ``robot`` is
+    not a name of ``envs.robots.ROBOTS``."""
+    from envs.robots import ROBOTS
+    if robot is not None and robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; the robots are {', '.join(ROBOTS)}")
+    if controller.robot is not None and robot is not None and controller.robot != robot:
+        raise ValueError(f"policy {controller.name!r} was trained for {controller.robot}, not "
+                         f"{robot}")
+    return controller.robot or robot or DEFAULT_ROBOT
 
 
 def walk_names(references: Sequence[str | Path]) -> list[str]:
@@ -394,6 +427,7 @@ def _jsonable(value):
 
 
 def _env_keywords(controller: Controller, condition: str, env_kwargs: dict | None) -> dict:
+    """The env's keywords but ``robot`` (passed apart: see :func:`_settings`)."""
     return {"expert_solver": {"time_limit": 1e6}, **CONDITIONS[condition], **(env_kwargs or {}),
             "action_mode": controller.action_mode}
 
@@ -410,10 +444,13 @@ def _check_arguments(episodes, references, condition) -> None:
 def evaluation_settings(policy, references: Sequence[str | Path], episodes: int = 1, seed: int = 0,
                         condition: str = "nominal", env_kwargs: dict | None = None,
                         families: Mapping[str, str] | str | None = None,
-                        criteria: SuccessCriteria = SuccessCriteria(), video: bool = False) -> dict:
+                        criteria: SuccessCriteria = SuccessCriteria(), video: bool = False,
+                        robot: str | None = None) -> dict:
     """What an evaluation's results depend on, as JSON: the policy (name, and its file's
     SHA-256), the env's keywords, the episode count and seed, each walk (name and the file's
-    SHA-256) and family, the success criteria, and whether the first episodes are filmed.
+    SHA-256) and family, the success criteria, whether the first episodes are filmed, and the
+    robot (:func:`evaluation_robot`; recorded for a robot other than HRP-2 only, so that an
+    evaluation of HRP-2 begun before robots were data resumes).
 
     :func:`evaluate` records it beside its episode files and resumes only an evaluation whose
     settings are these (:class:`EpisodeStore`). A policy given as an SB3 model or a
@@ -421,19 +458,21 @@ def evaluation_settings(policy, references: Sequence[str | Path], episodes: int 
     """
     _check_arguments(episodes, references, condition)
     controller = load_policy(policy)
-    loaded = load_references(references)
+    robot = evaluation_robot(controller, robot)
+    loaded = load_references(references, robot)
     return _settings(controller, references, loaded, episodes, seed, condition, env_kwargs,
-                     _resolve_families(loaded, references, families), criteria, video)
+                     _resolve_families(loaded, references, families), criteria, video, robot)
 
 
 def _settings(controller, references, loaded, episodes, seed, condition, env_kwargs, families,
-              criteria, video) -> dict:
+              criteria, video, robot: str = DEFAULT_ROBOT) -> dict:
     return _jsonable({
         "policy": controller.name, "policy_sha256": controller.sha256, "condition": condition,
         "env_kwargs": _env_keywords(controller, condition, env_kwargs), "episodes": episodes,
         "seed": seed, "walks": [[name, file_sha256(ref)] for name, ref in
                                 zip(walk_names(references), references)],
-        "families": families, "criteria": dataclasses.asdict(criteria), "video": bool(video)})
+        "families": families, "criteria": dataclasses.asdict(criteria), "video": bool(video),
+        **({} if robot == DEFAULT_ROBOT else {"robot": robot})})
 
 
 class SettingsMismatch(ValueError):
@@ -549,8 +588,9 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
              families: Mapping[str, str] | str | None = None,
              criteria: SuccessCriteria = SuccessCriteria(),
              video_dir: str | Path | None = None, progress: bool = False,
-             episode_dir: str | Path | None = None, run_missing: bool = True) -> dict:
-    """Results ``{"policy", "condition", "summary", "families", "walks": [...]}``.
+             episode_dir: str | Path | None = None, run_missing: bool = True,
+             robot: str | None = None) -> dict:
+    """Results ``{"policy", "robot", "condition", "summary", "families", "walks": [...]}``.
 
     Args:
         policy: a baseline name (:data:`BASELINES`), a PPO zip path, an SB3 model or a
@@ -570,6 +610,9 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
             one's. Raises :class:`SettingsMismatch` if the folder holds another evaluation's.
         run_missing: False reads back what ``episode_dir`` holds and runs nothing (results
             marked partial where episodes are missing).
+        robot: the robot of a baseline (a name of ``envs.robots.ROBOTS``; None: HRP-2's); a
+            policy file's is its own (:func:`evaluation_robot`: another one raises
+            ``ValueError``). The references must be walks of that robot.
 
     Ctrl-C raises :class:`EvaluationInterrupted` with the results of the finished episodes.
     Results of an evaluation missing episodes carry ``"partial": True``, ``episodes_done``
@@ -579,15 +622,16 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
     from envs.rollout import write_video
     _check_arguments(episodes, references, condition)
     controller = load_policy(policy)
-    loaded = load_references(references)
+    robot = evaluation_robot(controller, robot)
+    loaded = load_references(references, robot)
     walk_families = _resolve_families(loaded, references, families)
     names = walk_names(references)
     store = None
     if episode_dir is not None:
         store = EpisodeStore(episode_dir, _settings(
             controller, references, loaded, episodes, seed, condition, env_kwargs, walk_families,
-            criteria, video_dir is not None))
-    kwargs = _env_keywords(controller, condition, env_kwargs)
+            criteria, video_dir is not None, robot))
+    kwargs = {**_env_keywords(controller, condition, env_kwargs), "robot": robot}
     keys = {(w, e): f"{names[w]}__{episode_seed(seed, w, e)}"
             for w in range(len(references)) for e in range(episodes)}
     done: dict[tuple[int, int], dict] = {}
@@ -597,7 +641,7 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
 
     def results() -> dict:
         return _assemble(controller.name, condition, seed, episodes, criteria, references,
-                         walk_families, done)
+                         walk_families, done, robot)
 
     if not run_missing:
         return results()
@@ -653,7 +697,7 @@ def _write_video_atomic(write_video, frames, path: Path, fps: float) -> Path:
 
 
 def _assemble(name, condition, seed, episodes, criteria, references, walk_families,
-              done: Mapping[tuple[int, int], dict]) -> dict:
+              done: Mapping[tuple[int, int], dict], robot: str = DEFAULT_ROBOT) -> dict:
     """The results of the finished episodes ``done`` (``{(walk, episode): result}``), walks
     and episodes in their planned order; marked partial where some are missing."""
     walks, all_eps, by_family = [], [], {}
@@ -665,7 +709,7 @@ def _assemble(name, condition, seed, episodes, criteria, references, walk_famili
                       "episodes": eps})
         by_family.setdefault(family, []).extend(eps)
         all_eps += eps
-    out = {"policy": name, "condition": condition, "seed": seed,
+    out = {"policy": name, "robot": robot, "condition": condition, "seed": seed,
            "episodes_per_walk": episodes,
            "criteria": {"position_tolerance_m": criteria.position_tolerance_m,
                         "heading_tolerance_deg": criteria.heading_tolerance_deg},
@@ -760,6 +804,6 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
 __all__ = ["BASELINES", "CONDITIONS", "Controller", "EpisodeStore", "EvaluationInterrupted",
            "FAMILIES", "METRICS", "PolicyFileError", "PolicyNotFoundError", "SettingsMismatch",
            "SuccessCriteria", "condition_name", "env_spaces", "episode_seed", "evaluate",
-           "evaluation_settings", "file_sha256", "load_policy", "load_references",
+           "evaluation_robot", "evaluation_settings", "file_sha256", "load_policy", "load_references",
            "markdown_table", "per_walk_figure", "plot_results", "run_episode", "summarise",
            "summary_line", "walk_family", "walk_names", "wilson_interval", "write_json"]

@@ -170,15 +170,17 @@ class EpisodeLog(BaseCallback):
         return True
 
 
-def make_vec_env(reference, config: PPOConfig, n_envs: int | None = None):
-    """``n_envs`` workers of ``envs:HRP2Walk-v0`` (torque mode, random starts and the
-    robustness options of ``config``), seeded ``config.seed + i``."""
+def make_vec_env(reference, config: PPOConfig, n_envs: int | None = None,
+                 robot: str = "hrp2_legs"):
+    """``n_envs`` workers of ``envs:HRP2Walk-v0`` for ``robot`` (a name of
+    ``envs.robots.ROBOTS``; torque mode, random starts and the robustness options of
+    ``config``), seeded ``config.seed + i``."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
     env_kwargs = dict(reference=None if reference is None else str(reference),
                       action_mode="torque", random_start=config.random_start,
                       domain_randomization=config.domain_randomization or None,
-                      push=config.push_settings(), max_episode_steps=-1)
+                      push=config.push_settings(), max_episode_steps=-1, robot=robot)
     cls = SubprocVecEnv if config.vec_env == "subproc" else DummyVecEnv
     kwargs = {"start_method": "forkserver"} if cls is SubprocVecEnv else None
     return sb3_make_vec_env("envs:HRP2Walk-v0", n_envs=n_envs or config.n_envs, seed=config.seed,
@@ -216,10 +218,10 @@ class FinetuneResult(NamedTuple):
 
 def finetune(init_model_path: str | Path, reference, config: PPOConfig,
              tensorboard_log: str | Path | None = None, progress: bool = False,
-             extra_config: dict | None = None) -> FinetuneResult:
+             extra_config: dict | None = None, robot: str = "hrp2_legs") -> FinetuneResult:
     """Fine-tune the clone at ``init_model_path`` with PPO on ``reference`` (a path or a folder
-    of training walks)."""
-    vec_env = make_vec_env(reference, config)
+    of training walks of ``robot``, a name of ``envs.robots.ROBOTS``)."""
+    vec_env = make_vec_env(reference, config, robot=robot)
     try:
         model = build_finetune_model(init_model_path, vec_env, config, tensorboard_log)
         model.training_config.update(extra_config or {})

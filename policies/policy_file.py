@@ -1,6 +1,11 @@
 """Opening a saved policy: an SB3 ``PPO`` zip checked for its format and for the env's spaces
 before it is used, so that a wrong file fails at once with its name in the message rather
 than deep inside a rollout.
+
+A policy knows its robot: ``scripts/train.py`` records its name as ``training_config["robot"]``
+(a name of ``envs.robots.ROBOTS``); :func:`policy_robot` reads it from the zip without SB3 or
+torch. A zip without it (``policies/pretrained/hrp2walk.zip``, trained before robots were data)
+is HRP-2's.
 """
 
 from __future__ import annotations
@@ -10,9 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["PolicyFileError", "check_policy_file", "load_ppo", "check_spaces"]
+__all__ = ["PolicyFileError", "check_policy_file", "load_ppo", "check_spaces", "policy_robot",
+           "DEFAULT_ROBOT"]
 
 _SB3_MEMBERS = ("data", "policy.pth")
+DEFAULT_ROBOT = "hrp2_legs"
+"""The robot of a policy whose ``training_config`` names none (HRP-2's legs)."""
 
 
 class PolicyFileError(ValueError):
@@ -76,6 +84,28 @@ def check_policy_file(path, observation_space=None, action_space=None) -> Path:
                                   f"{', '.join(missing)})")
         _check_stored_shapes(path, archive, observation_space, action_space)
     return path
+
+
+def policy_robot(path) -> str:
+    """The robot a policy zip was trained for: its ``training_config["robot"]``, read from the
+    zip's SB3 ``data`` JSON (no SB3, no torch), or :data:`DEFAULT_ROBOT` where it records none.
+    Raises :class:`PolicyFileError` naming the file when it is no SB3 zip (:func:`check_policy_file`)
+    or names a robot ``envs.robots.ROBOTS`` does not know."""
+    import json
+    path = check_policy_file(path)
+    with zipfile.ZipFile(path) as archive:
+        try:
+            data = json.loads(archive.read("data"))
+        except (ValueError, KeyError) as exc:
+            raise PolicyFileError(f"policy file {path} is a zip but its SB3 data is damaged: "
+                                  f"{exc}") from exc
+    config = data.get("training_config") if isinstance(data, dict) else None
+    robot = config.get("robot", DEFAULT_ROBOT) if isinstance(config, dict) else DEFAULT_ROBOT
+    from envs.robots import ROBOTS
+    if robot not in ROBOTS:
+        raise PolicyFileError(f"policy file {path} was trained for robot {robot!r}, which is not "
+                              f"one of {', '.join(ROBOTS)}")
+    return robot
 
 
 def load_ppo(path, observation_space=None, action_space=None):

@@ -1,11 +1,15 @@
 """Shipped evaluation suites: fixed walks, one suite per walk family, that every user
 evaluates on (``scripts/evaluate.py --suite NAME``).
 
-A suite is a set of gait parameters fixed here, in the package. Its references are planned
-once with the planner's default settings and cached under a key that hashes everything the
-plans depend on (the robot file's SHA-256, the planner's version, ``PlannerSettings`` and the
-gaits), so the repository holds no reference files and a changed planner or robot plans the
-suites anew instead of evaluating on stale walks.
+A suite is a set of gait parameters fixed here, in the package, written for HRP-2's legs.
+Each robot of ``envs.robots.ROBOTS`` has its own copy of every suite: the same gaits with the
+robot's step width (:func:`suite_walks`, ``policies.walks.gait_for_robot``: Talos walks them
+as HRP-2 does, G1 4 cm wider), planned for it. A suite's references are planned once with the
+planner's default settings and cached under a key that hashes everything the plans depend on
+(the robot's identity: its name, model file SHA-256 and Pinocchio fingerprint; the planner's
+version, the robot's ``PlannerSettings`` and its gaits), so the repository holds no reference
+files and a changed planner or robot plans the suites anew instead of evaluating on stale
+walks.
 
 **Disjoint from every training walk by construction.** ``demos.WalkDistribution`` rounds every
 continuous parameter to its ``resolution`` (1 mm, 0.001°): each suite walk's ``step_length``
@@ -13,7 +17,8 @@ lies halfway between two such values (an odd multiple of half the resolution), s
 sampler draws with a resolution of 1 mm (or a multiple of it), whatever its ranges and seed,
 equals a suite walk. ``tests/test_suites.py`` checks it.
 
-Cache folder: ``$HRP2WALK_CACHE/suites/<suite>-<key>/`` (default ``~/.cache/hrp2-consensus-walk``).
+Cache folder: ``$HRP2WALK_CACHE/suites/<robot>/<suite>-<key>/`` (default
+``~/.cache/hrp2-consensus-walk``).
 """
 
 from __future__ import annotations
@@ -25,6 +30,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from planner.gait import GaitParameters
+
+DEFAULT_ROBOT = "hrp2_legs"
+"""The robot of the suites when none is named (``envs.robots.HRP2_LEGS``)."""
 
 
 @dataclass(frozen=True)
@@ -84,32 +92,46 @@ def suite(name: str) -> Suite:
     return SUITES[name]
 
 
-def suite_key(s: Suite) -> str:
-    """16 hex digits of the SHA-256 of what the suite's plans depend on."""
-    from envs.robot import robot_sha256
+def suite_walks(s: Suite, robot: str = DEFAULT_ROBOT) -> dict[str, GaitParameters]:
+    """The suite's gaits for ``robot`` (a name of ``envs.robots.ROBOTS``): each walk
+    ``policies.walks.gait_for_robot`` (HRP-2's: the gaits as written)."""
+    from policies.walks import gait_for_robot
+    return {name: gait_for_robot(gait, robot) for name, gait in s.walks.items()}
+
+
+def suite_key(s: Suite, robot: str = DEFAULT_ROBOT) -> str:
+    """16 hex digits of the SHA-256 of what the suite's plans for ``robot`` depend on: the
+    robot's identity (name, model file SHA-256, Pinocchio fingerprint), the planner's version
+    and the robot's settings (``Robot.planner_settings()``), and the robot's gaits
+    (:func:`suite_walks`)."""
+    from envs.robots import get_robot
     from planner import __version__
-    from planner.admm import PlannerSettings
-    payload = {"robot": robot_sha256(), "planner": __version__,
-               "settings": PlannerSettings().to_dict(),
-               "walks": {k: asdict(g) for k, g in sorted(s.walks.items())}}
+    robot = get_robot(robot)
+    payload = {"robot": {"name": robot.name, **robot.identity()}, "planner": __version__,
+               "settings": robot.planner_settings().to_dict(),
+               "walks": {k: asdict(g) for k, g in sorted(suite_walks(s, robot.name).items())}}
     text = json.dumps(payload, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def suite_folder(name: str, root: str | Path | None = None) -> Path:
-    """Where the suite's references are (or will be) cached."""
-    s = suite(name)
-    return Path(root if root is not None else cache_root()) / "suites" / f"{s.name}-{suite_key(s)}"
+def suite_folder(name: str, root: str | Path | None = None, robot: str = DEFAULT_ROBOT) -> Path:
+    """Where the suite's references for ``robot`` are (or will be) cached."""
+    from envs.robots import get_robot
+    s, robot = suite(name), get_robot(robot).name
+    return (Path(root if root is not None else cache_root()) / "suites" / robot
+            / f"{s.name}-{suite_key(s, robot)}")
 
 
-def suite_references(name: str, root: str | Path | None = None, progress: bool = False
-                     ) -> list[Path]:
-    """The suite's references (``.npz``), planned now for those not cached yet (each written
-    atomically, so an interrupted run resumes)."""
+def suite_references(name: str, root: str | Path | None = None, progress: bool = False,
+                     robot: str = DEFAULT_ROBOT) -> list[Path]:
+    """The suite's references (``.npz``) for ``robot`` (a name of ``envs.robots.ROBOTS``),
+    planned now for those not cached yet (each written atomically, so an interrupted run
+    resumes)."""
     from policies.walks import plan_walks
     s = suite(name)
-    return plan_walks(s.walks, suite_folder(name, root), progress=progress)
+    return plan_walks(suite_walks(s, robot), suite_folder(name, root, robot), progress=progress,
+                      robot=robot)
 
 
 __all__ = ["SUITES", "Suite", "cache_root", "suite", "suite_folder", "suite_key",
-           "suite_references"]
+           "suite_references", "suite_walks"]

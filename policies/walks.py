@@ -8,14 +8,22 @@ come from it. :data:`WHOLE_DISTRIBUTION` is the distribution of the README's pip
 dataset default; :data:`OUT_OF_DISTRIBUTION` are a few walks outside it (longer
 steps, faster timing, more steps), reported apart. The shipped evaluation suites, disjoint
 from every sampled walk by construction, are in :mod:`policies.suites`.
+
+Walks are HRP-2's by default; for another robot of ``envs.robots.ROBOTS`` the same gaits are
+planned with its step width (:func:`gait_for_robot`; a distribution's default step-width
+range follows it, ``WalkDistribution.for_robot``) and its ``planner_arguments()``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from demos.distribution import WalkDistribution
+from demos.distribution import DEFAULT_STEP_WIDTH, WalkDistribution
 from planner.gait import GaitParameters
+
+DEFAULT_ROBOT = "hrp2_legs"
+"""The robot walks are planned for when none is named (``envs.robots.HRP2_LEGS``)."""
 
 TRAINING_DISTRIBUTION = WalkDistribution()
 """``WalkDistribution``'s defaults: straight walks (the dataset default)."""
@@ -43,12 +51,52 @@ def sample_gaits(n: int, seed: int, distribution: WalkDistribution = TRAINING_DI
     return [distribution.sample(seed, i) for i in range(n)]
 
 
-def _plan_and_save(name: str, gait: GaitParameters, folder: Path) -> Path:
-    """Plan ``gait`` with ADMM and save it as ``folder/<name>.npz`` (written under a temporary
-    name, then renamed: a file that exists is whole)."""
-    from envs.robot import planner_arguments
+def gait_for_robot(gait: GaitParameters, robot: str = DEFAULT_ROBOT) -> GaitParameters:
+    """``gait`` (written for HRP-2's legs) for ``robot`` (a name of ``envs.robots.ROBOTS`` or a
+    ``Robot``): its step width moved by the robot's ``step_width`` less HRP-2's 0.20 m (a walk
+    at the default width walks at the robot's; one 2 cm wider stays 2 cm wider), and the
+    robot's ``gait_overrides`` for the fields ``gait`` leaves at ``GaitParameters``' defaults.
+    HRP-2's gaits are returned unchanged; so are Talos's (its step width is 0.20 m too)."""
+    from envs.robots import get_robot
+    robot = get_robot(robot)
+    defaults = GaitParameters()
+    changes = {name: value for name, value in robot.gait_overrides.items()
+               if getattr(gait, name) == getattr(defaults, name)}
+    if robot.step_width != DEFAULT_STEP_WIDTH:
+        changes["step_width"] = round(gait.step_width + robot.step_width - DEFAULT_STEP_WIDTH, 10)
+    return dataclasses.replace(gait, **changes) if changes else gait
+
+
+def walks_robot(walks: str | Path) -> str | None:
+    """The robot a walk file names (its ``meta["robot"]["name"]``, written by the planner from
+    ``Robot.planner_arguments()``), or for a folder the first ``.npz``'s in name order; None
+    where the file cannot be read or names none (a walk planned before robots were data). For
+    messages only: whether a walk fits a robot is the env's check (``Robot.identity()``)."""
+    from planner.errors import ReferenceFileError
+    from planner.reference import WalkingReference
+    path = Path(walks)
+    if path.is_dir():
+        path = next(iter(sorted(path.glob("*.npz"))), None)
+        if path is None:
+            return None
+    try:
+        meta = WalkingReference.load(path).meta
+    except (OSError, ReferenceFileError):
+        return None
+    robot = meta.get("robot") if isinstance(meta, dict) else None
+    name = robot.get("name") if isinstance(robot, dict) else None
+    return name if isinstance(name, str) else None
+
+
+def _plan_and_save(name: str, gait: GaitParameters, folder: Path,
+                   robot: str = DEFAULT_ROBOT) -> Path:
+    """Plan ``gait`` for ``robot`` with ADMM and the robot's planner settings
+    (``Robot.planner_settings()``) and save it as ``folder/<name>.npz`` (written under a
+    temporary name, then renamed: a file that exists is whole)."""
+    from envs.robots import get_robot
     from planner.admm import plan_walk
-    result = plan_walk(**planner_arguments(), gait=gait)
+    robot = get_robot(robot)
+    result = plan_walk(**robot.planner_arguments(), gait=gait, settings=robot.planner_settings())
     path, tmp = folder / f"{name}.npz", folder / f".{name}.tmp.npz"
     result.reference.save(tmp)
     tmp.replace(path)
@@ -56,11 +104,12 @@ def _plan_and_save(name: str, gait: GaitParameters, folder: Path) -> Path:
 
 
 def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: bool = False,
-               workers: int = 1) -> list[Path]:
-    """Plan each gait with ADMM and save ``folder/<name>.npz`` atomically (existing files are
-    kept: a killed run resumes). ``workers`` > 1 plans that many walks at once in worker
-    processes (which die with this one); the files do not depend on it (planning is
-    deterministic). Returns the paths in the order of ``gaits``."""
+               workers: int = 1, robot: str = DEFAULT_ROBOT) -> list[Path]:
+    """Plan each gait with ADMM for ``robot`` (a name of ``envs.robots.ROBOTS``; the gaits
+    are planned as given, see :func:`gait_for_robot`) and save ``folder/<name>.npz``
+    atomically (existing files are kept: a killed run resumes). ``workers`` > 1 plans that
+    many walks at once in worker processes (which die with this one); the files do not depend
+    on it (planning is deterministic). Returns the paths in the order of ``gaits``."""
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     folder = Path(folder)
@@ -73,18 +122,19 @@ def plan_walks(gaits: dict[str, GaitParameters], folder: str | Path, progress: b
     try:
         if workers == 1 or len(todo) < 2:
             for name, gait in todo:
-                _plan_and_save(name, gait, folder)
+                _plan_and_save(name, gait, folder, robot)
                 if bar is not None:
                     bar.update()
         else:
-            _plan_in_pool(todo, folder, min(workers, len(todo)), bar)
+            _plan_in_pool(todo, folder, min(workers, len(todo)), bar, robot)
     finally:
         if bar is not None:
             bar.close()
     return [folder / f"{name}.npz" for name in gaits]
 
 
-def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers: int, bar) -> None:
+def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers: int, bar,
+                  robot: str = DEFAULT_ROBOT) -> None:
     """:func:`_plan_and_save` of each walk on ``demos.generate.worker_pool`` (spawned processes
     that die with this one); the first failure is raised once the walks in flight are saved,
     and no walk is started after it."""
@@ -93,7 +143,7 @@ def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers:
     from demos.generate import worker_pool
     pool = worker_pool(workers)
     try:
-        pending = {pool.submit(_plan_and_save, name, gait, folder) for name, gait in todo}
+        pending = {pool.submit(_plan_and_save, name, gait, folder, robot) for name, gait in todo}
         while pending:
             done, pending = wait(pending, return_when=FIRST_EXCEPTION)
             for future in done:
@@ -105,4 +155,5 @@ def _plan_in_pool(todo: list[tuple[str, GaitParameters]], folder: Path, workers:
 
 
 __all__ = ["OUT_OF_DISTRIBUTION", "TRAINING_DISTRIBUTION", "WHOLE_DISTRIBUTION",
-           "WHOLE_DISTRIBUTION_FILE", "plan_walks", "sample_gaits"]
+           "WHOLE_DISTRIBUTION_FILE", "gait_for_robot", "plan_walks", "sample_gaits",
+           "walks_robot"]

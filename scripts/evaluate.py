@@ -14,6 +14,11 @@ beside a PPO policy, the other two beside a baseline), in the same run and on th
 Success = no fall, the walk's end reached, the final base within 5 cm and the final heading
 within 10 degrees of the reference's final ones (``policies.evaluation``).
 
+The robot is the policy's (its ``training_config["robot"]``; HRP-2's legs for a zip that names
+none, such as ``policies/pretrained/hrp2walk.zip``), or ``--robot`` for a baseline
+(``--policy expert --robot talos_legs``); walks planned for another robot are refused, and
+``--suite`` plans the suites for the robot (the same gaits at its step width).
+
 Writes ``OUT/results.json`` (the policy's: ``summary``, ``families``, ``walks``),
 ``OUT/baselines/NAME.json`` with ``--baselines``, ``OUT/results.md`` (one row per policy and
 walk family: success count with its Wilson 95 % interval, survival, falls, final errors,
@@ -41,10 +46,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, fail,  # noqa: E402
                   nonnegative_int, output_dir, positive_float, positive_int)
 
+from envs.robots import ROBOTS  # noqa: E402
 from policies.evaluation import (BASELINES, EpisodeStore, EvaluationInterrupted,  # noqa: E402
                                  PolicyFileError, SettingsMismatch, condition_name, evaluate,
-                                 evaluation_settings, load_policy, load_references,
-                                 markdown_table, plot_results, summary_line, write_json)
+                                 evaluation_robot, evaluation_settings, load_policy,
+                                 load_references, markdown_table, plot_results, summary_line,
+                                 write_json)
 from policies.suites import SUITES, suite_references  # noqa: E402
 
 PARTIAL = "results.partial.json"
@@ -71,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--policy", required=True,
                         help=f"a PPO .zip (scripts/train.py's model.zip), or a baseline: "
                              f"{', '.join(BASELINES)}")
+    parser.add_argument("--robot", choices=sorted(ROBOTS), default=None,
+                        help="the robot of a baseline --policy and of --suite's walks "
+                             "(envs.robots); none: a policy file's own (its training_config), "
+                             "else hrp2_legs; another than a policy file's is refused")
     parser.add_argument("--references", type=_walks, default=None,
                         help="a folder of walking references (.npz, evaluated in sorted order) or "
                              "one .npz; or give --suite")
@@ -116,8 +127,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_compare(parser, paths: list[Path]) -> list[dict]:
-    """The results of each --compare file, refused unless it is a finished evaluate.py run."""
+def _check_compare(parser, paths: list[Path], robot: str) -> list[dict]:
+    """The results of each --compare file, refused unless it is a finished evaluate.py run of
+    ``robot`` (results that name none are HRP-2's)."""
     results = []
     for path in paths:
         try:
@@ -132,13 +144,17 @@ def _check_compare(parser, paths: list[Path]) -> list[dict]:
         if r.get("partial") or r["summary"] is None:
             parser.error(f"argument --compare: {path} holds the partial results of an "
                          "interrupted run; finish that run first")
+        if r.get("robot", "hrp2_legs") != robot:
+            parser.error(f"argument --compare: {path} evaluates {r.get('robot', 'hrp2_legs')}, "
+                         f"this run {robot}")
         results.append(r)
     return results
 
 
 _FLAGS = {"policy": "--policy", "policy_sha256": "--policy", "condition": "--domain-randomization/"
           "--push/--push-force", "env_kwargs": "--domain-randomization/--push/--push-force",
-          "episodes": "--episodes", "seed": "--seed", "families": "--family", "video": "--video"}
+          "episodes": "--episodes", "seed": "--seed", "families": "--family", "video": "--video",
+          "robot": "--robot/--policy"}
 """The flag that sets each key of policies.evaluation.evaluation_settings (the walks': --references
 or --suite; the success criteria are no flag)."""
 
@@ -184,11 +200,15 @@ def main(argv=None) -> dict:
             parser.error(f"argument --references: {args.references} holds no .npz file")
     elif args.references is not None:
         references = [args.references]
-    others = _check_compare(parser, args.compare)
     try:
-        policy = load_policy(args.policy)  # a PPO zip: its format, then the env's spaces
+        policy = load_policy(args.policy)  # a PPO zip: its format, then its robot's env's spaces
     except PolicyFileError as exc:
         parser.error(f"argument --policy: {exc}")
+    try:
+        robot = evaluation_robot(policy, args.robot)
+    except ValueError as exc:
+        parser.error(f"argument --robot: {exc}")
+    others = _check_compare(parser, args.compare, robot)
     if policy.sha256 is not None:  # a policy file: torch is loaded
         import torch
         torch.set_num_threads(args.threads)
@@ -200,14 +220,14 @@ def main(argv=None) -> dict:
         plan += [(load_policy(name), out / "baselines" / name) for name in BASELINES
                  if name != args.policy]
     common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
-                  env_kwargs=env_kwargs, families=args.family)
+                  env_kwargs=env_kwargs, families=args.family, robot=robot)
     finished: list[dict] = []
     if args.suite:
         references = None  # planned (or read from the cache) below
     try:
         if args.suite:
             names = list(SUITES) if "all" in args.suite else list(dict.fromkeys(args.suite))
-            paths_by_suite = {name: suite_references(name, progress=not args.quiet)
+            paths_by_suite = {name: suite_references(name, progress=not args.quiet, robot=robot)
                               for name in names}
             references = [p for paths in paths_by_suite.values() for p in paths]
             if args.family is None:
@@ -243,9 +263,14 @@ def _check_walks_and_folders(parser, args, plan, policy, references, common) -> 
     from planner.reference import ReferenceFileError
     walks_flag = "--suite" if args.suite else "--references"
     try:
-        load_references(references)
+        load_references(references, common["robot"])
     except ReferenceFileError as exc:
-        parser.error(f"argument {walks_flag}: {exc}")
+        from policies.walks import walks_robot
+        named = sorted({walks_robot(r) for r in references} - {None, common["robot"]})
+        hint = ("" if not named else
+                f" (walks of {', '.join(named)}; this evaluation walks {common['robot']}"
+                + (": a baseline's robot is --robot's)" if policy.robot is None else ")"))
+        parser.error(f"argument {walks_flag}: {exc}{hint}")
     for controller, folder in plan:
         settings = evaluation_settings(controller, references,
                                        video=args.video and controller is policy, **common)

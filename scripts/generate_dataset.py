@@ -4,6 +4,8 @@ with DART noise, and write a Minari dataset.
 
     python scripts/generate_dataset.py --walks 100 --seed 0 --workers 2 --out out/datasets
     MINARI_DATASETS_PATH=out/datasets python -c "import minari; print(minari.load_dataset('hrp2walk/admm-expert-v0'))"
+    # another robot (envs.robots): its own default id, talos_legs/admm-expert-v0
+    python scripts/generate_dataset.py --robot talos_legs --walks 100 --workers 2 --out out/datasets
 
 Run again with the same arguments after a crash or ``kill -9``: finished walks are kept, the
 rest are run, and the dataset is the one an uninterrupted run writes. ``--backend ray`` runs
@@ -27,9 +29,10 @@ from _cli import (EXIT_BAD_ARGUMENT, EXIT_FAILED, EXIT_INTERRUPTED, ArgumentPars
                   existing_file, fail, nonnegative_float, nonnegative_int, output_dir,
                   positive_int, probability)
 from demos.distribution import WalkDistribution  # noqa: E402
-from demos.generate import (BACKENDS, DEFAULT_DATASET_ID, Terminated,  # noqa: E402
-                            check_run_settings, generate)
+from demos.generate import (BACKENDS, Terminated, check_run_settings,  # noqa: E402
+                            default_dataset_id, generate)
 from demos.walk import GenerationConfig  # noqa: E402
+from envs.robots import ROBOTS  # noqa: E402
 
 DEFAULT = GenerationConfig(n_walks=1)
 SCRIPT = "generate_dataset.py"
@@ -39,7 +42,7 @@ SETTING_FLAGS = {"n_walks": "--walks", "episodes_per_walk": "--episodes", "seed"
                  "noise_std": "--noise-std", "reset_noise_scale": "--reset-noise",
                  "random_start": "--random-start", "max_admm_iterations": "--max-admm-iterations",
                  "workers": "--workers", "domain_randomization": "--domain-randomization",
-                 "push": "--push"}
+                 "push": "--push", "robot": "--robot"}
 """The flag that sets each ``GenerationConfig`` field or ``check_run_settings`` argument."""
 
 
@@ -56,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(__doc__)
     p.add_argument("--walks", type=positive_int, required=True,
                    help="number of walks sampled (N, walk indices 0..N-1)")
+    p.add_argument("--robot", choices=sorted(ROBOTS), default=DEFAULT.robot,
+                   help="the robot planned and walked (envs.robots); the default step-width "
+                        "range follows it (its step width +- 0.02 m)")
     p.add_argument("--seed", type=nonnegative_int, default=DEFAULT.seed,
                    help="seeds every walk's gait and episode")
     p.add_argument("--episodes", type=positive_int, default=DEFAULT.episodes_per_walk,
@@ -64,8 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes (or local Ray CPUs); the dataset does not depend on it")
     p.add_argument("--out", type=output_dir, default=Path("out/datasets"), metavar="FOLDER",
                    help="root folder of the dataset (its MINARI_DATASETS_PATH)")
-    p.add_argument("--dataset-id", default=DEFAULT_DATASET_ID,
-                   help="Minari dataset id, (namespace/)name-v<version>")
+    p.add_argument("--dataset-id", default=None,
+                   help="Minari dataset id, (namespace/)name-v<version>; none: the robot's, "
+                        f"{default_dataset_id()} for HRP-2, ROBOT/admm-expert-v0 for another")
     p.add_argument("--backend", choices=BACKENDS, default="process",
                    help="process: a pool of --workers processes on this machine; ray: Ray tasks")
     p.add_argument("--ray-address", default=None,
@@ -108,7 +115,8 @@ def build_config(args: argparse.Namespace) -> GenerationConfig:
                             distribution=distribution, noise_std=args.noise_std,
                             reset_noise_scale=args.reset_noise, random_start=args.random_start,
                             max_admm_iterations=args.max_admm_iterations,
-                            domain_randomization=args.domain_randomization, push=args.push)
+                            domain_randomization=args.domain_randomization, push=args.push,
+                            robot=args.robot)
 
 
 def main(argv=None) -> int:
@@ -117,6 +125,8 @@ def main(argv=None) -> int:
     logging.getLogger("demos").setLevel(logging.INFO)
     try:  # every setting, before any walk is planned
         config = build_config(args)
+        if args.dataset_id is None:
+            args.dataset_id = default_dataset_id(config.robot)
         check_run_settings(args.out, args.dataset_id, args.backend, args.workers, args.ray_address)
     except (ValueError, TypeError) as exc:
         return fail(SCRIPT, name_flags(str(exc)), EXIT_BAD_ARGUMENT)

@@ -2,23 +2,12 @@
 """Generate the MJCF model of a robot's legs, and a JSON file of its facts, from the URDF of
 example-robot-data (the package Pinocchio's examples load their robots from).
 
-    python scripts/make_robot_mjcf.py talos_legs          # writes envs/assets/talos_legs.xml, .json
+    python scripts/make_robot_mjcf.py talos_legs          # writes the cache's talos_legs.xml, .json
     python scripts/make_robot_mjcf.py g1_legs --check     # exit 1 if the committed files differ
 
-Robots (NAME):
-
-- ``talos_legs``: PAL Robotics' Talos, exactly example-robot-data's ``talos_legs`` model
-  (``example_robot_data.load("talos_legs")``: ``talos_reduced.urdf`` with only the free-flyer
-  base and the 12 leg joints; the torso, arms and head are removed, not lumped).
-- ``g1_legs``: Unitree's G1 (``example_robot_data.load("g1")``: ``g1_29dof_rev_1_0.urdf``) with
-  the waist, arms and wrists locked at 0: the whole robot's mass on 12 leg joints.
-
-What the generated file holds, and how each number is derived, is written in its header
-comment. The output is the same bytes on every run (numbers are printed as the shortest
-decimal that reads back to the same double); ``--check`` regenerates it in memory and compares.
-The MJCF references the package's visual meshes by file name relative to a mesh folder that
-the loader sets at run time (``MjSpec.meshdir``; see the JSON's ``mesh_dir``); the meshes are
-not copied. Pinocchio's ``buildModelFromMJCF`` reads the file without them.
+The robots (NAME) and what a generated file holds: ``envs.robots.from_urdf``'s docstring. A
+shipped robot's files go to ``envs/assets``; Talos's to the cache (``envs.robots.cache_dir()``):
+its URDF's licence allows no redistributed derivative, so none is written into the repository.
 """
 
 from __future__ import annotations
@@ -52,7 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    xml_path = getattr(args, "out", None) or ASSETS / f"{args.name}.xml"
+    from envs.robots import ROBOTS, cache_dir
+    shipped = ROBOTS[args.name].recipe is None
+    xml_path = getattr(args, "out", None) or (
+        ASSETS if shipped else cache_dir() / "robots") / f"{args.name}.xml"
     json_path = xml_path.with_suffix(".json")
     try:
         generated = generate(args.name)

@@ -17,6 +17,13 @@ in its name; a gait the validator refuses (``demos.walk.check_gait``) is skipped
 skips it, and listed under ``"invalid"`` in ``gaits.json``.
 
     python scripts/make_walks.py --train 0 --val 8 --eval 0 --distribution policies/distributions/whole.json --out walks_whole
+
+``--robot NAME`` plans the walks for another robot of ``envs.robots`` (``gaits.json`` names
+it): the distribution's default step-width range follows the robot, as a dataset's does
+(``WalkDistribution.for_robot``), the gaits are checked against its legs, and the
+out-of-distribution walks are walked at its step width (``policies.walks.gait_for_robot``).
+
+    python scripts/make_walks.py --robot talos_legs --train 0 --val 4 --eval 20 --out walks_talos
 """
 
 from __future__ import annotations
@@ -34,18 +41,21 @@ from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, fail,  # noqa
                   nonnegative_int, output_dir, positive_int)
 from demos.distribution import WalkDistribution  # noqa: E402
 from demos.walk import InvalidGait, check_gait  # noqa: E402
-from policies.walks import OUT_OF_DISTRIBUTION, plan_walks, sample_gaits  # noqa: E402
+from envs.robots import HRP2_LEGS, ROBOTS  # noqa: E402
+from policies.walks import (OUT_OF_DISTRIBUTION, gait_for_robot, plan_walks,  # noqa: E402
+                            sample_gaits)
 
 SCRIPT = "make_walks.py"
 
 
-def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict) -> dict:
-    """Walks ``0..n-1`` of ``seed`` that the gait validator accepts, named by index; the
-    refused ones go to ``invalid`` (name: the validator's message)."""
+def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict,
+                robot: str = HRP2_LEGS.name) -> dict:
+    """Walks ``0..n-1`` of ``seed`` that the gait validator accepts for ``robot``, named by
+    index; the refused ones go to ``invalid`` (name: the validator's message)."""
     out = {}
     for i, gait in enumerate(sample_gaits(n, seed, distribution)):
         try:
-            check_gait(gait)
+            check_gait(gait, robot)
         except InvalidGait as exc:
             invalid[f"seed{seed}/walk_{i:03d}"] = str(exc)
             continue
@@ -55,6 +65,8 @@ def valid_walks(n: int, seed: int, distribution: WalkDistribution, invalid: dict
 
 def build_parser():
     parser = ArgumentParser(__doc__)
+    parser.add_argument("--robot", choices=sorted(ROBOTS), default=HRP2_LEGS.name,
+                        help="the robot the walks are planned for (envs.robots)")
     parser.add_argument("--train", type=nonnegative_int, default=12,
                         help="training walks (0: the training walks come from a dataset)")
     parser.add_argument("--val", type=nonnegative_int, default=0,
@@ -96,10 +108,12 @@ def main(argv=None) -> dict:
                         else WalkDistribution.from_file(args.distribution))
     except ValueError as exc:
         parser.error(f"argument --distribution: {exc}")
+    distribution = distribution.for_robot(args.robot)  # (a dataset's, for the same robot)
+    ood = {name: gait_for_robot(gait, args.robot) for name, gait in OUT_OF_DISTRIBUTION.items()}
     invalid: dict[str, str] = {}
-    train = valid_walks(args.train, args.train_seed, distribution, invalid)
-    val = valid_walks(args.val, args.val_seed, distribution, invalid)
-    evaluation = valid_walks(args.eval, args.eval_seed, distribution, invalid)
+    train = valid_walks(args.train, args.train_seed, distribution, invalid, args.robot)
+    val = valid_walks(args.val, args.val_seed, distribution, invalid, args.robot)
+    evaluation = valid_walks(args.eval, args.eval_seed, distribution, invalid, args.robot)
     # a dataset of seed --train-seed may hold more walks than --train: check against 1000
     reserved = {repr(asdict(g))
                 for g in sample_gaits(max(args.train, 1000), args.train_seed, distribution)}
@@ -114,16 +128,16 @@ def main(argv=None) -> dict:
     gaits = {"train": {k: asdict(g) for k, g in train.items()},
              "val": {k: asdict(g) for k, g in val.items()},
              "eval": {k: asdict(g) for k, g in evaluation.items()},
-             "ood": {k: asdict(g) for k, g in OUT_OF_DISTRIBUTION.items()},
-             "distribution": distribution.to_dict(), "invalid": invalid}
+             "ood": {k: asdict(g) for k, g in ood.items()},
+             "distribution": distribution.to_dict(), "invalid": invalid, "robot": args.robot}
     args.out.mkdir(parents=True, exist_ok=True)
     _write_json(args.out / "gaits.json", gaits)
     written = {"gaits": args.out / "gaits.json"}
     try:
-        for part, walks in (("train", train), ("val", val), ("eval", evaluation),
-                            ("ood", OUT_OF_DISTRIBUTION)):
+        for part, walks in (("train", train), ("val", val), ("eval", evaluation), ("ood", ood)):
             if walks:
-                plan_walks(walks, args.out / part, progress=True, workers=args.workers)
+                plan_walks(walks, args.out / part, progress=True, workers=args.workers,
+                           robot=args.robot)
                 written[part] = args.out / part
     except KeyboardInterrupt:
         raise SystemExit(fail(SCRIPT, f"interrupted; the walks planned so far are kept in "

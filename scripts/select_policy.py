@@ -7,7 +7,10 @@ Each candidate is evaluated on the same validation walks and reset seeds under e
 ``--conditions`` (default: randomised + pushes, then nominal); the best by
 ``policies.selection.validation_score`` is written to ``--out`` with every candidate's
 summaries and, with ``--ship``, copied there. Every candidate file is checked (an SB3 PPO zip
-for this env's spaces) and every walk loaded before the first episode.
+for its robot's env's spaces) and every walk loaded before the first episode.
+
+The candidates are of one robot, the one their ``training_config`` names (HRP-2's legs for a
+zip that names none); the validation walks must be planned for it.
 """
 
 from __future__ import annotations
@@ -76,14 +79,20 @@ def main(argv=None) -> dict:
         if any(ship == c.resolve() for c in args.candidates):
             parser.error(f"argument --ship: {args.ship} is one of the --candidates; it would be "
                          "overwritten")
+    robots = {}
     for candidate in args.candidates:
         try:
-            load_policy(candidate)
+            robots[candidate] = load_policy(candidate).robot
         except PolicyFileError as exc:
             parser.error(f"argument --candidates: {exc}")
+    if len(set(robots.values())) > 1:
+        parser.error("argument --candidates: policies of different robots ("
+                     + ", ".join(f"{c}: {r}" for c, r in robots.items()) + "); select among "
+                     "policies of one robot")
+    robot = next(iter(robots.values()))
     from planner.reference import ReferenceFileError
     try:
-        load_references(references)
+        load_references(references, robot)
     except ReferenceFileError as exc:
         parser.error(f"argument --references: {exc}")
     try:
@@ -93,6 +102,7 @@ def main(argv=None) -> dict:
         print(f"{parser.prog}: interrupted before every candidate was evaluated; nothing "
               "written (the selection is written at the end)", file=sys.stderr)
         raise SystemExit(EXIT_INTERRUPTED) from None
+    result["robot"] = robot
     write_json(args.out, result)
     written = [args.out]
     if args.ship is not None:

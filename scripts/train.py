@@ -12,6 +12,14 @@
     # PPO fine-tuning from the DAgger policy (SubprocVecEnv, random starts)
     python scripts/train.py --algo ppo --init runs/dagger/model.zip --references walks/train \\
         --timesteps 100000 --out runs/ppo --seed 0
+    # another robot (envs.robots): read from a dataset of generate_dataset.py --robot
+    python scripts/train.py --algo bc --dataset out/datasets/talos_legs/admm-expert-v0 --out runs/bc_talos
+
+The robot is the one the data names: a Minari dataset's metadata (HRP-2's legs where it names
+none), a ``--demo-episodes`` run's ``dataset.npz``, the ``--init`` policy's ``training_config``
+(HRP-2's where it names none), else ``--robot``, else HRP-2's legs; ``--robot`` or an input
+naming another robot than the others is refused. The envs are the robot's, every walk must be
+planned for it, and the policy records it as ``training_config["robot"]``.
 
 Writes ``OUT/model.zip`` (an SB3 PPO zip: ``PPO.load`` opens it; normalisation and
 ``training_config`` inside), ``OUT/metrics.json``, ``OUT/learning_curve.png`` and TensorBoard
@@ -51,11 +59,14 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from envs.robots import ROBOTS  # noqa: E402
 from _cli import (EXIT_FAILED, EXIT_INTERRUPTED, ArgumentParser, existing_dir,  # noqa: E402
                   existing_file, fail, nonnegative_float, nonnegative_int, output_dir,
                   positive_float, positive_int, probability)
 
 SCRIPT = "train.py"
+DEFAULT_ROBOT = "hrp2_legs"
+"""The robot of a run whose inputs name none (``envs.robots.HRP2_LEGS``)."""
 CHECKPOINT = "bc_checkpoint.pt"
 DEMONSTRATIONS = "demonstrations"
 ROBUSTNESS_CONDITIONS = ("nominal", "randomized", "randomized_push", "randomized_hard_push")
@@ -125,6 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--init", type=existing_file, default=None, metavar="ZIP",
                         help="SB3 PPO zip to start from (dagger, ppo): a BC or DAgger model.zip, "
                              "checked against the env's spaces")
+    parser.add_argument("--robot", choices=sorted(ROBOTS), default=None,
+                        help="the robot trained for (envs.robots); none: the one --dataset or "
+                             "--init names, else hrp2_legs. Refused when they name another")
     parser.add_argument("--out", type=output_dir, required=True, metavar="FOLDER",
                         help="run folder, e.g. runs/NAME (created when the first file is written; "
                              "a folder of an interrupted run is resumed)")
@@ -198,6 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
 class _Inputs:
     """What the checks found, for the work that follows."""
 
+    robot: str
+    """The robot trained for (a name of ``envs.robots.ROBOTS``)."""
     reference: str | None
     """The training walks (a file or a folder), None: the shipped walk."""
     validation: list[Path] | None
@@ -245,27 +261,32 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> _Inputs
     validation = (None if args.validation_references is None
                   else sorted(args.validation_references.glob("*.npz"))
                   if args.validation_references.is_dir() else [args.validation_references])
-    init = None
+    init, init_robot = None, None
     if args.init is not None:  # its format first: a file that is no SB3 zip fails at once
-        from policies.policy_file import PolicyFileError, check_policy_file, load_ppo
+        from policies.policy_file import PolicyFileError, load_ppo, policy_robot
         try:
-            check_policy_file(args.init)
+            init_robot = policy_robot(args.init)
         except PolicyFileError as exc:
             parser.error(f"argument --init: {exc}")
+    robot = _robot(parser, args, None if dataset_record is None else dataset_record.get("robot"),
+                   init_robot)
 
     from envs.hrp2_walk import HRP2WalkEnv
     from planner.errors import ReferenceFileError
     robustness = {"domain_randomization": args.domain_randomization or None, "push": push}
     try:
-        env = (HRP2WalkEnv(reference=reference, expert_solver=EXPERT_SOLVER, **robustness)
-               if args.algo == "dagger" else HRP2WalkEnv(reference=reference))
+        env = (HRP2WalkEnv(reference=reference, expert_solver=EXPERT_SOLVER, robot=robot,
+                           **robustness)
+               if args.algo == "dagger" else HRP2WalkEnv(reference=reference, robot=robot))
     except ReferenceFileError as exc:
-        parser.error(f"argument {'--references' if args.references else '--dataset'}: {exc}")
+        parser.error(f"argument {'--references' if args.references else '--dataset'}: {exc}"
+                     f"{_other_robot(walks, robot)}")
     if validation is not None:
         try:
-            HRP2WalkEnv(reference=args.validation_references).close()
+            HRP2WalkEnv(reference=args.validation_references, robot=robot).close()
         except ReferenceFileError as exc:
-            parser.error(f"argument --validation-references: {exc}")
+            parser.error(f"argument --validation-references: {exc}"
+                         f"{_other_robot(args.validation_references, robot)}")
     if demos is not None:
         _check_dims(parser, "--dataset", args.dataset, demos, env)
     if args.init is not None:  # the spaces: from the zip's stored shapes before SB3 loads it
@@ -283,7 +304,9 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> _Inputs
         if args.demo_episodes:
             demo_settings = {"noise_std": args.noise_std, "seed": args.seed * 100_000,
                              "random_start": args.demo_random_start, "references": reference,
-                             "expert_solver": EXPERT_SOLVER}
+                             "expert_solver": EXPERT_SOLVER,
+                             # (HRP-2's: none, as before robots, so that those runs resume)
+                             **({} if robot == DEFAULT_ROBOT else {"robot": robot})}
             demos = _collected_demos(parser, args, demo_settings, env)
         if demos is not None:
             resumed = _check_checkpoint(parser, args, bc_config, demos)
@@ -295,33 +318,63 @@ def _check(parser: argparse.ArgumentParser, args: argparse.Namespace) -> _Inputs
                              args.validation_episodes, _validation_condition(args))
         except RunMismatchError as exc:
             parser.error(f"argument --out: {exc}")
-    return _Inputs(reference, validation, dataset_record, demos, env, bc_config, demo_settings,
-                   resumed)
+    return _Inputs(robot, reference, validation, dataset_record, demos, env, bc_config,
+                   demo_settings, resumed)
+
+
+def _other_robot(walks, robot: str) -> str:
+    """For a message: ``" (these walks name robot X, this run trains Y)"`` where the walks
+    (a file or folder) name another robot than the run's, else nothing."""
+    from policies.walks import walks_robot
+    named = None if walks is None else walks_robot(walks)
+    return "" if named in (None, robot) else f" (these walks name robot {named}, this run " \
+                                              f"trains {robot})"
+
+
+def _robot(parser, args, dataset_robot: str | None, init_robot: str | None) -> str:
+    """The robot of the run: the one --robot, --dataset and --init name (each may name none),
+    HRP-2's legs where none does; two that differ are refused (``parser.error`` naming them)."""
+    named = [(flag, robot) for flag, robot in (("--robot", args.robot),
+                                               ("--dataset", dataset_robot),
+                                               ("--init", init_robot)) if robot is not None]
+    what = {"--robot": lambda r: r, "--dataset": lambda r: f"{args.dataset} holds demonstrations "
+            f"of {r}", "--init": lambda r: f"{args.init} is a policy of {r}"}
+    for flag, robot in named[1:]:
+        if robot != named[0][1]:
+            first, value = named[0]
+            parser.error(f"argument {first}: {what[first](value)}, but {flag} "
+                         f"{what[flag](robot)}; give inputs of one robot")
+    return named[0][1] if named else DEFAULT_ROBOT
 
 
 def _load_dataset(parser, args) -> tuple:
-    """The --dataset's demonstrations, its record (path and SHA-256) for the run's config, and
-    a Minari dataset's references/ folder (the default training walks; None: none)."""
+    """The --dataset's demonstrations, its record (path, SHA-256 and the robot it names, None
+    for an .npz without settings) for the run's config, and a Minari dataset's references/
+    folder (the default training walks; None: none)."""
     import hashlib
-    from policies.data import (DatasetFileError, dataset_sha256, load_demonstrations,
-                               minari_dataset_folder)
+    from policies.data import (DatasetFileError, dataset_robot, dataset_sha256,
+                               demonstrations_robot, load_demonstrations, minari_dataset_folder)
     try:
         if str(args.dataset).endswith(".npz"):
             path = Path(args.dataset)
             demos = load_demonstrations(path)
             record = {"source": str(args.dataset), "file": str(path.resolve()),
-                      "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+                      "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+                      "robot": demonstrations_robot(path)}
             walks = None
         else:
             demos = load_demonstrations(args.dataset, args.dataset_root)
             folder = minari_dataset_folder(args.dataset, args.dataset_root)
             record = {"source": str(args.dataset), "folder": str(folder),
-                      "sha256": dataset_sha256(folder)}
+                      "sha256": dataset_sha256(folder), "robot": dataset_robot(folder)["name"]}
             walks = folder / "references" if (folder / "references").is_dir() else None
     except (FileNotFoundError, DatasetFileError) as exc:
         parser.error(f"argument --dataset: {exc}")
     if len(demos) == 0:
         parser.error(f"argument --dataset: {args.dataset} holds no samples")
+    if record["robot"] is not None and record["robot"] not in ROBOTS:
+        parser.error(f"argument --dataset: {args.dataset} holds demonstrations of robot "
+                     f"{record['robot']!r}, which is not one of {', '.join(ROBOTS)}")
     return demos, record, walks
 
 
@@ -469,7 +522,7 @@ def _run_bc(args, inputs: _Inputs, config: dict, metrics: dict, progress: bool) 
     if demos is None:  # --demo-episodes, not (completely) collected yet
         from envs.hrp2_walk import HRP2WalkEnv
         env = HRP2WalkEnv(reference=inputs.reference, random_start=args.demo_random_start,
-                          expert_solver=EXPERT_SOLVER)
+                          expert_solver=EXPERT_SOLVER, robot=inputs.robot)
         demos = collect_demonstrations(env, args.demo_episodes, args.noise_std,
                                        seed=args.seed * 100_000, progress=progress,
                                        episodes_dir=out / DEMONSTRATIONS,
@@ -554,7 +607,7 @@ def _run_ppo(args, inputs: _Inputs, config: dict, metrics: dict, progress: bool)
                        push_force=None if args.push_force is None else tuple(args.push_force),
                        seed=args.seed)
     result = finetune(args.init, inputs.reference, ppo, tensorboard_log=out / "tb",
-                      progress=progress, extra_config=config)
+                      progress=progress, extra_config=config, robot=inputs.robot)
     save_model(result.model, out / "model.zip")
     eps = result.episodes
     written = [(out / "model.zip", f"the fine-tuned policy ({args.timesteps} timesteps)")]
@@ -637,7 +690,8 @@ def main(argv=None) -> dict:
     torch.set_num_threads(args.threads)
     progress = not args.quiet
     config = {"command": shlex.join(["scripts/train.py", *argv]), "seed": args.seed,
-              "references": inputs.reference, "dataset": inputs.dataset_record,
+              "robot": inputs.robot, "references": inputs.reference,
+              "dataset": inputs.dataset_record,
               "validation_references": (None if inputs.validation is None
                                         else [str(v) for v in inputs.validation]),
               "domain_randomization": args.domain_randomization, "push": args.push,

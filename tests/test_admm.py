@@ -243,7 +243,11 @@ def test_plan_script_writes_nothing_on_failure(tmp_path, monkeypatch):
     plan_script = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(plan_script)
     failing = PlannerSettings(wholebody=dataclasses.replace(WholeBodySettings(), max_iterations=1))
-    monkeypatch.setattr(plan_script, "PlannerSettings", lambda admm: dataclasses.replace(failing, admm=admm))
+    from envs.robots import Robot  # the robot's settings, with the flags' ADMM ones: FDDP fails
+
+    def failing_settings(self, admm=None, **others):
+        return dataclasses.replace(failing, admm=dataclasses.replace(failing.admm, **(admm or {})))
+    monkeypatch.setattr(Robot, "planner_settings", failing_settings)
     out = tmp_path / "walk.npz"
     assert plan_script.main(["--out", str(out), "--max-admm-iterations", "2"]) == 1
     assert not out.exists()

@@ -813,8 +813,13 @@ def test_dataset_config_env_keywords_seeds_and_json():
     data = json.loads(json.dumps(config.to_dict()))
     assert data["distribution"] == json.loads(json.dumps(config.distribution.to_dict()))
     assert {k: v for k, v in data.items() if k != "distribution"} == {
-        f.name: getattr(config, f.name) for f in fields(GenerationConfig) if f.name != "distribution"}
+        f.name: getattr(config, f.name) for f in fields(GenerationConfig)
+        if f.name not in ("distribution", "robot")}  # (HRP-2's robot: left out, as before robots)
     assert GenerationConfig.from_dict(data) == config
+    talos = GenerationConfig(n_walks=2, robot="talos_legs")
+    assert json.loads(json.dumps(talos.to_dict()))["robot"] == "talos_legs"
+    assert GenerationConfig.from_dict(talos.to_dict()) == talos
+    assert talos.env_kwargs()["robot"] == "talos_legs" and "robot" not in config.env_kwargs()
     assert "distribution" in data and data["n_walks"] == 2  # from_dict did not change its input
     assert GenerationConfig.from_dict({"n_walks": 3}) == GenerationConfig(n_walks=3)
     with pytest.raises(ValueError, match=r"unknown keys \['colour', 'size'\]"):
@@ -936,10 +941,21 @@ def test_dataset_leg_length_is_hip_to_sole():
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     hip = data.oMi[model.getJointId("RLEG_JOINT0")].translation
     sole = data.oMf[model.getFrameId(robot.RIGHT_SOLE)].translation
-    assert _leg_length(model) == pytest.approx(np.linalg.norm(sole - hip), abs=1e-12)
-    assert 0.5 < _leg_length(model) < 0.9
-    assert _gait_bounds() == {"leg_length": _leg_length(model),
+    assert _leg_length(model, robot.RIGHT_SOLE) == pytest.approx(np.linalg.norm(sole - hip),
+                                                                 abs=1e-12)
+    assert 0.5 < _leg_length(model, robot.RIGHT_SOLE) < 0.9
+    assert _gait_bounds() == {"leg_length": _leg_length(model, robot.RIGHT_SOLE),
                               "sole_half_size": robot.SOLE_HALF_SIZE}
+    # another robot's bounds are its own (Talos: hip leg_right_1_joint, its sole's size)
+    from envs.robots import TALOS_LEGS
+    talos = TALOS_LEGS.pinocchio_model()
+    data = talos.createData()
+    pin.framesForwardKinematics(talos, data, pin.neutral(talos))
+    hip = data.oMi[talos.getJointId("leg_right_1_joint")].translation
+    sole = data.oMf[talos.getFrameId(TALOS_LEGS.sole_frames[1])].translation
+    assert _gait_bounds("talos_legs") == {"leg_length": pytest.approx(np.linalg.norm(sole - hip),
+                                                                      abs=1e-12),
+                                          "sole_half_size": TALOS_LEGS.sole_half_size}
 
 
 def test_dataset_plan_passes_the_admm_cap(monkeypatch):
@@ -970,7 +986,8 @@ def test_dataset_plan_passes_the_admm_cap(monkeypatch):
         assert call["left_sole"] == robot.LEFT_SOLE and call["right_sole"] == robot.RIGHT_SOLE
         assert call["sole_half_size"] == robot.SOLE_HALF_SIZE
         np.testing.assert_array_equal(call["q0"], robot.half_sitting_configuration())
-        assert call["robot_meta"] == {"file": robot.ROBOT_XML.name, "sha256": robot.robot_sha256()}
+        assert call["robot_meta"] == {"name": "hrp2_legs", "file": robot.ROBOT_XML.name,
+                                      "sha256": robot.robot_sha256()}
         assert call["model"].nq == robot.load_pinocchio_model().nq
 
 
@@ -1451,7 +1468,8 @@ def test_dataset_sole_contacts_count_the_floor_only():
         pairs = np.array(pairs + [[left, floor]], dtype=np.int32)  # a last row past ncon
         data = SimpleNamespace(contact=SimpleNamespace(geom=pairs),
                                ncon=len(pairs) - 1 if ncon is None else ncon)
-        return _sole_contacts(SimpleNamespace(model=env.model, data=data)).tolist()
+        return _sole_contacts(SimpleNamespace(model=env.model, data=data,
+                                              robot=env.robot)).tolist()
 
     assert contacts([[left, right], [floor, other]]) == [False, False]
     assert contacts([[right, floor], [left, other]]) == [False, True]
@@ -1495,6 +1513,10 @@ def test_export_versions_are_the_installed_ones(monkeypatch):
                                                      "crocoddyl", "gymnasium")},
                         "env": "HRP2Walk-v0", "robot_sha256": robot_sha256()}
     assert versions["minari"] and versions["mujoco"] and len(versions["robot_sha256"]) == 64
+    from envs.robots import TALOS_LEGS
+    talos = _versions("talos_legs")
+    assert talos == {**versions, "env": "TalosWalk-v0", "robot_sha256": TALOS_LEGS.sha256()}
+    assert talos["robot_sha256"] != versions["robot_sha256"]
     real_version = metadata.version
 
     def version(dist):

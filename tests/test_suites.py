@@ -1,6 +1,7 @@
 """policies/suites.py: the shipped evaluation suites are valid walks, disjoint from every
 sampled training walk by construction, and planned once into a cache keyed by what the plans
-depend on (issue 16)."""
+depend on; each robot has its own copy of every suite (the same gaits at its step width),
+planned and cached for it."""
 
 from __future__ import annotations
 
@@ -63,6 +64,44 @@ def test_every_suite_walk_is_a_valid_gait_for_the_robot():
             build_gait(gait, sole_half_size=robot.SOLE_HALF_SIZE)  # raises if the soles meet
 
 
+def test_each_robot_walks_the_same_gaits_at_its_step_width_all_valid_for_it():
+    """Talos (step width 0.20 m, as HRP-2) walks the suites as written; G1 (0.24 m) every walk
+    4 cm wider, the sharp turn's extra 2 cm kept; nothing else changes; each robot's gait
+    validator (its legs' reach, its soles) accepts every walk of its suites."""
+    import dataclasses
+
+    from demos.walk import check_gait
+    from envs.robots import ROBOTS
+    for s in suites.SUITES.values():
+        assert suites.suite_walks(s) == s.walks == suites.suite_walks(s, "talos_legs")
+        g1 = suites.suite_walks(s, "g1_legs")
+        assert g1.keys() == s.walks.keys()
+        for name, gait in s.walks.items():
+            assert g1[name].step_width == pytest.approx(gait.step_width + 0.04, abs=1e-12)
+            assert dataclasses.replace(g1[name], step_width=gait.step_width) == gait
+        for name in ROBOTS:
+            for gait in suites.suite_walks(s, name).values():
+                check_gait(gait, name)  # raises InvalidGait if refused
+    assert suites.suite_walks(suites.SUITES["out_of_distribution"], "g1_legs")[
+        "ood_sharp_turn_120"].step_width == pytest.approx(0.26)
+
+
+def test_suite_keys_and_folders_are_per_robot_and_follow_its_identity(monkeypatch, tmp_path):
+    from envs.robots import ROBOTS, Robot
+    s = suites.SUITES["straight"]
+    keys = {name: suites.suite_key(s, name) for name in ROBOTS}
+    assert len(set(keys.values())) == len(ROBOTS)  # Talos too: the same gaits, another robot
+    assert keys["hrp2_legs"] == suites.suite_key(s)
+    folders = {name: suites.suite_folder("straight", tmp_path, name) for name in ROBOTS}
+    assert folders["talos_legs"] == (tmp_path / "suites" / "talos_legs"
+                                     / f"straight-{keys['talos_legs']}")
+    assert folders["hrp2_legs"] == suites.suite_folder("straight", tmp_path)
+    identity = Robot.identity
+    monkeypatch.setattr(Robot, "identity", lambda self: {**identity(self),
+                                                         "model_fingerprint": "0" * 64})
+    assert suites.suite_key(s) != keys["hrp2_legs"]  # a changed model plans the suites anew
+
+
 def test_suite_key_changes_with_the_walks_and_unknown_suites_are_refused(monkeypatch):
     s = suites.SUITES["straight"]
     key = suites.suite_key(s)
@@ -88,3 +127,12 @@ def test_suite_references_are_planned_once_and_cached(tmp_path, monkeypatch):
     from planner.reference import WalkingReference
     ref = WalkingReference.load(paths[0])
     assert math.isclose(ref.meta["gait"]["step_length"], 0.2005)
+    # Talos's copy: its own folder, planned for Talos (the env of HRP-2 refuses it)
+    from envs.robots import TALOS_LEGS
+    talos = suites.suite_references("straight", robot="talos_legs")
+    assert talos[0].parent == suites.suite_folder("straight", robot="talos_legs") != paths[0].parent
+    WalkingReference.load(talos[0], **TALOS_LEGS.identity())
+    assert WalkingReference.load(talos[0]).meta["robot"]["name"] == "talos_legs"
+    from planner.errors import ReferenceFileError
+    with pytest.raises(ReferenceFileError, match="another robot"):
+        WalkingReference.load(talos[0], **robot.robot_identity())

@@ -320,7 +320,8 @@ def test_help_documents_every_flag_with_its_default():
             continue
         assert action.help and len(action.help) > 15, action.option_strings
     with_default = [a for a in parser._actions if a.dest != "help" and not a.required
-                    and a.default not in (None, False, argparse.SUPPRESS)]
+                    and a.default is not None and a.default is not False
+                    and a.default is not argparse.SUPPRESS]
     assert with_default  # a default is shown for every flag that has one (not switches, not None)
     assert " ".join(text.split()).count("(default: ") == len(with_default)
     for flag, unit in (("--push-force", "[N]"), ("--noise-std", "[normalised torque]"),
