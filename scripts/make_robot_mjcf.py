@@ -30,7 +30,8 @@ SCRIPT = "make_robot_mjcf.py"
 
 def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(__doc__)
-    p.add_argument("name", choices=sorted(RECIPES), help="the robot model to generate")
+    p.add_argument("name", choices=sorted(RECIPES), metavar="NAME",
+                   help=f"the robot model to generate: {', '.join(sorted(RECIPES))}")
     p.add_argument("--out", type=output_file(".xml"), default=argparse.SUPPRESS, metavar="FILE.xml",
                    help="the MJCF file to write, its facts beside it (.json) "
                         "(default: envs/assets/NAME.xml)")
