@@ -25,6 +25,7 @@ from pathlib import Path
 
 __all__ = ["ArgumentParser", "positive_int", "nonnegative_int", "positive_float",
            "nonnegative_float", "probability", "finite_float", "existing_file", "existing_dir",
+           "walking_references",
            "output_dir", "output_file", "fail", "EXIT_BAD_ARGUMENT", "EXIT_FAILED",
            "EXIT_INTERRUPTED"]
 
@@ -139,6 +140,18 @@ def _creatable(path: Path) -> None:
             if not parent.is_dir():
                 raise argparse.ArgumentTypeError(f"{parent} is a file, so {path} cannot be created")
             return
+
+
+def walking_references(text: str) -> Path:
+    """A walking reference (.npz), or a folder holding at least one, that exists."""
+    path = Path(text)
+    if not path.exists():
+        raise argparse.ArgumentTypeError(f"{path} does not exist")
+    if path.is_dir() and not any(path.glob("*.npz")):
+        raise argparse.ArgumentTypeError(f"folder {path} holds no walking reference (.npz file)")
+    if path.is_file() and path.suffix != ".npz":
+        raise argparse.ArgumentTypeError(f"{path} is not a walking reference (.npz) nor a folder")
+    return path
 
 
 def output_dir(text: str) -> Path:

@@ -44,7 +44,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, fail,  # noqa: E402
-                  nonnegative_int, output_dir, positive_float, positive_int)
+                  nonnegative_int, output_dir, positive_float, positive_int, walking_references)
 
 from envs.robots import ROBOTS  # noqa: E402
 from policies.evaluation import (BASELINES, EpisodeStore, EvaluationInterrupted,  # noqa: E402
@@ -55,16 +55,6 @@ from policies.evaluation import (BASELINES, EpisodeStore, EvaluationInterrupted,
 from policies.suites import SUITES, suite_references  # noqa: E402
 
 PARTIAL = "results.partial.json"
-
-
-def _walks(text: str) -> Path:
-    """A walking reference (.npz) or a folder of them, that exists."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{path} does not exist")
-    if path.is_file() and path.suffix != ".npz":
-        raise argparse.ArgumentTypeError(f"{path} is not a walking reference (.npz) nor a folder")
-    return path
 
 
 def _name(text: str) -> str:
@@ -82,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the robot of a baseline --policy and of --suite's walks "
                              "(envs.robots); none: a policy file's own (its training_config), "
                              "else hrp2_legs; another than a policy file's is refused")
-    parser.add_argument("--references", type=_walks, default=None,
+    parser.add_argument("--references", type=walking_references, default=None,
                         help="a folder of walking references (.npz, evaluated in sorted order) or "
                              "one .npz; or give --suite")
     parser.add_argument("--suite", action="append", default=[], choices=(*SUITES, "all"),
@@ -196,8 +186,6 @@ def main(argv=None) -> dict:
         label = f"{condition} ({args.push_force[0]:g}-{args.push_force[1]:g} N)"
     if args.references is not None and args.references.is_dir():
         references = sorted(args.references.glob("*.npz"))
-        if not references:
-            parser.error(f"argument --references: {args.references} holds no .npz file")
     elif args.references is not None:
         references = [args.references]
     try:

@@ -23,28 +23,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, nonnegative_int,  # noqa: E402
-                  output_file, positive_int)
+                  output_file, positive_int, walking_references)
 
 from policies.evaluation import (CONDITIONS, PolicyFileError, load_policy,  # noqa: E402
                                  load_references, write_json)
 from policies.selection import select_best  # noqa: E402
 
 
-def _walks(text: str) -> Path:
-    """A walking reference (.npz) or a folder of them, that exists."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{path} does not exist")
-    if path.is_file() and path.suffix != ".npz":
-        raise argparse.ArgumentTypeError(f"{path} is not a walking reference (.npz) nor a folder")
-    return path
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(__doc__, prog=Path(__file__).name)
     parser.add_argument("--candidates", type=existing_file, nargs="+", required=True,
                         metavar="ZIP", help="PPO zips (one per training seed or method)")
-    parser.add_argument("--references", type=_walks, required=True,
+    parser.add_argument("--references", type=walking_references, required=True,
                         help="validation walks: a folder of .npz or one .npz (never the "
                              "evaluation walks)")
     parser.add_argument("--conditions", nargs="+", default=["randomized_push", "nominal"],
@@ -70,8 +60,6 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     if args.references.is_dir():
         references = sorted(args.references.glob("*.npz"))
-        if not references:
-            parser.error(f"argument --references: {args.references} holds no .npz file")
     else:
         references = [args.references]
     if args.ship is not None:

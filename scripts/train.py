@@ -62,7 +62,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from envs.robots import ROBOTS  # noqa: E402
 from _cli import (EXIT_FAILED, EXIT_INTERRUPTED, ArgumentParser, existing_dir,  # noqa: E402
                   existing_file, fail, nonnegative_float, nonnegative_int, output_dir,
-                  positive_float, positive_int, probability)
+                  positive_float, positive_int, probability, walking_references)
 
 SCRIPT = "train.py"
 DEFAULT_ROBOT = "hrp2_legs"
@@ -88,18 +88,6 @@ with another algorithm, they are refused rather than silently ignored. (``--net-
 documented as BC's: DAgger and PPO keep the ``--init`` policy's.)"""
 
 
-def _walks(text: str) -> Path:
-    """A walking reference (.npz) or a folder holding some, that exists."""
-    path = Path(text)
-    if not path.exists():
-        raise argparse.ArgumentTypeError(f"{path} does not exist")
-    if path.is_dir() and not any(path.glob("*.npz")):
-        raise argparse.ArgumentTypeError(f"folder {path} holds no walking reference (.npz)")
-    if path.is_file() and path.suffix != ".npz":
-        raise argparse.ArgumentTypeError(f"{path} is not a walking reference (.npz) nor a folder")
-    return path
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(__doc__, prog=SCRIPT)
     parser.add_argument("--algo", required=True, choices=["bc", "dagger", "ppo"],
@@ -113,10 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--dataset-root", type=existing_dir, default=None, metavar="FOLDER",
                         help="root folder of Minari dataset ids (generate_dataset.py's --out); "
                              "without it, MINARI_DATASETS_PATH")
-    parser.add_argument("--references", type=_walks, default=None, metavar="WALKS",
+    parser.add_argument("--references", type=walking_references, default=None, metavar="WALKS",
                         help="training walks: a folder of .npz or one .npz; without it, a Minari "
                              "--dataset's references/, else the shipped walk")
-    parser.add_argument("--validation-references", type=_walks, default=None, metavar="WALKS",
+    parser.add_argument("--validation-references", type=walking_references, default=None, metavar="WALKS",
                         help="held-out walks of the training distribution (a folder of .npz or "
                              "one .npz): DAgger keeps the round that does best on them")
     parser.add_argument("--validation-episodes", type=positive_int, default=1,

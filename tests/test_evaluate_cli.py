@@ -92,7 +92,7 @@ BAD_EVALUATE = {
     "policy_other_env": (["--policy", "{other_env}"], "--policy", "other_env.zip: the policy's "
                                                                     "observation space"),
     "references_missing": (["--references", "{missing}"], "--references", "does not exist"),
-    "references_empty": (["--references", "{empty}"], "--references", "holds no .npz"),
+    "references_empty": (["--references", "{empty}"], "--references", "holds no walking reference"),
     "references_text": (["--references", "{text}"], "--references", "not a walking reference"),
     "references_corrupt": (["--references", "{text_npz}"], "--references", "walk.npz"),
     "push_alone": (["--push"], "--push", "--domain-randomization"),
