@@ -536,7 +536,12 @@ class WholeBodyProblem:
         the legs on the bent-knee branch where the CoM is out of reach; it stops when a step is
         below ``tolerance``.
         Velocities are the finite differences the integrator implies (q_{k+1} = q_k ⊕ dt v_{k+1}),
-        torques quasi-static. The guess is not dynamically feasible; FDDP starts from it as an
+        torques quasi-static, clipped to the torque barrier's bounds ±``torque_bound`` (with a
+        torque barrier): a guess beyond them starts FDDP where the barrier's quadratic dominates
+        the cost, and its steps then shrink to 1/8-1/32 (G1's 35 N m ankles: the quasi-static
+        torques of its 0.2 m sideways walk reach 1.22 times the bound, and the first solve took
+        238 iterations unclipped; HRP-2's and Talos's stay under 52 % of theirs, so their guesses
+        are the unclipped ones). The guess is not dynamically feasible; FDDP starts from it as an
         infeasible warm start.
         """
         model, data, nv = self.model, self.model.createData(), self.model.nv
@@ -581,6 +586,9 @@ class WholeBodyProblem:
                 xs.append(state.copy())  # pre-impact
             xs.append(state)
         us = list(self.problem.quasiStatic(xs[:-1]))
+        if self.settings.torque_limit_weight > 0:
+            for node in self.running_index:
+                us[node] = np.clip(us[node], -self.torque_bound, self.torque_bound)
         return xs, us
 
     def running_data(self, k: int):

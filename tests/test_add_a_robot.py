@@ -87,7 +87,8 @@ def test_a_robot_built_here_follows_the_path_to_a_planned_walk(tmp_path):
     report = check_description(robot)
     # hip to sole: 0.30 + 0.30 + 0.105 m down, 3 cm more on each segment, and the knee's 3.5 cm out
     assert report.leg_length == pytest.approx(np.hypot(0.705 + 0.06, 0.035), abs=1e-9)
-    result = plan_walk(**robot.planner_arguments(), gait=robot.gait(n_steps=2, step_length=0.3))
+    result = plan_walk(**robot.planner_arguments(), gait=robot.gait(n_steps=2, step_length=0.3),
+                       settings=robot.planner_settings())
     assert result.reference.meta["stop_reason"].startswith("converged")
     path = result.reference.save(tmp_path / "walk.npz")
     reference = WalkingReference.load(path, **robot.identity())

@@ -1,17 +1,17 @@
-"""Unitree G1's legs plan with their own planner settings: ``Robot.planner_settings()``.
+"""Planner settings that transfer between robots, and Unitree G1's legs planned with them.
 
-The planner's weights are tuned for HRP-2 (58 kg). G1 (33.3 kg, 35 N m ankles) needs two values
-of its own, ``G1_LEGS.planner_overrides`` (the instance says why each is there):
+The planner's defaults are the paper's, for HRP-2 (58 kg). ``Robot.planner_settings()`` scales
+what must scale with the robot (``Robot.scaled_planner_settings``: the centroidal force
+regularisation keeps w_f (m g)², HRP-2's value in units of the robot's weight), and no robot has
+a value of its own (``planner_overrides`` is empty for all three). G1 (33.3 kg, 35 N m ankles)
+is the robot that needed them: without the scaled force weight its default walk and 90° turn
+stop at the 30-iteration cap with the dual CoM gap over its tolerance; and the kinematic warm
+start's quasi-static ankle torques exceed its torque barrier's bound, which the warm start now
+clips (``WholeBodyProblem.kinematic_guess``; the first solve of the 0.2 m sideways walk took
+238 FDDP iterations unclipped, over the default limit of 100).
 
-- the centroidal force regularisation in units of its weight (w_f (m g)² as HRP-2's), without
-  which the dual CoM gap of the default walk and the 90° turn is still over its tolerance at the
-  30-iteration cap;
-- a higher FDDP iteration limit for the first whole-body solve, which starts from a kinematic
-  warm start whose quasi-static ankle torques exceed the torque barrier's bound; without it the
-  planner fails on the 0.2 m sideways walk at ADMM iteration 1.
-
-Fast: the settings are the defaults plus the robot's overrides, merged with the caller's; the
-reasons the overrides give still hold (the rule of the force weight, the warm start's torques).
+Fast: the scaled settings (HRP-2's are the defaults exactly), the merge with the caller's, the
+warm start's torques clipped for G1 and untouched for HRP-2.
 Slow: the default walk, a 90° turn in 6 steps and the 0.2 m sideways walk in 4 steps converge
 to the physical stopping test within 30 ADMM iterations with ``G1_LEGS.planner_settings()``, and
 meet the physics bounds and consensus gaps of ``tests/test_robots_env.py``, recomputed by
@@ -31,7 +31,6 @@ from envs.robots import G1_LEGS, HRP2_LEGS, TALOS_LEGS
 from planner.admm import ConsensusPlanner, PlannerSettings, plan_walk
 from planner.audit import audit
 from planner.centroidal import CentroidalSettings
-from planner.wholebody import WholeBodySettings
 
 WALKS = {
     "default": {},
@@ -44,19 +43,28 @@ MAX_ADMM_ITERATIONS = 30
 
 
 # ---------------------------------------------------------------------- settings
-def test_a_robot_without_overrides_gets_the_default_settings():
-    assert HRP2_LEGS.planner_overrides == {} and TALOS_LEGS.planner_overrides == {}
+def _expected(robot) -> PlannerSettings:
+    """PlannerSettings() with the centroidal force weight w_f = 1e-4 (m_HRP-2 / m)², written
+    out here from the masses in the robots' files."""
+    factor = (HRP2_LEGS.mass() / robot.mass()) ** 2
+    return dataclasses.replace(PlannerSettings(), centroidal=dataclasses.replace(
+        CentroidalSettings(), force_weight=CentroidalSettings().force_weight * factor))
+
+
+def test_no_robot_has_values_of_its_own_and_hrp2s_are_the_defaults():
+    assert all(robot.planner_overrides == {} for robot in (HRP2_LEGS, TALOS_LEGS, G1_LEGS))
     assert HRP2_LEGS.planner_settings() == PlannerSettings()
-    assert TALOS_LEGS.planner_settings() == PlannerSettings()
+    assert HRP2_LEGS.planner_settings().centroidal.force_weight == 1e-4
 
 
-def test_g1_settings_are_the_defaults_with_its_overrides():
-    settings = G1_LEGS.planner_settings()
-    expected = dataclasses.replace(
-        PlannerSettings(),
-        centroidal=dataclasses.replace(CentroidalSettings(), force_weight=3.0e-4),
-        wholebody=dataclasses.replace(WholeBodySettings(), max_iterations=400))
-    assert settings == expected
+@pytest.mark.parametrize("robot", [TALOS_LEGS, G1_LEGS], ids=lambda r: r.name)
+def test_the_force_weight_keeps_hrp2s_in_units_of_the_robots_weight(robot):
+    settings = robot.planner_settings()
+    assert settings == _expected(robot)
+    mine = settings.centroidal.force_weight * robot.mass() ** 2
+    hrp2 = PlannerSettings().centroidal.force_weight * HRP2_LEGS.mass() ** 2
+    assert mine == pytest.approx(hrp2, rel=1e-12)
+    assert settings.centroidal.force_weight > 1e-4  # both robots are lighter than HRP-2
 
 
 def test_callers_overrides_merge_over_the_robots_field_by_field():
@@ -65,11 +73,16 @@ def test_callers_overrides_merge_over_the_robots_field_by_field():
                                         wholebody={"max_iterations": 500})
     assert settings.admm.max_iterations == 45
     assert settings.centroidal.tolerance == 1e-9
-    assert settings.centroidal.force_weight == 3.0e-4  # the robot's, kept
-    assert settings.wholebody.max_iterations == 500  # the caller's wins
-    assert G1_LEGS.planner_settings().wholebody.max_iterations == 400  # nothing was mutated
+    assert settings.centroidal.force_weight == _expected(G1_LEGS).centroidal.force_weight  # kept
+    assert settings.wholebody.max_iterations == 500
+    assert G1_LEGS.planner_settings() == _expected(G1_LEGS)  # nothing was mutated
     assert HRP2_LEGS.planner_settings(admm={"max_iterations": 45}) == dataclasses.replace(
         PlannerSettings(), admm=dataclasses.replace(PlannerSettings().admm, max_iterations=45))
+    # a robot's own values (planner_overrides) sit between the scaled defaults and the caller's
+    own = dataclasses.replace(G1_LEGS, planner_overrides={"wholebody": {"max_iterations": 150}})
+    assert own.planner_settings().wholebody.max_iterations == 150
+    assert own.planner_settings().centroidal.force_weight == _expected(G1_LEGS).centroidal.force_weight
+    assert own.planner_settings(wholebody={"max_iterations": 120}).wholebody.max_iterations == 120
 
 
 def test_unknown_parts_and_fields_are_refused_by_name():
@@ -92,20 +105,29 @@ def test_g1_force_weight_is_hrp2s_in_units_of_its_weight():
     assert mine == pytest.approx(hrp2, rel=0.02)
 
 
-def test_g1_warm_start_torques_exceed_the_barrier_on_the_sideways_walk():
-    """The reason for G1's first-solve iteration limit: the kinematic warm start of the sideways
-    walk's first whole-body solve has quasi-static joint torques over the torque barrier's bound
-    (G1's 35 N m ankles less the 2 N m margin); HRP-2's stay well inside its own."""
-    def largest_ratio(robot):
+def test_the_warm_start_clips_g1s_torques_to_the_barrier_and_leaves_hrp2s():
+    """The kinematic warm start of the sideways walk's first whole-body solve: G1's quasi-static
+    joint torques exceed the torque barrier's bound (its 35 N m ankles less the 2 N m margin),
+    and the guess holds them at the bound; HRP-2's stay well inside theirs, untouched."""
+    def guess_and_quasi_static(robot):
         planner = ConsensusPlanner(**robot.planner_arguments(), gait=robot.gait(**WALKS["lateral0.2"]),
                                    settings=robot.planner_settings())
         wholebody = planner.wholebody
-        _, us = wholebody.kinematic_guess(planner.centroidal.solve_initial().com)
-        tau = np.array([us[int(i)] for i in wholebody.running_index])
-        return float((np.abs(tau) / wholebody.torque_bound).max())
+        xs, us = wholebody.kinematic_guess(planner.centroidal.solve_initial().com)
+        quasi_static = list(wholebody.problem.quasiStatic(xs[:-1]))
+        nodes = [int(i) for i in wholebody.running_index]
+        return (np.array([us[i] for i in nodes]), np.array([quasi_static[i] for i in nodes]),
+                wholebody.torque_bound)
 
-    assert largest_ratio(G1_LEGS) > 1.1
-    assert largest_ratio(HRP2_LEGS) < 0.6
+    tau, quasi_static, bound = guess_and_quasi_static(G1_LEGS)
+    assert (np.abs(quasi_static) / bound).max() > 1.1
+    assert np.all(np.abs(tau) <= bound)
+    inside = np.abs(quasi_static) <= bound
+    np.testing.assert_array_equal(tau[inside], quasi_static[inside])
+    np.testing.assert_array_equal(tau[~inside], np.sign(quasi_static[~inside]) * np.broadcast_to(bound, tau.shape)[~inside])
+    tau, quasi_static, bound = guess_and_quasi_static(HRP2_LEGS)
+    assert (np.abs(quasi_static) / bound).max() < 0.6
+    np.testing.assert_array_equal(tau, quasi_static)
 
 
 # ---------------------------------------------------------------------- slow: the three walks
@@ -169,8 +191,10 @@ def test_g1_walk_converges_within_30_iterations(planned):
     assert result.history[-1].physical_test_met()
     # the plan records the settings it was planned with: the robot's
     settings = result.reference.meta["settings"]
-    assert settings["centroidal"]["force_weight"] == 3.0e-4
-    assert settings["wholebody"]["max_iterations"] == 400
+    assert settings["centroidal"] == G1_LEGS.planner_settings().to_dict()["centroidal"]
+    assert settings["centroidal"]["force_weight"] == _expected(G1_LEGS).centroidal.force_weight
+    # the first whole-body solve (from the clipped warm start) within the default limit
+    assert result.history[0].iterations_wholebody < PlannerSettings().wholebody.max_iterations
 
 
 @pytest.mark.slow

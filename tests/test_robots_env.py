@@ -84,7 +84,7 @@ def _goal(key: tuple, met: bool, figure: str = "") -> None:
     if key in KNOWN_MISSES:
         if met:
             pytest.fail(f"goal {key} is now met ({figure}): remove it from KNOWN_MISSES")
-        pytest.xfail(KNOWN_MISSES[key])
+        pytest.xfail(f"{KNOWN_MISSES[key]} (this run: {figure})" if figure else KNOWN_MISSES[key])
     assert met, figure
 
 

@@ -68,29 +68,7 @@ G1_LEGS = Robot(
     min_base_height=round(FALL_HEIGHT_FRACTION * 0.7634314, 3),
     source="example-robot-data g1_description/urdf/g1_29dof_rev_1_0.urdf (Unitree, "
            "github.com/unitreerobotics/unitree_ros), waist, arms and wrists locked at 0",
-    licence="BSD-3-Clause (Unitree's URDF)",
-    planner_overrides={
-        # The centroidal force regularisation w_f ‖f‖² in units of the robot's weight: w_f (m g)²
-        # as HRP-2's (1e-4 at 58.0 kg), 1e-4 (58.0 / 33.34)² = 3.0e-4. With HRP-2's 1e-4, this
-        # term's pull on the lateral CoM of a double support (through the split of m g between the
-        # soles) is 3 times weaker than on HRP-2, and ADMM closes on that CoM at 6 % an iteration:
-        # the dual CoM gap, at knots of the first and last double support, along y, was 5.5e-5 m
-        # at the 30-iteration cap on the default walk and the 90° turn (tolerance 5e-5 m; ρ_c 3 or
-        # 10 and exact whole-body steps changed nothing). With 3.0e-4 the default walk converges
-        # at iteration 22, the turn at 27, the 0.2 m sideways walk at 28 (Talos legs, w_f 1.42e-4
-        # by the same rule: 18, 19, 18 instead of 22, 23, 23).
-        "centroidal": {"force_weight": 3.0e-4},
-        # FDDP iteration limit, which only the first whole-body solve (Algorithm 1, line 2) reaches:
-        # G1's ankles hold 35 N m, and the quasi-static torques of the kinematic warm start exceed
-        # the torque barrier's bound (33 N m) on every walk (up to 1.22 times it, at 15 knots, on
-        # the 0.2 m sideways walk; HRP-2's and Talos's stay under 52 % of theirs). From there FDDP
-        # takes steps of 1/8 to 1/32 and needs 238 iterations on the sideways walk (59 with the
-        # torque barrier off), where the default 100 stopped it: "whole-body subproblem failed at
-        # ADMM iteration 1". At that solve's optimum no torque is within 7.8 N m of the barrier
-        # (ankles under 26 N m). 400 leaves room; the default walk's first solve takes 46, the
-        # turn's 63.
-        "wholebody": {"max_iterations": 400},
-    })
+    licence="BSD-3-Clause (Unitree's URDF)")
 
 ROBOTS: dict[str, Robot] = {r.name: r for r in (HRP2_LEGS, TALOS_LEGS, G1_LEGS)}
 

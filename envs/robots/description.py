@@ -233,21 +233,42 @@ class Robot:
         from planner.gait import GaitParameters
         return GaitParameters(**{"step_width": self.step_width, **self.gait_overrides, **overrides})
 
+    def scaled_planner_settings(self) -> PlannerSettings:
+        """:class:`planner.admm.PlannerSettings` with the weights that scale with the robot
+        scaled from the paper's robot (HRP-2, whose values are the defaults) to this one: the
+        centroidal force regularisation w_f ‖f‖² (paper V-A) keeps w_f (m g)², its size in units
+        of the robot's weight: w_f = 1e-4 (m_HRP-2 / m)² (HRP-2's settings are the defaults
+        exactly). With HRP-2's 1e-4 on a lighter robot, this term's pull on the lateral CoM of a
+        double support (through the split of m g between the soles) is weaker, and ADMM closes on
+        that CoM more slowly: on G1 (33.3 kg, w_f 3.03e-4) the dual CoM gap was 5.5e-5 m at the
+        30-iteration cap on the default walk and the 90° turn (tolerance 5e-5 m), on Talos legs
+        (48.7 kg, w_f 1.42e-4) the same walks took 22 and 23 iterations. The other weights
+        either act on mass-free quantities (CoM velocity, heights, angular momentum) or were
+        not found to need it; the barrier margins scale with the leg length in the planner."""
+        from planner.admm import PlannerSettings
+        defaults = PlannerSettings()
+        from envs.robots import HRP2_LEGS  # the paper's robot, whose values are the defaults
+        factor = (HRP2_LEGS.mass() / self.mass()) ** 2
+        if factor == 1.0:
+            return defaults
+        centroidal = replace(defaults.centroidal, force_weight=defaults.centroidal.force_weight * factor)
+        return replace(defaults, centroidal=centroidal)
+
     def planner_settings(self, **overrides: dict) -> PlannerSettings:
         """This robot's :class:`planner.admm.PlannerSettings`: the defaults with the robot's
         ``planner_overrides``, then ``overrides`` merged over them field by field, per part
         (``admm``, ``centroidal``, ``wholebody``: each a dict of that part's fields), e.g.
         ``robot.planner_settings(admm={"max_iterations": 45})`` keeps the robot's own values
-        of every other field. Callers pass it with the robot's arguments:
+        of every other field, over the robot-scaled defaults (:meth:`scaled_planner_settings`).
+        Callers pass it with the robot's arguments:
         ``plan_walk(**robot.planner_arguments(), gait=..., settings=robot.planner_settings())``;
-        a robot without overrides gets settings equal to ``PlannerSettings()``.
+        HRP-2 gets settings equal to ``PlannerSettings()``.
 
         Raises ``ValueError`` naming an unknown part or field (of the robot's overrides or of
         ``overrides``), ``TypeError`` when a part's overrides are not a dict.
         """
-        from planner.admm import PlannerSettings
-        defaults = PlannerSettings()
-        parts = {f.name for f in fields(PlannerSettings)}
+        defaults = self.scaled_planner_settings()
+        parts = {f.name for f in fields(type(defaults))}
         merged: dict[str, dict] = {}
         for source, given in ((f"{self.name}'s planner_overrides", self.planner_overrides),
                               ("planner_settings()", overrides)):
