@@ -262,3 +262,33 @@ def test_robots_figure_shows_each_robot_on_the_same_walk(tmp_path, capsys):
         assert title.min() < 128 < title.max(), f"panel {i} has no title"
     panels = [image[band:, 160 * i:160 * (i + 1)] for i in range(3)]
     assert all(np.abs(panels[i] - panels[j]).mean() > 1 for i in range(3) for j in range(i))
+
+
+def test_robots_report_plans_audits_and_walks_each_robot(tmp_path, capsys):
+    """``robots_report.py`` on Talos's default walk, 2 episodes a condition: the JSON holds a
+    converged plan whose audited figures (Pinocchio, from the saved trajectory) meet the
+    physics bounds and the consensus goals, the expert's counts add up to the episodes run,
+    and the table has the one row, with those figures."""
+    _scripts()
+    import robots_report
+    out = tmp_path / "report"
+    assert robots_report.main(["--robot", "talos_legs", "--walk", "default", "--episodes", "2",
+                               "--workers", "1", "--out", str(out)]) == 0
+    figures = json.loads((out / "robots.json").read_text())
+    assert list(figures) == ["talos_legs"] and list(figures["talos_legs"]) == ["default"]
+    walk = figures["talos_legs"]["default"]
+    assert walk["stop_reason"].startswith("converged")
+    assert walk["fddp_first_solve"] <= walk["fddp_total"] and walk["admm_iterations"] >= 2
+    assert walk["min_knee_flexion_rad"] >= 0.3 and walk["com_height_peak_to_peak_m"] < 0.03
+    assert walk["stance_sole_drift_m"] < 5e-4 and walk["touchdown_speed_m_s"] < 0.15
+    assert walk["com_gap_m"] < 1e-4 and walk["angular_momentum_gap_of_peak"] < 5e-3
+    assert 0 < walk["wrench_gap_n"] < 0.1
+    assert walk["joint_range_margin_rad"] > 0 and walk["torque_limit_margin_nm"] > 0
+    for condition in robots_report.CONDITIONS:
+        counts = walk["expert"][condition]
+        assert counts["episodes"] == 2 and 0 <= counts["walked"] <= 2
+    assert walk["expert"]["reset_noise"]["walked"] == 2  # 20/20 in tests/test_robots_env.py
+    rows = [line for line in (out / "robots.md").read_text().splitlines()
+            if line.startswith("| talos_legs")]
+    assert len(rows) == 1 and f"| {walk['admm_iterations']} |" in rows[0]
+    assert capsys.readouterr().out.rstrip().endswith(f"{out / 'robots.md'}")
