@@ -2,8 +2,9 @@
 
 The planner's defaults are the paper's, for HRP-2 (58 kg). ``Robot.planner_settings()`` scales
 what must scale with the robot (``Robot.scaled_planner_settings``: the centroidal force
-regularisation keeps w_f (m g)², HRP-2's value in units of the robot's weight), and no robot has
-a value of its own (``planner_overrides`` is empty for all three). G1 (33.3 kg, 35 N m ankles)
+regularisation keeps w_f (m g)², HRP-2's value in units of the robot's weight). One robot has a
+value of its own: G1's whole-body iteration limit is 200, for the first solve of the longest
+walks of the whole distribution (117-161 FDDP iterations; a slow test plans one). G1 (33.3 kg, 35 N m ankles)
 is the robot that needed them: without the scaled force weight its default walk and 90° turn
 stop at the 30-iteration cap with the dual CoM gap over its tolerance; and the kinematic warm
 start's quasi-static ankle torques exceed its torque barrier's bound, which the warm start now
@@ -31,6 +32,8 @@ from envs.robots import G1_LEGS, HRP2_LEGS, TALOS_LEGS
 from planner.admm import ConsensusPlanner, PlannerSettings, plan_walk
 from planner.audit import audit
 from planner.centroidal import CentroidalSettings
+from planner.gait import GaitParameters
+from planner.wholebody import WholeBodySettings
 
 WALKS = {
     "default": {},
@@ -45,14 +48,19 @@ MAX_ADMM_ITERATIONS = 30
 # ---------------------------------------------------------------------- settings
 def _expected(robot) -> PlannerSettings:
     """PlannerSettings() with the centroidal force weight w_f = 1e-4 (m_HRP-2 / m)², written
-    out here from the masses in the robots' files."""
+    out here from the masses in the robots' files, and G1's iteration limit of 200."""
     factor = (HRP2_LEGS.mass() / robot.mass()) ** 2
-    return dataclasses.replace(PlannerSettings(), centroidal=dataclasses.replace(
+    settings = dataclasses.replace(PlannerSettings(), centroidal=dataclasses.replace(
         CentroidalSettings(), force_weight=CentroidalSettings().force_weight * factor))
+    if robot.name == "g1_legs":  # its one value of its own
+        settings = dataclasses.replace(settings, wholebody=dataclasses.replace(
+            WholeBodySettings(), max_iterations=200))
+    return settings
 
 
-def test_no_robot_has_values_of_its_own_and_hrp2s_are_the_defaults():
-    assert all(robot.planner_overrides == {} for robot in (HRP2_LEGS, TALOS_LEGS, G1_LEGS))
+def test_only_g1s_iteration_limit_is_its_own_and_hrp2s_settings_are_the_defaults():
+    assert HRP2_LEGS.planner_overrides == {} and TALOS_LEGS.planner_overrides == {}
+    assert G1_LEGS.planner_overrides == {"wholebody": {"max_iterations": 200}}
     assert HRP2_LEGS.planner_settings() == PlannerSettings()
     assert HRP2_LEGS.planner_settings().centroidal.force_weight == 1e-4
 
@@ -205,3 +213,19 @@ def test_g1_walk_meets_the_physics_bounds(planned, bound):
     value = float(measure(result.reference, report))
     met = {">=": value >= limit, ">": value > limit, "<": value < limit}[relation]
     assert met, f"G1 {walk} {bound}: {value:.4g} {unit}, needs {relation} {limit:g}"
+
+
+LONG_WALK = GaitParameters(n_steps=5, step_length=0.427, step_width=0.255, step_height=0.063,
+                           single_support=0.6, double_support=0.2, turn=1.608, lateral=0.025)
+"""Walk 94 of G1's 120-walk dataset of the whole distribution (seed 0): 5 quick steps of
+0.43 m, stepping sideways."""
+
+
+@pytest.mark.slow
+def test_g1s_iteration_limit_is_what_its_longest_walks_need():
+    """The walk's first whole-body solve needs more FDDP iterations than the default limit of
+    100 and fewer than G1's 200; with G1's settings it plans, to the physical stopping test."""
+    result = plan_walk(**G1_LEGS.planner_arguments(), gait=LONG_WALK, settings=G1_LEGS.planner_settings())
+    first = result.history[0].iterations_wholebody
+    assert PlannerSettings().wholebody.max_iterations < first <= G1_LEGS.planner_settings().wholebody.max_iterations
+    assert result.reference.meta["stop_reason"].startswith("converged"), result.reference.meta["stop_reason"]

@@ -66,6 +66,11 @@ G1_LEGS = Robot(
                ("RLEG_hip", "RLEG_thigh", "RLEG_shank", "RLEG_sole")),
     sole_half_size=(0.09, 0.035), step_width=0.24,
     min_base_height=round(FALL_HEIGHT_FRACTION * 0.7634314, 3),
+    # the first whole-body solve runs to convergence, and on G1 it needs more FDDP iterations
+    # than on the other two (41-87 on its default walk, 90-degree turn and 0.2 m sideways walk,
+    # against 10-25): 3 of the 78 walks of the whole distribution (6 steps of 0.38-0.43 m at
+    # 0.6-0.8 s) need 117-161 and fail at the default limit of 100
+    planner_overrides={"wholebody": {"max_iterations": 200}},
     source="example-robot-data g1_description/urdf/g1_29dof_rev_1_0.urdf (Unitree, "
            "github.com/unitreerobotics/unitree_ros), waist, arms and wrists locked at 0",
     licence="BSD-3-Clause (Unitree's URDF)")
