@@ -471,3 +471,37 @@ def test_evaluate_walks_a_talos_policy_in_talos_envs(talos_policy, talos_dataset
     assert "(walks of talos_legs; this evaluation walks hrp2_legs: a baseline's robot is " \
            "--robot's)" in line
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------- shipped policies
+SHIPPED = {"talos_legs": ("taloswalk.zip", "whole.json")}
+"""Each other robot's shipped policy in ``policies/pretrained/`` and the walk distribution of
+``policies/distributions/`` it was trained on (``docs/learning.md``, "Other robots")."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", list(SHIPPED))
+def test_a_robots_shipped_policy_walks_its_evaluation_walks(robot, tmp_path):
+    """The robot's shipped policy names the robot and walks evaluation walks 0-3 of its
+    training distribution (seed 1, never trained on or selected on),
+    2 reset seeds each: at least 90 % succeed (no fall, final base within 5 cm and heading
+    within 10° of the reference's)."""
+    from policies.evaluation import evaluate
+    from policies.policy_file import policy_robot
+    from policies.walks import plan_walks, sample_gaits
+    policy_name, distribution_name = SHIPPED[robot]
+    policy = REPO / "policies" / "pretrained" / policy_name
+    assert policy_robot(policy) == robot
+    distribution = WalkDistribution.from_file(REPO / "policies" / "distributions" / distribution_name)
+    gaits = {}
+    for i, gait in enumerate(sample_gaits(8, seed=1, distribution=distribution)):
+        try:
+            check_gait(gait, robot=robot)
+        except InvalidGait:
+            continue
+        gaits[f"walk_{i:03d}"] = gait
+    walks = plan_walks(dict(list(gaits.items())[:4]), tmp_path / "eval", workers=2, robot=robot)
+    results = evaluate(policy, walks, episodes=2, seed=100)
+    assert results["robot"] == robot
+    assert results["summary"]["success_rate"] >= 0.9, results["summary"]
+    assert results["summary"]["com_rms_m"] < 0.03
