@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 from envs.robots import G1_LEGS, HRP2_LEGS, TALOS_LEGS
@@ -34,6 +33,7 @@ from planner.audit import audit
 from planner.centroidal import CentroidalSettings
 from planner.gait import GaitParameters
 from planner.wholebody import WholeBodySettings
+from tests.test_walk_physics import sole_clearance
 
 WALKS = {
     "default": {},
@@ -156,20 +156,6 @@ def planned(request):
     return walk, result, report
 
 
-def _sole_clearance(reference) -> float:
-    """[m] the smallest plan-view gap between the soles' rectangles over the saved q
-    (Pinocchio's forward kinematics; a lifted sole counts as on the ground)."""
-    from tests.test_walk_physics import sole_corners, sole_polygon_gap
-    model = G1_LEGS.pinocchio_model()
-    data = model.createData()
-    ids = [model.getFrameId(frame) for frame in G1_LEGS.sole_frames]
-    gaps = []
-    for q in reference.q:
-        pin.framesForwardKinematics(model, data, q)
-        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f], G1_LEGS.sole_half_size) for f in ids)))
-    return min(gaps)
-
-
 BOUNDS = {
     # name: (the measured figure from (reference, audit), relation, bound, unit)
     "knees_bent": (lambda ref, a: a.min_knee_flexion, ">=", 0.3, "rad"),
@@ -177,7 +163,7 @@ BOUNDS = {
     "stance_soles_still": (lambda ref, a: a.stance_sole_drift, "<", 5e-4, "m"),
     "soft_touchdowns": (lambda ref, a: a.touchdown_speed, "<", 0.15, "m/s"),
     "ends_at_rest": (lambda ref, a: a.final_rest, "<", 1e-2, ""),
-    "soles_apart": (lambda ref, a: _sole_clearance(ref), ">=", 0.01, "m"),
+    "soles_apart": (lambda ref, a: sole_clearance(G1_LEGS, ref), ">=", 0.01, "m"),
     "joint_ranges": (lambda ref, a: a.joint_range_margin, ">", 0.0, "rad"),
     "torque_limits": (lambda ref, a: a.torque_limit_margin, ">", 0.0, "N m"),
     "com_gap": (lambda ref, a: a.com_gap, "<", 1e-4, "m"),

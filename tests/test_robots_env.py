@@ -46,6 +46,7 @@ from envs.robustness import DomainRandomization, PushSettings
 from planner.errors import PlanningError, ReferenceFileError
 from planner.reference import ARRAY_KEYS, WalkingReference
 from tests.test_rendering import fake_viewer  # noqa: F401  (a fixture)
+from tests.test_walk_physics import sole_clearance
 
 OTHER_ROBOTS = (TALOS_LEGS, G1_LEGS)
 WALKS = {
@@ -210,12 +211,10 @@ def test_env_takes_every_fact_from_its_robot(any_robot):
     env.close()
 
 
-def test_the_expert_holds_each_robot_standing(any_robot):
-    """1 s of half-sitting (a standing reference) with the env's reset noise, seeds 0-4."""
-    robot = any_robot
-    env = HRP2WalkEnv(robot=robot, reference=standing_reference(1.0, robot=robot))
+def _expert_falls(env: HRP2WalkEnv, episodes: int) -> list[tuple[int, float]]:
+    """(seed, time [s]) of each fall of the env's expert over reset seeds 0 .. ``episodes`` - 1."""
     fell = []
-    for seed in range(5):
+    for seed in range(episodes):
         env.reset(seed=seed)
         while True:
             _, _, terminated, truncated, info = env.step(env.expert_action())
@@ -223,6 +222,14 @@ def test_the_expert_holds_each_robot_standing(any_robot):
                 break
         if terminated:
             fell.append((seed, round(info["time"], 2)))
+    env.close()
+    return fell
+
+
+def test_the_expert_holds_each_robot_standing(any_robot):
+    """1 s of half-sitting (a standing reference) with the env's reset noise, seeds 0-4."""
+    robot = any_robot
+    fell = _expert_falls(HRP2WalkEnv(robot=robot, reference=standing_reference(1.0, robot=robot)), 5)
     if robot.name in KNOWN_STANDING_MISSES:
         if not fell:
             pytest.fail(f"{robot.name} now stands: remove it from KNOWN_STANDING_MISSES")
@@ -608,20 +615,6 @@ def planned(request):
     return robot, walk, reference, report
 
 
-def _sole_clearance(robot, reference) -> float:
-    """[m] the smallest plan-view gap between the two soles' rectangles over the saved q
-    (Pinocchio's forward kinematics; a lifted sole counts as on the ground)."""
-    from tests.test_walk_physics import sole_corners, sole_polygon_gap
-    model = robot.pinocchio_model()
-    data = model.createData()
-    ids = [model.getFrameId(frame) for frame in robot.sole_frames]
-    gaps = []
-    for q in reference.q:
-        pin.framesForwardKinematics(model, data, q)
-        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f], robot.sole_half_size) for f in ids)))
-    return min(gaps)
-
-
 PHYSICS_GOALS = {
     # name: (the measured figure from (robot, reference, audit), the bound it must keep, unit)
     "knees_bent": (lambda r, ref, a: a.min_knee_flexion, ">=", 0.3, "rad"),
@@ -629,7 +622,7 @@ PHYSICS_GOALS = {
     "stance_soles_still": (lambda r, ref, a: a.stance_sole_drift, "<", 5e-4, "m"),
     "soft_touchdowns": (lambda r, ref, a: a.touchdown_speed, "<", 0.15, "m/s"),
     "ends_at_rest": (lambda r, ref, a: a.final_rest, "<", 1e-2, ""),
-    "soles_apart": (lambda r, ref, a: _sole_clearance(r, ref), ">=", MIN_SOLE_CLEARANCE, "m"),
+    "soles_apart": (lambda r, ref, a: sole_clearance(r, ref), ">=", MIN_SOLE_CLEARANCE, "m"),
     "joint_ranges": (lambda r, ref, a: a.joint_range_margin, ">", 0.0, "rad"),
     "torque_limits": (lambda r, ref, a: a.torque_limit_margin, ">", 0.0, "N m"),
     # the consensus of a converged plan, recomputed from the saved trajectory (the audit) and,
@@ -670,15 +663,6 @@ def test_expert_walks_twenty_episodes(planned, condition):
     """Seeds 0-19 with the env's reset noise, or with domain randomisation and pushes (both at
     their defaults, scaled to the robot): every episode reaches the walk's end."""
     robot, walk, reference, _ = planned
-    env = HRP2WalkEnv(robot=robot, reference=reference, **CONDITIONS[condition])
-    fell = []
-    for seed in range(20):
-        env.reset(seed=seed)
-        while True:
-            _, _, terminated, truncated, info = env.step(env.expert_action())
-            if terminated or truncated:
-                break
-        if terminated:
-            fell.append((seed, round(info["time"], 2)))
+    fell = _expert_falls(HRP2WalkEnv(robot=robot, reference=reference, **CONDITIONS[condition]), 20)
     _goal((robot.name, walk, condition), fell == [],
           f"{robot.name} {walk} {condition}: {20 - len(fell)}/20, falls (seed, time [s]) {fell}")

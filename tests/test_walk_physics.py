@@ -160,18 +160,25 @@ def sole_corners(placement: pin.SE3, half_size=robot.SOLE_HALF_SIZE) -> np.ndarr
                      for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))])
 
 
-def kinematic_sole_clearance(q: np.ndarray) -> np.ndarray:
+def kinematic_sole_clearance(q: np.ndarray, description=None) -> np.ndarray:
     """(T,) gap [m] between the two soles' rectangles in plan view at each saved configuration,
-    placed by Pinocchio's forward kinematics of ``q`` (a lifted sole counts as on the ground)."""
-    model = robot.load_pinocchio_model()
+    placed by Pinocchio's forward kinematics of ``q`` (a lifted sole counts as on the ground),
+    for ``description`` (an ``envs.robots.Robot``; HRP-2's legs by default)."""
+    if description is None:
+        from envs.robots import HRP2_LEGS as description
+    model = description.pinocchio_model()
     data = model.createData()
-    ids = [model.getFrameId(frame) for frame in robot.SOLE_FRAMES]
+    ids = [model.getFrameId(frame) for frame in description.sole_frames]
     gaps = []
     for qk in q:
-        pin.forwardKinematics(model, data, qk)
-        pin.updateFramePlacements(model, data)
-        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f]) for f in ids)))
+        pin.framesForwardKinematics(model, data, qk)
+        gaps.append(sole_polygon_gap(*(sole_corners(data.oMf[f], description.sole_half_size) for f in ids)))
     return np.array(gaps)
+
+
+def sole_clearance(description, reference) -> float:
+    """[m] the smallest plan-view gap between the soles of ``description`` over the saved q."""
+    return float(kinematic_sole_clearance(reference.q, description).min())
 
 
 def test_sole_polygon_gap_measures_distance_and_overlap():
