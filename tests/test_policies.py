@@ -271,28 +271,6 @@ def test_train_script_bc_writes_zip_curve_and_tensorboard(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_shipped_policy_walks_evaluation_walks(tmp_path):
-    """policies/pretrained/hrp2walk.zip on evaluation walks 0-3 of its training distribution
-    (seed 1, never trained on: turns, sideways steps, 3-6 steps), 2 seeds each: at least 90 %
-    succeed (no fall, final base within 5 cm and heading within 10° of the reference's)."""
-    from demos.walk import InvalidGait, check_gait
-    from policies.evaluation import evaluate
-    from policies.walks import WHOLE_DISTRIBUTION, plan_walks, sample_gaits
-    shipped = REPO / "policies" / "pretrained" / "hrp2walk.zip"
-    gaits = {}
-    for i, gait in enumerate(sample_gaits(8, seed=1, distribution=WHOLE_DISTRIBUTION)):
-        try:
-            check_gait(gait)
-        except InvalidGait:
-            continue
-        gaits[f"walk_{i:03d}"] = gait
-    walks = plan_walks(dict(list(gaits.items())[:4]), tmp_path / "eval", workers=2)
-    results = evaluate(shipped, walks, episodes=2, seed=100)
-    assert results["summary"]["success_rate"] >= 0.9, results["summary"]
-    assert results["summary"]["com_rms_m"] < 0.03
-
-
-@pytest.mark.slow
 def test_plan_walks_gives_the_same_files_with_two_workers(tmp_path):
     """Two short walks planned by 2 worker processes equal, array for array, those planned in
     this process; a walk whose gait the planner refuses raises, and the others are saved."""

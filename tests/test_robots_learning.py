@@ -474,9 +474,10 @@ def test_evaluate_walks_a_talos_policy_in_talos_envs(talos_policy, talos_dataset
 
 
 # ---------------------------------------------------------------------- shipped policies
-SHIPPED = {"talos_legs": ("taloswalk.zip", "whole.json"), "g1_legs": ("g1walk.zip", "whole_g1_legs.json")}
-"""Each other robot's shipped policy in ``policies/pretrained/`` and the walk distribution of
-``policies/distributions/`` it was trained on (``docs/learning.md``, "Other robots")."""
+SHIPPED = {"hrp2_legs": ("hrp2walk.zip", "whole.json"), "talos_legs": ("taloswalk.zip", "whole.json"),
+           "g1_legs": ("g1walk.zip", "whole_g1_legs.json")}
+"""Each robot's shipped policy in ``policies/pretrained/`` and the walk distribution of
+``policies/distributions/`` it was trained on (``docs/learning.md``)."""
 
 
 @pytest.mark.slow

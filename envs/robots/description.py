@@ -245,12 +245,10 @@ class Robot:
         (48.7 kg, w_f 1.42e-4) the same walks took 22 and 23 iterations. The other weights
         either act on mass-free quantities (CoM velocity, heights, angular momentum) or were
         not found to need it; the barrier margins scale with the leg length in the planner."""
+        from envs.robots import HRP2_LEGS  # the paper's robot, whose values are the defaults
         from planner.admm import PlannerSettings
         defaults = PlannerSettings()
-        from envs.robots import HRP2_LEGS  # the paper's robot, whose values are the defaults
-        factor = (HRP2_LEGS.mass() / self.mass()) ** 2
-        if factor == 1.0:
-            return defaults
+        factor = (HRP2_LEGS.mass() / self.mass()) ** 2  # exactly 1.0 for HRP-2
         centroidal = replace(defaults.centroidal, force_weight=defaults.centroidal.force_weight * factor)
         return replace(defaults, centroidal=centroidal)
 
