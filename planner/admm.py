@@ -330,6 +330,9 @@ class PlanResult:
     consensus_history: list[tuple[Consensus, Consensus]] = field(repr=False)
     """(Φ_c, Φ_l) after each iteration, for the figures."""
     wall_time: float = 0.0
+    dual: Consensus | None = field(default=None, repr=False)
+    """Φ_d, the scaled dual of the last iteration (``admm``; None for the one-pass methods):
+    what a receding horizon (:mod:`planner.mpc`) starts its duals from."""
 
 
 PARTS = ("com", "momentum", "wrench")
@@ -759,11 +762,12 @@ class ConsensusPlanner:
             test = {"physical": " before every consensus gap was under its tolerance",
                     "boyd": " before Boyd's test was met", "none": " (no stopping test)"}[admm.stopping_test]
             stop_reason = f"iteration limit ({iterations}) reached{test}"
-        return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason)
+        return self._result(d_c, d_l, history, consensus_history, method, start, stop_reason,
+                            phi_d if method == "admm" else None)
 
     # ------------------------------------------------------------------ output
     def _result(self, d_c: CentroidalSolution, d_l: WholeBodySolution, history, consensus_history,
-                method: str, start: float, stop_reason: str) -> PlanResult:
+                method: str, start: float, stop_reason: str, dual: Consensus | None = None) -> PlanResult:
         wall = time.perf_counter() - start
         meta = {
             "stop_reason": stop_reason,
@@ -788,7 +792,7 @@ class ConsensusPlanner:
             sole_positions=self.gait.sole_positions.copy(), meta=meta,
             sole_rotations=self.gait.sole_rotations() + 0.0,  # (+ 0.0: no signed zeros)
             footstep_yaws=self.gait.footstep_yaws.copy())
-        return PlanResult(reference, d_c, d_l, history, consensus_history, wall)
+        return PlanResult(reference, d_c, d_l, history, consensus_history, wall, dual)
 
 
 def stance_configuration(model: pin.Model, q0: np.ndarray, left_sole: str, right_sole: str,

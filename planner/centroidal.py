@@ -291,7 +291,12 @@ class CentroidalProblem:
     def __init__(self, gait: Gait, mass: float, com0: np.ndarray,
                  sole_half_size: tuple[float, float], leg_length: float,
                  settings: CentroidalSettings = CentroidalSettings(),
-                 weights: ConsensusWeights = ConsensusWeights()):
+                 weights: ConsensusWeights = ConsensusWeights(), *,
+                 free_end: bool = False, reach: tuple[float, float] | None = None):
+        """``free_end``: the last knot's momentum and CoM are left free (no rest condition: a
+        receding horizon that ends mid-walk, :mod:`planner.mpc`); ``reach``: the admissible
+        CoM-sole distance band (min, max) [m] of the reach barrier (None: from ``com0`` and the
+        soles at the first knot, with the settings' margins)."""
         if not isinstance(gait, Gait):
             raise ValueError(f"gait must be a planner.gait.Gait, got {type(gait).__name__}")
         self.gait = gait
@@ -328,10 +333,18 @@ class CentroidalProblem:
         self.G = self._span_generators()
         self._G_pinv = np.linalg.pinv(self.G)
         self._mixed_basis()
-        p0 = gait.sole_positions[0]
-        d0 = float(max(np.linalg.norm(self.com0 - p0[i]) for i in range(2)))
-        self.reach = (d0 - settings.flexion_margin * self.leg_length,
-                      d0 + settings.reach_margin * self.leg_length)
+        self.free_end = bool(free_end)
+        self.terminal_state = np.zeros(9)
+        """[c [m]; h [kg m/s]; L [kg m²/s]] the last knot is drawn to (``free_end`` only; :meth:`set_terminal`)."""
+        self.terminal_weights = np.zeros(3)
+        """(w_c [1/m²], w_h, w_L) of that terminal penalty (0: none)."""
+        if reach is None:
+            p0 = gait.sole_positions[0]
+            d0 = float(max(np.linalg.norm(self.com0 - p0[i]) for i in range(2)))
+            reach = (d0 - settings.flexion_margin * self.leg_length,
+                     d0 + settings.reach_margin * self.leg_length)
+        self.reach = (float(reach[0]), float(reach[1]))
+        """(min, max) distance [m] between the CoM and a stance sole of the reach barrier."""
         if self.reach[0] <= 0:
             raise ValueError("settings.flexion_margin leaves no admissible CoM-sole distance")
         self.z_band = (float(self.com0[2] - settings.height_band_below * self.leg_length),
@@ -407,6 +420,12 @@ class CentroidalProblem:
         self.lbg = np.r_[np.zeros(self.ndyn), lbg_cone]
         self.ubg = np.r_[np.zeros(self.ndyn), ubg_cone]
         J = params["s_init"] * self._own_objective(x, maps) + self._penalty(x, maps, params)
+        if self.free_end:
+            last = np.r_[self.ic[self.n], self.ih[self.n], self.iL[self.n]]
+            gap = x[last.tolist()] - params["terminal"]
+            weight = params["terminal_weight"]
+            J = J + 0.5 * (weight[0] * ca.sumsqr(gap[0:3]) + weight[1] * ca.sumsqr(gap[3:6])
+                           + weight[2] * ca.sumsqr(gap[6:9]))
         g = ca.vertcat(g_dyn, self._product(A_cone, x)) if A_cone.shape[0] else g_dyn
         self._nlp = {"x": x, "p": p, "f": J, "g": g}
         self._lbx, self._ubx = self._variable_bounds()
@@ -459,6 +478,9 @@ class CentroidalProblem:
                  # δ: the whole-body integrator's remainder per interval, [δh; δc; δL]
                  # (``discretisation_remainder``), 0 unless given
                  "delta": (9, n)}
+        if self.free_end:
+            # a horizon's terminal penalty: Σ_j w_j ‖x_N,j − x_term,j‖² / 2 over j = c, h, L
+            sizes.update({"terminal": (9, 1), "terminal_weight": (3, 1)})
         self.np_ = sum(r * c for r, c in sizes.values())
         p = ca.MX.sym("p", self.np_)
         params, offset = {}, 0
@@ -652,9 +674,11 @@ class CentroidalProblem:
         (span form: β ≥ 0; mixed form: lb_T ≤ y ≤ ub_T)."""
         n = self.n
         lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
-        for idx, val in ((self.ic[0], self.com0), (self.ih[0], np.zeros(3)), (self.iL[0], np.zeros(3)),
-                         (self.ih[n], np.zeros(3)), (self.iL[n], np.zeros(3)),
-                         (self.ic[n][:2], self.final_midpoint[:2])):
+        boundary = [(self.ic[0], self.com0), (self.ih[0], np.zeros(3)), (self.iL[0], np.zeros(3))]
+        if not self.free_end:
+            boundary += [(self.ih[n], np.zeros(3)), (self.iL[n], np.zeros(3)),
+                         (self.ic[n][:2], self.final_midpoint[:2])]
+        for idx, val in boundary:
             lbx[idx] = val
             ubx[idx] = val
         for idx in self.iw.values():
@@ -712,15 +736,45 @@ class CentroidalProblem:
                  "warm_start_mult_bound_push": s.warm_bound_push}
         return {"ipopt": ipopt, "print_time": False, "error_on_fail": False}
 
+    # ------------------------------------------------------------------ layout codes
+    def variable_codes(self, first_knot: int = 0) -> np.ndarray:
+        """(nx,) an integer naming each decision variable by what it is, for a problem whose
+        knot 0 is knot ``first_knot`` of a longer walk: entry j of c, h, L at walk knot K and
+        variable j of sole i's wrench on interval K are ((5 K + part) 6 + j), part 0, 1, 2 for
+        c, h, L and 3 + i for the wrench. Two problems over windows of one walk share a code
+        exactly where they share a variable (:mod:`planner.mpc` shifts solutions with them)."""
+        codes = np.zeros(self.nx, dtype=np.int64)
+        knots = first_knot + np.arange(self.n + 1)
+        for part, index in enumerate((self.ic, self.ih, self.iL)):
+            codes[index] = (5 * knots[:, None] + part) * 6 + np.arange(3)
+        for (k, i), index in self.iw.items():
+            codes[index] = (5 * (first_knot + k) + 3 + i) * 6 + np.arange(index.size)
+        return codes
+
+    def constraint_codes(self, first_knot: int = 0) -> np.ndarray:
+        """(rows,) the same for the constraint rows g (multipliers λ_g): row r of interval K's
+        dynamics is (3 K) 32 + r, row j of sole i's cone rows on interval K is (3 K + 1 + i) 32 + j."""
+        if self.span:
+            raise ValueError("constraint codes need the face or mixed cone form (the span form's rows vary "
+                             "per stance)")
+        dynamics = (3 * (first_knot + np.arange(self.n))[:, None]) * 32 + np.arange(9)
+        codes = [dynamics.ravel()]
+        if self.lbg.size > self.ndyn:
+            per_stance = (self.lbg.size - self.ndyn) // len(self.stance)
+            for k, i in self.stance:
+                codes.append((3 * (first_knot + k) + 1 + i) * 32 + np.arange(per_stance))
+        return np.concatenate(codes).astype(np.int64)
+
     # ------------------------------------------------------------------ packing
     def _pack_reference(self, reference: Consensus | None, s_init: float,
                         remainder: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         n = self.n
         nw = len(self.stance)
         delta = np.zeros((n, 9)) if remainder is None else remainder
+        terminal = np.r_[self.terminal_state, self.terminal_weights] if self.free_end else np.zeros(0)
         if reference is None:
             return np.r_[s_init, 0.0, 0.0, 0.0, np.zeros(9 * (n + 1) + 6 * max(nw, 1)),
-                         delta.ravel()], 0.0
+                         delta.ravel(), terminal], 0.0
         wr = np.zeros((6, max(nw, 1)))
         for j, (k, i) in enumerate(self.stance):
             wr[:, j] = reference.wrenches[k, i]
@@ -728,7 +782,19 @@ class CentroidalProblem:
         const = 0.5 * self.dt * self.weights.wrench * float(np.sum(reference.wrenches[swing] ** 2))
         rho = [self.weights.com, self.weights.momentum, self.weights.wrench]
         return np.r_[s_init, rho, reference.com.ravel(), reference.momentum.ravel(),
-                     wr.ravel(order="F"), delta.ravel()], const
+                     wr.ravel(order="F"), delta.ravel(), terminal], const
+
+    def set_terminal(self, state: np.ndarray, weights: tuple[float, float, float]) -> None:
+        """The terminal penalty of a ``free_end`` problem: Σ_j w_j ‖x_N,j − state_j‖² / 2 over
+        the last knot's c, h, L (``state`` (9,) [m; kg m/s; kg m²/s]); it stands for the
+        cost-to-go of the walk beyond the horizon."""
+        if not self.free_end:
+            raise ValueError("a terminal penalty needs a free_end problem (a walk's end is at rest)")
+        self.terminal_state = _finite_array("terminal state", state, (9,))
+        weights = np.asarray(weights, dtype=float)
+        if weights.shape != (3,) or not np.all(np.isfinite(weights)) or np.any(weights < 0):
+            raise ValueError(f"terminal weights must be three non-negative numbers, got {weights!r}")
+        self.terminal_weights = weights.copy()
 
     def _unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         com = x[self.ic]
@@ -785,7 +851,8 @@ class CentroidalProblem:
     def solve(self, reference: Consensus, fixed_angular_momentum: np.ndarray | None = None,
               warm_start: CentroidalSolution | None = None,
               own_objective: float = 1.0,
-              remainder: np.ndarray | None = None) -> CentroidalSolution:
+              remainder: np.ndarray | None = None,
+              initial_state: np.ndarray | None = None) -> CentroidalSolution:
         """ADMM centroidal step: minimise the problem's own objective (the first solve's cost)
         scaled by ``own_objective`` plus the augmented-Lagrangian terms toward ``reference``
         (eq. (9)-(10)); ``own_objective=0`` minimises the augmented-Lagrangian terms alone (the
@@ -795,7 +862,9 @@ class CentroidalProblem:
         each interval's discrete dynamics (:meth:`discretisation_remainder`; None: 0); its size
         is returned in the solution (``remainder_force``) and bounded
         (:meth:`check_remainder`: ``PlanningError`` above ``settings.max_remainder_fraction``).
-        ``fixed_angular_momentum`` (N+1, 3): L is fixed to it (section IV-E). ``warm_start``:
+        ``fixed_angular_momentum`` (N+1, 3): L is fixed to it (section IV-E). ``initial_state``
+        (9,): [c_0 [m]; h_0 [kg m/s]; L_0 [kg m²/s]] of the first knot instead of com0 at rest
+        (a measured state; it replaces a fixed L_0). ``warm_start``:
         a previous solution of this problem (primal-dual warm start); None reuses the last
         solution of this problem, or, if there is none, starts cold from the reference.
         """
@@ -812,6 +881,11 @@ class CentroidalProblem:
             fixed = _finite_array("fixed_angular_momentum", fixed_angular_momentum, (n + 1, 3))
             lbx[self.iL] = fixed
             ubx[self.iL] = fixed
+        if initial_state is not None:
+            initial = _finite_array("initial_state", initial_state, (9,))
+            first = np.r_[self.ic[0], self.ih[0], self.iL[0]]
+            lbx[first] = initial
+            ubx[first] = initial
         if warm_start is not None and not isinstance(warm_start, CentroidalSolution):
             raise ValueError("warm_start must be a CentroidalSolution or None")
         warm = warm_start if warm_start is not None else self.last_solution

@@ -212,6 +212,25 @@ class Gait:
     def duration(self) -> float:
         return float(self.t[-1])
 
+    def window(self, start: int, stop: int) -> "Gait":
+        """The gait of knots ``start``..``stop`` (a receding horizon of :mod:`planner.mpc`): the
+        same arrays sliced to those knots, times kept absolute (``t[0]`` = ``start`` dt), the
+        phases cut to the window and counted from its first knot, the footsteps and their
+        headings those of the whole walk. Knot ``stop`` keeps the walk's contacts there (a
+        sole swinging at the window's end is swinging at its last knot)."""
+        n = self.n_knots
+        if not (isinstance(start, (int, np.integer)) and isinstance(stop, (int, np.integer))
+                and 0 <= start < stop <= n):
+            raise ValueError(f"a gait window needs 0 <= start < stop <= {n} knots, got {start}..{stop}")
+        start, stop = int(start), int(stop)
+        phases = tuple(Phase(max(p.start, start) - start, min(p.stop, stop) - start, p.contacts)
+                       for p in self.phases if p.stop > start and p.start < stop)
+        window = slice(start, stop + 1)
+        return Gait(self.parameters, self.t[window].copy(), self.contacts[window].copy(),
+                    self.sole_positions[window].copy(), self.sole_velocities[window].copy(),
+                    self.footsteps.copy(), phases, self.sole_yaws[window].copy(),
+                    self.sole_yaw_rates[window].copy(), self.footstep_yaws.copy())
+
     def touchdown_knots(self) -> list[tuple[int, int]]:
         """(knot, side) pairs where a swing sole touches down: contact at k, not at k-1."""
         events = []

@@ -315,3 +315,23 @@ def write_figures(result: "PlanResult", folder: Path, baselines: Mapping[str, "P
     if baselines:
         paths.append(comparison_figure({"admm": result, **baselines}, folder / "methods_comparison.png"))
     return paths
+
+
+def mpc_consensus_figure(cycles: Mapping[str, Mapping[str, list]], offline: Mapping[str, float],
+                         path: Path) -> Path:
+    """The receding horizon's consensus per cycle (:mod:`planner.mpc`): for each variant of
+    ``cycles`` (name -> {"time": [s], "com": [m], "wrench": [N]}, the primal gaps of each
+    cycle's horizon) the CoM and wrench gaps against walk time, log scale, with the offline
+    plan's gaps at ADMM iteration 10 (``offline``: {"com", "wrench"}) and twice them."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for ax, part, unit, scale in ((axes[0], "com", "mm", 1e3), (axes[1], "wrench", "N", 1.0)):
+        for name, row in cycles.items():
+            ax.semilogy(row["time"], scale * np.asarray(row[part]), marker=".", label=name)
+        ax.axhline(2 * scale * offline[part], color="k", ls="--", lw=0.8, label="2 x offline plan, iteration 10")
+        ax.set_xlabel("walk time of the re-plan [s]")
+        ax.set_ylabel(f"{'CoM' if part == 'com' else 'wrench'} gap over the horizon [{unit}]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Receding-horizon consensus, one ADMM iteration a cycle: shifted against zeroed duals")
+    return save_figure(fig, path)

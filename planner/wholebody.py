@@ -236,7 +236,13 @@ class WholeBodyProblem:
 
     def __init__(self, model: pin.Model, gait: Gait, left_sole: str, right_sole: str,
                  q0: np.ndarray, settings: WholeBodySettings = WholeBodySettings(),
-                 weights: ConsensusWeights = ConsensusWeights()):
+                 weights: ConsensusWeights = ConsensusWeights(), *, terminal_rest: bool = True):
+        """``q0``: the standing configuration the walk starts from (the first state, at rest,
+        and the posture of the regularisation); ``terminal_rest``: the last knot's velocity is
+        driven to rest (a walk's end); False leaves it to the tracking terms (a receding
+        horizon that ends mid-walk, :mod:`planner.mpc`, whose first state is then set with
+        :meth:`set_initial_state`)."""
+        self.terminal_rest = bool(terminal_rest)
         model = self._with_root_joint_name(model)
         self.model = model
         self.data = model.createData()
@@ -506,13 +512,23 @@ class WholeBodyProblem:
         costs = crocoddyl.CostModelSum(self.state, self.nu)
         self._regularisation(costs, self.dt, self.nu, self.n_knots)
         nv = self.model.nv
-        rest = crocoddyl.CostModelResidual(
-            self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
-            crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
-        costs.addCost("rest", rest, self.settings.terminal_velocity_weight)
+        if self.terminal_rest:
+            rest = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(nv), np.ones(nv)]),
+                crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+            costs.addCost("rest", rest, self.settings.terminal_velocity_weight)
+        else:
+            # a horizon's cost-to-go stand-in (set_terminal_state): off until set
+            to_go = crocoddyl.CostModelResidual(
+                self.state, crocoddyl.ActivationModelWeightedQuad(np.ones(2 * nv)),
+                crocoddyl.ResidualModelState(self.state, self.x0, self.nu))
+            costs.addCost("terminal_state", to_go, 0.0)
+            self._terminal_state_cost = costs.costs["terminal_state"]
         self._add_tracking(costs, self.nu)
+        # the soles in contact at the last knot (a walk ends on both)
         dmodel = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(self.n_knots, np.array([True, True])), costs, 0.0, True)
+            self.state, self.actuation, self._contacts(self.n_knots, self.gait.contacts[self.n_knots]), costs,
+            0.0, True)
         model = crocoddyl.IntegratedActionModelEuler(dmodel, 0.0)
         self._knots.append(_KnotCosts(costs.costs["com_track"], costs.costs["momentum_track"],
                                       [None, None], self.dt, costs, (None, None)))
@@ -657,20 +673,56 @@ class WholeBodyProblem:
         self.last_solution = None
         self._last_feasible = False
 
+    def set_terminal_state(self, x: np.ndarray, position_weight: float, velocity_weight: float) -> None:
+        """The terminal penalty of a horizon (``terminal_rest=False``): ½ (w_q ‖q_N ⊖ q‖² +
+        w_v ‖v_N − v‖²) toward ``x`` = [q; v] (the walk's plan at the horizon's end), with the
+        weights w_q [1/rad², 1/m²] and w_v [s²/rad², s²/m²]."""
+        if self.terminal_rest:
+            raise ValueError("a terminal state penalty needs terminal_rest=False (a walk's end is at rest)")
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.state.nx,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"terminal state must be a finite vector of shape ({self.state.nx},), got {x.shape}")
+        weights = (float(position_weight), float(velocity_weight))
+        if not all(np.isfinite(w) and w >= 0 for w in weights):
+            raise ValueError(f"terminal state weights must be non-negative, got {weights}")
+        item = self._terminal_state_cost
+        item.cost.residual.reference = x.copy()
+        nv = self.model.nv
+        item.cost.activation.weights = np.r_[np.full(nv, weights[0]), np.full(nv, weights[1])]
+        item.weight = 1.0
+
+    def set_initial_state(self, x: np.ndarray) -> None:
+        """The first state x_0 = [q; v] of the problem (pinocchio convention: q with an
+        (x, y, z, w) quaternion, v with the base twist in the base frame): a measured state
+        to re-plan from. It does not move the regularisation's posture (``q0``)."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (self.state.nx,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"initial state must be a finite vector of shape ({self.state.nx},), got {x.shape}")
+        self.problem.x0 = x.copy()
+        self._last_feasible = False
+
     # ------------------------------------------------------------------ solve
     def solve(self, reference: Consensus | None = None, weights: ConsensusWeights | None = None,
               warm_start: WholeBodySolution | None = None, max_iterations: int | None = None,
-              require_convergence: bool = True) -> WholeBodySolution:
+              require_convergence: bool = True,
+              initial_guess: tuple[list, list] | None = None) -> WholeBodySolution:
         """Solve with FDDP toward ``reference`` (None: augmented-Lagrangian terms off).
 
-        Warm start: ``warm_start``'s (xs, us), else this problem's last solution, else a cold
-        start (xs = x0 everywhere, us = quasi-static torques). Raises ``PlanningError`` when
-        FDDP does not converge and ``require_convergence`` is True.
+        Warm start: ``initial_guess`` (xs, us), taken as not dynamically feasible (a shifted
+        solution, :mod:`planner.mpc`: FDDP closes its gaps), else ``warm_start``'s (xs, us),
+        else this problem's last solution, else a cold start (xs = x0 everywhere, us =
+        quasi-static torques). Raises ``PlanningError`` when FDDP does not converge and
+        ``require_convergence`` is True.
         """
         self.set_reference(reference, weights)
         start = warm_start if warm_start is not None else self.last_solution
         feasible = False
-        if start is not None:
+        if initial_guess is not None:
+            xs, us = (list(part) for part in initial_guess)
+            if len(xs) != self.problem.T + 1 or len(us) != self.problem.T:
+                raise ValueError(f"initial_guess needs {self.problem.T + 1} states and {self.problem.T} "
+                                 f"controls, got {len(xs)} and {len(us)}")
+        elif start is not None:
             xs = [np.array(x) for x in start.xs]
             us = [np.array(u) for u in start.us]
             # a dynamically feasible warm start lets FDDP stop at once when it is optimal
@@ -682,7 +734,7 @@ class WholeBodyProblem:
         elif reference is not None and self.settings.cold_start == "kinematic":
             xs, us = self.kinematic_guess(reference.com)
         else:
-            xs = [self.x0.copy() for _ in range(self.problem.T + 1)]
+            xs = [np.array(self.problem.x0) for _ in range(self.problem.T + 1)]
             us = list(self.problem.quasiStatic(xs[:-1]))
         iterations = self.settings.max_iterations if max_iterations is None else int(max_iterations)
         t0 = time.perf_counter()
@@ -743,12 +795,28 @@ class WholeBodyProblem:
                                  converged,
                                  solve_time, xs, us, ffeas, v_pre, impulses)
 
+    def node_codes(self, first_knot: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """(codes of ``xs`` (T+1,), codes of ``us`` (T,)) naming each state and control by
+        what it is, for a problem whose knot 0 is knot ``first_knot`` of a longer walk: 2 K + 1
+        for the state at walk knot K (after any impact) and interval K's torques, 2 K for the
+        state before the impact at touch-down knot K and that impulse node's (empty) control.
+        Two problems over windows of one walk share a code exactly where they share a node."""
+        x_codes = np.zeros(self.problem.T + 1, dtype=np.int64)
+        u_codes = np.zeros(self.problem.T, dtype=np.int64)
+        knots = first_knot + np.arange(self.n_knots + 1)
+        x_codes[self.state_index] = 2 * knots + 1
+        u_codes[self.running_index] = 2 * knots[:-1] + 1
+        for k, node in self.impulse_index.items():
+            x_codes[node] = 2 * (first_knot + k)
+            u_codes[node] = 2 * (first_knot + k)
+        return x_codes, u_codes
+
     # ------------------------------------------------------------------ checks
     def dynamics_defects(self, solution: WholeBodySolution) -> float:
         """max over knots of ‖f(x_k, u_k) ⊖ x_{k+1}‖₂ (and ‖x_0 ⊖ x0‖₂), in the state tangent space."""
         xs, us = list(solution.xs), list(solution.us)
         self.problem.calc(xs, us)
-        worst = float(np.linalg.norm(self.state.diff(self.x0, xs[0])))
+        worst = float(np.linalg.norm(self.state.diff(self.problem.x0, xs[0])))
         for i, d in enumerate(self.problem.runningDatas):
             worst = max(worst, float(np.linalg.norm(self.state.diff(xs[i + 1], d.xnext))))
         return worst

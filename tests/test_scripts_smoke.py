@@ -292,3 +292,20 @@ def test_robots_report_plans_audits_and_walks_each_robot(tmp_path, capsys):
             if line.startswith("| talos_legs")]
     assert len(rows) == 1 and f"| {walk['admm_iterations']} |" in rows[0]
     assert capsys.readouterr().out.rstrip().endswith(f"{out / 'robots.md'}")
+
+
+@pytest.mark.slow
+def test_bench_mpc_times_both_mpcs_and_draws_the_duals_figure(tmp_path, capsys):
+    """The MPC benchmark's closed loops: every cycle timed beside the whole-body-only MPC, the
+    consensus with zeroed duals worse than with shifted ones, the push visible in its loop."""
+    _scripts()
+    import bench_mpc
+    out, figure = tmp_path / "mpc.json", tmp_path / "mpc.png"
+    report = bench_mpc.main(["--out", str(out), "--figure", str(figure)])
+    assert json.loads(out.read_text())["windows"] == report["windows"] and _png(figure)
+    shifted, zeroed = report["nominal, shifted duals"], report["nominal, zeroed duals"]
+    pushed = report["pushed, shifted duals"]
+    assert len(shifted["cycles"]["peer_cpu_ms"]) == shifted["summary"]["cycles"] == report["windows"]
+    assert shifted["summary"]["com_gap_median_m"] < zeroed["summary"]["com_gap_median_m"]
+    assert pushed["summary"]["com_gap_max_m"] > shifted["summary"]["com_gap_max_m"]
+    assert "wrote" in capsys.readouterr().out
