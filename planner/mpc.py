@@ -215,7 +215,7 @@ class ConsensusMPC:
 
     # ------------------------------------------------------------------ tapes
     def reset(self) -> None:
-        """Back to the offline plan: every tape holds the plan's values again."""
+        """Back to the offline plan: every tape (the peer's too) holds the plan's values again."""
         plan = self.plan
         self._x = plan.centroidal.x.copy()
         self._lam_x = plan.centroidal.lam_x.copy()
@@ -230,6 +230,9 @@ class ConsensusMPC:
         # solution that covered the interval: a shifted Φ_l joins two solutions at the last
         # window's end, and its remainder there would be that jump, not the integrator's
         self._remainder = self.planner.centroidal.discretisation_remainder(plan.wholebody.consensus)
+        # the whole-body-only peer's own tapes (wholebody_only_cycle)
+        self._peer_xs = [np.array(x) for x in plan.wholebody.xs]
+        self._peer_us = [np.array(u) for u in plan.wholebody.us]
 
     # ------------------------------------------------------------------ windows
     def knot(self, time_s: float) -> int:
@@ -371,9 +374,6 @@ class ConsensusMPC:
         whole-body problem alone tracks the offline plan's CoM, momentum and wrenches with the
         ``hierarchical`` baseline's weights, ``iterations`` FDDP iterations from its own
         shifted last solution (the offline plan on the tail). It keeps its own tapes."""
-        if not hasattr(self, "_peer_xs"):
-            self._peer_xs = [np.array(x) for x in self.plan.wholebody.xs]
-            self._peer_us = [np.array(u) for u in self.plan.wholebody.us]
         start = self.knot(time_s)
         w = self.window(start)
         stop = start + w.gait.n_knots
