@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-from envs.robot import pin_to_mj
+from envs.robot import mj_to_pin, pin_to_mj
 from envs.robots import FLOOR_GEOM, HRP2_LEGS, Robot, get_robot
 from envs._observation_kernel import N_OUT as N_KERNEL_OUT
 from envs._observation_kernel import observe as observe_kernel
@@ -33,6 +33,9 @@ from planner.reference import WalkingReference
 N_PREVIEW = 3
 """Number of future reference knots in the observation."""
 ACTION_MODES = ("torque", "residual", "pd")
+EXPERTS = ("id", "mpc")
+"""``expert``: the inverse-dynamics QP tracking the walk's fixed plan (``"id"``) or the plan that
+:class:`envs.mpc_expert.MPCExpert` re-plans online from the measured state (``"mpc"``)."""
 DEFAULT_TIMESTEP = 0.002
 """[s] physics step."""
 DEFAULT_FRAME_SKIP = 10
@@ -498,6 +501,12 @@ class HRP2WalkEnv(gym.Env):
     |                         |              | display: else the first ``render()``, called by     |
     |                         |              | ``reset()``, raises ``ViewerUnavailableError``)     |
     | ``width, height``       | 640, 480     | rgb_array image size [pixels], at most 1280 × 720   |
+    | ``expert``              | ``"id"``     | ``"id"`` (the QP on the walk's plan) or ``"mpc"``   |
+    |                         |              | (the same QP on a plan re-planned every 0.1 s from  |
+    |                         |              | the state: :mod:`envs.mpc_expert`; its construction |
+    |                         |              | plans the walk again, ~10 s a reference)            |
+    | ``mpc``                 | None         | :class:`planner.mpc.MPCSettings` or a dict          |
+    | ``mpc_time_limit``      | None         | a re-plan's wall-time bound [s] (None: none)        |
 
     ## Rendering
 
@@ -548,7 +557,8 @@ class HRP2WalkEnv(gym.Env):
                  push: PushSettings | dict | bool | None = None,
                  expert_solver=None,
                  render_mode: str | None = None, width: int = 640, height: int = 480,
-                 robot: str | Robot = HRP2_LEGS):
+                 robot: str | Robot = HRP2_LEGS,
+                 expert: str = "id", mpc=None, mpc_time_limit: float | None = None):
         self.robot = robot = get_robot(robot)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
@@ -667,9 +677,19 @@ class HRP2WalkEnv(gym.Env):
         elif expert_solver is not None and not isinstance(expert_solver, SolverSettings):
             raise ValueError(f"expert_solver must be None, a dict or a SolverSettings, got "
                              f"{expert_solver!r}")
+        if expert not in EXPERTS:
+            raise ValueError(f"unknown expert {expert!r}; expected one of {EXPERTS}")
+        self.expert_kind = expert
         self._expert = None
+        self._mpc = None
         self._select_reference(0)
         self._expert = InverseDynamicsController(self.reference, solver=expert_solver, robot=robot)
+        if expert == "mpc":
+            from envs.mpc_expert import MPCExpert
+            self._mpc = MPCExpert(self._expert, robot, mpc, mpc_time_limit)
+            self._mpc.use(self.reference)
+        elif mpc is not None or mpc_time_limit is not None:
+            raise ValueError("mpc and mpc_time_limit are settings of expert='mpc'")
 
     # ------------------------------------------------------------------ references
     def _load(self, path: str | os.PathLike) -> WalkingReference:
@@ -717,6 +737,8 @@ class HRP2WalkEnv(gym.Env):
         self.track = self._tracks[index]
         if self._expert is not None:
             self._expert.set_reference(self.track.reference)
+        if self._mpc is not None:
+            self._mpc.use(self.track.reference)
 
     @property
     def reference(self) -> WalkingReference:
@@ -769,6 +791,8 @@ class HRP2WalkEnv(gym.Env):
         self._next_push = (start + rng.uniform(*self.push_settings.interval)
                            if self.push_settings is not None else math.inf)
         self._expert.reset()
+        if self._mpc is not None:
+            self._mpc.reset(start)
         obs, _, info = self._observe()
         if self.render_mode == "human":
             self.render()
@@ -844,6 +868,9 @@ class HRP2WalkEnv(gym.Env):
         info["expert_relaxed"] = counts["relaxed"]
         info["expert_failed"] = counts["failed"]
         info["push_force"] = self._push_force.copy()
+        if self._mpc is not None:
+            info["mpc_status"] = self._mpc.last_status
+            info["mpc_replans"] = self._mpc.counts["replanned"]
         terminated = info["fell"]
         truncated = (self.track.duration - self.time < self.dt - 1e-9) or (
             self.max_episode_steps is not None and self._steps >= self.max_episode_steps)
@@ -864,6 +891,9 @@ class HRP2WalkEnv(gym.Env):
         [−1, 1], finite); computed once per state (a second call returns a copy)."""
         cache = self._expert_cache
         if cache is None or cache[0] != self._version:
+            if self._mpc is not None:  # a re-plan from this state when one is due
+                q, v = mj_to_pin(self.data.qpos, self.data.qvel)
+                self._mpc.update(q, v, self.time)
             action = self._expert.action(self.data.qpos, self.data.qvel, self.time)
             cache = self._expert_cache = (self._version, action.astype(np.float32),
                                           self._expert.last_status)

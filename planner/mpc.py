@@ -42,6 +42,7 @@ from planner.centroidal import CentroidalProblem, CentroidalSolution
 from planner.consensus import Consensus
 from planner.errors import PlanningError
 from planner.gait import Gait
+from planner.stepping import SteppingLimits, adjusted_gait
 from planner.wholebody import WholeBodyProblem, WholeBodySolution
 
 
@@ -69,6 +70,13 @@ class MPCSettings:
     wholebody_terminal_weights: tuple[float, float] = (1e2, 1.0)
     """(w_q, w_v) of the whole-body horizon's terminal penalty toward the tape's state at its
     last knot (:meth:`WholeBodyProblem.set_terminal_state`; chosen here)."""
+    step_adjustment: bool = False
+    """Move the next footstep by the capture-point rule when the measured state leaves what
+    the planned footsteps can catch (:mod:`planner.stepping`, with ``stepping_limits``); the
+    horizons' problems are then built again for the moved footsteps, one per cycle as they
+    are needed."""
+    stepping_limits: SteppingLimits = SteppingLimits()
+    """When and how far a footstep moves."""
     shift_duals: bool = True
     """Start each cycle from the shifted scaled dual Φ_d (the last cycle's, the offline plan's
     on the tail). False: from Φ_d = 0 (for comparison; see the module docstring)."""
@@ -80,6 +88,9 @@ class MPCCycle:
 
     start_knot: int
     """a: the walk knot of the measured state (the window is knots a..a + n_knots)."""
+    footstep_shift: np.ndarray = field(repr=False)
+    """(2,) where this cycle put the swinging foot's landing, from the walk's footstep [m,
+    world] (zeros: not moved by this cycle)."""
     gait: Gait = field(repr=False)
     """The window's gait (absolute times)."""
     centroidal: CentroidalSolution = field(repr=False)
@@ -210,6 +221,7 @@ class ConsensusMPC:
         self._tape_g_codes = planner.centroidal.constraint_codes(0)
         self._tape_xs_codes, self._tape_us_codes = planner.wholebody.node_codes(0)
         self._windows: dict[int, _Window] = {}
+        self._walk_windows = self._windows  # those of the walk's own footsteps, kept across resets
         self._data = planner.model.createData()
         self.reset()
 
@@ -233,6 +245,12 @@ class ConsensusMPC:
         # the whole-body-only peer's own tapes (wholebody_only_cycle)
         self._peer_xs = [np.array(x) for x in plan.wholebody.xs]
         self._peer_us = [np.array(u) for u in plan.wholebody.us]
+        # the walk's own footsteps again (a step adjustment's gait and its windows are dropped)
+        self.gait = self.planner.gait
+        self._windows = self._walk_windows
+        self.adjustments: list[tuple[float, np.ndarray]] = []
+        """(walk time [s], landing from the walk's footstep (2,) [m]) of every step adjustment since
+        the reset."""
 
     # ------------------------------------------------------------------ windows
     def knot(self, time_s: float) -> int:
@@ -300,6 +318,18 @@ class ConsensusMPC:
                              f"got {q.shape} and {v.shape}")
         wall0, cpu0 = time.perf_counter(), time.process_time()
         start = self.knot(time_s)
+        initial = self.measured_centroidal_state(q, v)
+        shift = np.zeros(2)
+        if self.settings.step_adjustment:
+            mass = self.planner.mass
+            offline = self.plan.wholebody.consensus  # the walk's plan: what the moves are measured from
+            moved = adjusted_gait(self.gait, self.planner.gait, start, initial[:3], initial[3:6] / mass,
+                                  offline.com[start], offline.momentum[start, :3] / mass,
+                                  self.planner.sole_half_size, self.settings.stepping_limits)
+            if moved is not None:
+                self.gait, shift = moved
+                self._windows = {}  # the horizons of the moved footsteps, built as they are needed
+                self.adjustments.append((float(time_s), shift.copy()))
         w = self.window(start)
         stop = start + w.gait.n_knots
         admm, settings = self.planner.settings.admm, self.settings
@@ -315,7 +345,6 @@ class ConsensusMPC:
         phi_l = _window_consensus(self._phi_l, start, stop)
         phi_d = (_window_consensus(self._phi_d, start, stop) if settings.shift_duals
                  else Consensus.zeros(w.gait.n_knots))
-        initial = self.measured_centroidal_state(q, v)
         w.wholebody.set_initial_state(measured)
         if stop < self.gait.n_knots:  # the cost-to-go stand-ins, toward the tapes' last knot
             w.centroidal.set_terminal(np.r_[self._phi_c.com[stop], self._phi_c.momentum[stop]],
@@ -330,7 +359,7 @@ class ConsensusMPC:
             for _ in range(settings.admm_iterations):
                 target_c = phi_l - phi_d  # line 5
                 fixed = target_c.momentum[:, 3:] if admm.fix_angular_momentum else None
-                remainder = (w.centroidal.discretisation_remainder(phi_l) if d_l is not None
+                remainder = (self._remainder_of(w, phi_l, start, stop) if d_l is not None
                              else self._remainder[start:stop]) if admm.discretisation_correction else None
                 d_c = w.centroidal.solve(target_c, fixed, warm_start=centroidal_warm,
                                          own_objective=admm.centroidal_objective_scale, remainder=remainder,
@@ -363,9 +392,21 @@ class ConsensusMPC:
         _write_consensus(self._phi_c, start, phi_c)
         _write_consensus(self._phi_l, start, phi_l)
         _write_consensus(self._phi_d, start, phi_d)
-        self._remainder[start:stop] = w.centroidal.discretisation_remainder(phi_l)
-        return MPCCycle(start, w.gait, d_c, d_l, np.array(primal_gaps), np.array(dual_gaps), it_c, it_l,
+        self._remainder[start:stop] = self._remainder_of(w, phi_l, start, stop)
+        return MPCCycle(start, shift, w.gait, d_c, d_l, np.array(primal_gaps), np.array(dual_gaps), it_c, it_l,
                         time_c, time_l, time.perf_counter() - wall0, time.process_time() - cpu0)
+
+    def _remainder_of(self, w: _Window, phi_l: Consensus, start: int, stop: int) -> np.ndarray:
+        """The integrator remainder of the whole-body iterate ``phi_l``, or the tape's where it
+        is over ``CentroidalSettings.max_remainder_fraction`` of m g: after a push, one FDDP
+        iteration from the measured state leaves dynamics gaps that are not the integrator's
+        (63 % of m g after a 0.25 m/s jump), and the defect correction would carry them."""
+        remainder = w.centroidal.discretisation_remainder(phi_l)
+        bound = self.planner.settings.centroidal.max_remainder_fraction
+        force = np.linalg.norm(remainder[:, 0:3], axis=1) / self.dt
+        over = force > bound * self.planner.mass * 9.81
+        remainder[over] = self._remainder[start:stop][over]
+        return remainder
 
     # ------------------------------------------------------------------ peer
     def wholebody_only_cycle(self, q: np.ndarray, v: np.ndarray, time_s: float,

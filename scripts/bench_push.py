@@ -4,10 +4,14 @@ For the default walk (or ``--reference``), a push of ``--duration`` (0.1 s) on t
 in the middle of the first single-support phase minus half the duration, and in the middle of
 the first double-support phase between two steps; for each direction (forward +x, backward −x,
 left +y, right −y, world frame: the walk goes along +x) the largest magnitude after which the
-expert still walks the reference to its end is found by bisection (5 N). Prints a Markdown
-table and writes JSON (``--out``).
+expert still walks the reference to its end is found by bisection (5 N). ``--experts id mpc
+mpc-stepping`` measures the inverse-dynamics expert on the walk's fixed plan, the consensus-MPC
+expert (``HRP2WalkEnv(expert="mpc")``, re-planning every 0.1 s) and the same with step
+adjustment (``MPCSettings.step_adjustment``) on the same pushes, in one run. Prints
+a Markdown table per expert and writes JSON (``--out``).
 
     python scripts/bench_push.py --out out/bench_push.json
+    python scripts/bench_push.py --experts id mpc mpc-stepping --out out/bench_push_mpc.json
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
 from envs.rollout import max_survived_push  # noqa: E402
 
 DIRECTIONS = {"forward": (1, 0, 0), "backward": (-1, 0, 0), "left": (0, 1, 0), "right": (0, -1, 0)}
+EXPERTS = {"id": {"expert": "id"}, "mpc": {"expert": "mpc"},
+           "mpc-stepping": {"expert": "mpc", "mpc": {"step_adjustment": True}}}
+"""``--experts`` names and the env arguments of each."""
 
 
 def phase_midpoints(reference) -> dict[str, float]:
@@ -49,19 +56,28 @@ def main(argv=None) -> dict:
     parser.add_argument("--seed", type=nonnegative_int, default=0, help="reset seed (reset noise)")
     parser.add_argument("--out", type=output_file(".json"), default=None, metavar="FILE",
                         help="write the results as JSON here (none: print only)")
+    parser.add_argument("--experts", nargs="+", choices=tuple(EXPERTS), default=["id"],
+                        help="experts to push, in this order (id: the walk's fixed plan; mpc: re-planned online; "
+                             "mpc-stepping: also moving the swinging foot's landing)")
     args = parser.parse_args(argv)
-    env = HRP2WalkEnv(reference=args.reference)
-    results = {"duration_s": args.duration, "seed": args.seed, "table_N": {}}
-    for phase, mid in phase_midpoints(env.reference).items():
-        start = env.dt * round((mid - 0.5 * args.duration) / env.dt)
-        row = {name: max_survived_push(env, d, start, args.duration, seed=args.seed)
-               for name, d in DIRECTIONS.items()}
-        results["table_N"][phase] = {"push_start_s": start, **row}
-    print(f"| phase (push start) | {' | '.join(DIRECTIONS)} |")
-    print(f"|---|{'---|' * len(DIRECTIONS)}")
-    for phase, row in results["table_N"].items():
-        print(f"| {phase} ({row['push_start_s']:.2f} s) | "
-              + " | ".join(f"{row[d]:.0f} N" for d in DIRECTIONS) + " |")
+    results = {"duration_s": args.duration, "seed": args.seed, "experts": {}}
+    for expert in dict.fromkeys(args.experts):
+        env = HRP2WalkEnv(reference=args.reference, **EXPERTS[expert])
+        table = {}
+        for phase, mid in phase_midpoints(env.reference).items():
+            start = env.dt * round((mid - 0.5 * args.duration) / env.dt)
+            row = {name: max_survived_push(env, d, start, args.duration, seed=args.seed)
+                   for name, d in DIRECTIONS.items()}
+            table[phase] = {"push_start_s": start, **row}
+        results["experts"][expert] = {"table_N": table}
+        env.close()
+        print(f"expert {expert}:")
+        print(f"| phase (push start) | {' | '.join(DIRECTIONS)} |")
+        print(f"|---|{'---|' * len(DIRECTIONS)}")
+        for phase, row in table.items():
+            print(f"| {phase} ({row['push_start_s']:.2f} s) | "
+                  + " | ".join(f"{row[d]:.0f} N" for d in DIRECTIONS) + " |")
+    results["table_N"] = results["experts"][args.experts[0]]["table_N"]
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(results, indent=2) + "\n")

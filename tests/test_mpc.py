@@ -206,3 +206,25 @@ def test_terminal_penalties_only_on_open_horizons(planned):
     with pytest.raises(ValueError, match="initial state"):
         wholebody.set_initial_state(np.zeros(3))
     assert isinstance(Consensus.zeros(2), Consensus)
+
+
+def test_a_push_in_swing_moves_the_landing_and_the_plan_lands_there(planned):
+    """With step adjustment, a forward push during the first swing moves that swing's landing
+    forward (inside the limits), and the re-planned whole-body motion puts the sole there at
+    touch-down (forward kinematics of the cycle's q, recomputed with pinocchio)."""
+    planner, plan = planned
+    mpc = ConsensusMPC(planner, plan, MPCSettings(step_adjustment=True))
+    cycles = closed_loop(mpc, 11, push=np.array([0.25, 0.0, 0.0]), push_cycle=9)  # t = 0.9 s: mid-swing
+    assert not np.any(cycles[8].footstep_shift) and len(mpc.adjustments) >= 1
+    time_s, shift = mpc.adjustments[0]
+    assert time_s == pytest.approx(0.9) and 0 < shift[0] <= mpc.settings.stepping_limits.max_shift[0]
+    cycle = cycles[-1]
+    touchdown = next(k for k in range(1, cycle.n_knots + 1)
+                     if cycle.gait.contacts[k].all() and not cycle.gait.contacts[k - 1].all())
+    side = int(np.flatnonzero(~cycle.gait.contacts[touchdown - 1])[0])
+    data = planner.model.createData()
+    pin.framesForwardKinematics(planner.model, data, cycle.q[touchdown])
+    sole = data.oMf[planner.model.getFrameId((planner.left_sole, planner.right_sole)[side])].translation
+    landing = mpc.gait.footsteps[1, side]
+    np.testing.assert_allclose(landing[:2] - planner.gait.footsteps[1, side, :2], mpc.adjustments[-1][1], atol=1e-12)
+    assert np.linalg.norm(sole[:2] - landing[:2]) < 0.01  # the plan lands within 1 cm of the moved footstep
