@@ -679,7 +679,6 @@ class HRP2WalkEnv(gym.Env):
                              f"{expert_solver!r}")
         if expert not in EXPERTS:
             raise ValueError(f"unknown expert {expert!r}; expected one of {EXPERTS}")
-        self.expert_kind = expert
         self._expert = None
         self._mpc = None
         self._select_reference(0)

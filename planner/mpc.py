@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from planner.admm import GAP_PARTS, ConsensusPlanner, PlanResult, consensus_gaps
+from planner.admm import ConsensusPlanner, PlanResult, consensus_gaps
 from planner.centroidal import CentroidalProblem, CentroidalSolution
 from planner.consensus import Consensus
 from planner.errors import PlanningError
@@ -116,11 +116,6 @@ class MPCCycle:
         return self.gait.n_knots
 
     @property
-    def t(self) -> np.ndarray:
-        """(n + 1,) the window's knot times [s]."""
-        return self.gait.t
-
-    @property
     def q(self) -> np.ndarray:
         return self.wholebody.q
 
@@ -136,12 +131,6 @@ class MPCCycle:
     def wrenches(self) -> np.ndarray:
         return self.wholebody.wrenches
 
-    def gap_record(self) -> dict[str, float]:
-        """The final ADMM iteration's primal and dual gaps by name (``primal_com`` [m], ...)."""
-        out = {f"primal_{name}": float(self.primal_gaps[-1, j]) for j, name in enumerate(GAP_PARTS)}
-        out.update({f"dual_{name}": float(self.dual_gaps[-1, j]) for j, name in enumerate(GAP_PARTS)})
-        return out
-
 
 @dataclass
 class _Window:
@@ -155,7 +144,6 @@ class _Window:
     g_index: np.ndarray   # centroidal constraint rows -> tape positions
     xs_index: np.ndarray  # whole-body states -> tape positions
     us_index: np.ndarray  # whole-body controls -> tape positions
-    build_time: float
 
 
 def _positions(codes: np.ndarray, tape_codes: np.ndarray, what: str) -> np.ndarray:
@@ -266,7 +254,6 @@ class ConsensusMPC:
             return built
         planner, n = self.planner, self.gait.n_knots
         stop = min(start + self.horizon_knots, n)
-        began = time.perf_counter()
         gait = self.gait.window(start, stop)
         ends_walk = stop == n
         centroidal = CentroidalProblem(gait, planner.mass, planner.com0, planner.sole_half_size,
@@ -281,8 +268,7 @@ class ConsensusMPC:
                         _positions(centroidal.variable_codes(start), self._tape_x_codes, "centroidal variables"),
                         _positions(centroidal.constraint_codes(start), self._tape_g_codes, "centroidal rows"),
                         _positions(xs_codes, self._tape_xs_codes, "whole-body states"),
-                        _positions(us_codes, self._tape_us_codes, "whole-body controls"),
-                        time.perf_counter() - began)
+                        _positions(us_codes, self._tape_us_codes, "whole-body controls"))
         self._windows[start] = built
         return built
 

@@ -11,7 +11,6 @@ import pytest
 
 from planner.admm import ConsensusPlanner
 from planner.centroidal import CentroidalProblem
-from planner.consensus import Consensus
 from planner.gait import build_gait, GaitParameters
 from planner.mpc import ConsensusMPC, MPCSettings
 from planner.wholebody import WholeBodyProblem
@@ -74,6 +73,23 @@ def test_tape_positions_name_the_same_quantities(planned):
     states = np.array([plan.wholebody.xs[i] for i in window.xs_index])[window.wholebody.state_index]
     np.testing.assert_array_equal(states[:, :nq], plan.wholebody.q[start:stop + 1])
     np.testing.assert_array_equal(states[:, nq:], plan.wholebody.v[start:stop + 1])
+
+
+def test_replanning_from_the_plan_keeps_the_plan(planned):
+    """From the walk's own state, one re-plan keeps both models' CoM within 1 mm of the walk's
+    plan over the whole horizon: the walk is already optimal, and the horizon's terminal
+    penalties stand for the cost of the walk beyond it (without the centroidal one, its CoM
+    drifts 3-5 mm from the plan by the horizon's end)."""
+    planner, plan = planned
+    mpc = ConsensusMPC(planner, plan)
+    reference = plan.reference
+    for start in (0, 40, 80):
+        mpc.reset()
+        cycle = mpc.cycle(reference.q[start], reference.v[start], float(reference.t[start]))
+        stop = start + cycle.n_knots
+        for planned_com, com in ((plan.centroidal.com, cycle.centroidal.com),
+                                 (plan.wholebody.consensus.com, cycle.wholebody.consensus.com)):
+            assert np.linalg.norm(com - planned_com[start:stop + 1], axis=1).max() < 1e-3
 
 
 def test_cycle_starts_at_the_measured_state(planned):
@@ -205,7 +221,6 @@ def test_terminal_penalties_only_on_open_horizons(planned):
                                  terminal_rest=False)
     with pytest.raises(ValueError, match="initial state"):
         wholebody.set_initial_state(np.zeros(3))
-    assert isinstance(Consensus.zeros(2), Consensus)
 
 
 def test_a_push_in_swing_moves_the_landing_and_the_plan_lands_there(planned):

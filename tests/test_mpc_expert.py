@@ -49,7 +49,6 @@ def test_mpc_expert_replans_at_its_rate_and_walks(mpc_env):
     assert infos[-1]["mpc_replans"] == len(replanned)
 
 
-@pytest.mark.slow
 def test_each_plan_starts_at_the_measured_state(mpc_env):
     env = mpc_env
     env.reset(seed=3)
