@@ -31,6 +31,10 @@ Per walk, per walk family and over all walks:
 baselines of :data:`BASELINES`:
 
 - ``expert``: the inverse-dynamics QP (:meth:`envs.hrp2_walk.HRP2WalkEnv.expert_action`);
+- ``mpc_expert``: the same QP tracking the walk re-planned every 0.1 s by the consensus MPC
+  (``HRP2WalkEnv(expert="mpc")``, :mod:`envs.mpc_expert`). Not among :data:`BASELINES`
+  (what ``--baselines`` runs): it costs ~10 s per walk to build and ~15× an ``expert``
+  episode, so it is named on its own (:data:`CONTROLLERS`);
 - ``open_loop_pd``: ``action_mode="pd"`` with a zero action, i.e. the reference's joint
   targets and feed-forward torques under the env's joint PD, no feedback on the base;
 - ``stand_still``: a torque-mode joint PD (the env's ``K_p``, ``K_d``) holding the joint
@@ -83,7 +87,9 @@ METRICS = ("success_rate", "completion_rate", "falls", "final_position_error_m",
            "final_heading_error_deg", "com_rms_m", "mean_return", "joint_error_rad",
            "sole_error_m", "base_orientation_error_rad", "duration_s")
 BASELINES = ("expert", "open_loop_pd", "stand_still")
-"""The controllers that use no learning, by name (see the module docstring)."""
+"""The cheap controllers that use no learning, by name (see the module docstring)."""
+CONTROLLERS = ("expert", "mpc_expert", "open_loop_pd", "stand_still")
+"""Every controller that uses no learning, by name, in the order the tables list them."""
 CONDITIONS: dict[str, dict] = {
     "nominal": {},
     "randomized": {"domain_randomization": True},
@@ -173,7 +179,9 @@ class Controller:
     ``start(env, obs)`` is called after each reset and returns ``act(obs) -> action``.
     ``sha256`` is the policy file's hash for a controller loaded from a file (None otherwise):
     it identifies the policy among resumed evaluations (:class:`EpisodeStore`). ``robot``: the
-    robot a policy file was trained for (None: any robot, as the baselines).
+    robot a policy file was trained for (None: any robot, as the baselines). ``env_kwargs``:
+    ``HRP2WalkEnv`` keywords the controller needs, as (name, value) pairs (the MPC expert's
+    ``expert="mpc"``).
     """
 
     name: str
@@ -181,6 +189,7 @@ class Controller:
     start: Callable
     sha256: str | None = None
     robot: str | None = None
+    env_kwargs: tuple = ()
 
 
 def _expert_start(env, obs):
@@ -214,6 +223,7 @@ def _model_controller(name: str, model, sha256: str | None = None,
 
 _BASELINE_CONTROLLERS = {
     "expert": Controller("expert", "torque", _expert_start),
+    "mpc_expert": Controller("mpc_expert", "torque", _expert_start, env_kwargs=(("expert", "mpc"),)),
     "open_loop_pd": Controller("open_loop_pd", "pd", _open_loop_start),
     "stand_still": Controller("stand_still", "torque", _stand_still_start),
 }
@@ -251,7 +261,7 @@ def env_spaces(robot: str = DEFAULT_ROBOT) -> tuple:
 
 
 def load_policy(spec, observation_space=None, action_space=None) -> Controller:
-    """A :class:`Controller` for a baseline name (:data:`BASELINES`), a path to an SB3 PPO zip,
+    """A :class:`Controller` for a baseline name (:data:`CONTROLLERS`), a path to an SB3 PPO zip,
     an already loaded SB3 model, or a :class:`Controller`.
 
     A zip is checked before it is used (:func:`policies.policy_file.load_ppo`): that it is an
@@ -269,7 +279,7 @@ def load_policy(spec, observation_space=None, action_space=None) -> Controller:
         path = Path(spec)
         if not path.exists():
             raise PolicyNotFoundError(f"policy {path} does not exist (give a PPO .zip or one of "
-                                      f"{', '.join(BASELINES)})")
+                                      f"{', '.join(CONTROLLERS)})")
         check_policy_file(path)  # the format first: a wrong file fails before any env is built
         robot = policy_robot(path)
         if observation_space is None and action_space is None:
@@ -279,7 +289,7 @@ def load_policy(spec, observation_space=None, action_space=None) -> Controller:
         return _model_controller(name, model, file_sha256(path), robot)
     if hasattr(spec, "predict"):
         return _model_controller(type(spec).__name__, spec)
-    raise ValueError(f"policy must be one of {BASELINES}, a PPO .zip path, an SB3 model or a "
+    raise ValueError(f"policy must be one of {CONTROLLERS}, a PPO .zip path, an SB3 model or a "
                      f"Controller, got {spec!r}")
 
 
@@ -428,8 +438,8 @@ def _jsonable(value):
 
 def _env_keywords(controller: Controller, condition: str, env_kwargs: dict | None) -> dict:
     """The env's keywords but ``robot`` (passed apart: see :func:`_settings`)."""
-    return {"expert_solver": {"time_limit": 1e6}, **CONDITIONS[condition], **(env_kwargs or {}),
-            "action_mode": controller.action_mode}
+    return {"expert_solver": {"time_limit": 1e6}, **CONDITIONS[condition], **dict(controller.env_kwargs),
+            **(env_kwargs or {}), "action_mode": controller.action_mode}
 
 
 def _check_arguments(episodes, references, condition) -> None:
@@ -593,7 +603,7 @@ def evaluate(policy, references: Sequence[str | Path], episodes: int = 1, seed: 
     """Results ``{"policy", "robot", "condition", "summary", "families", "walks": [...]}``.
 
     Args:
-        policy: a baseline name (:data:`BASELINES`), a PPO zip path, an SB3 model or a
+        policy: a baseline name (:data:`CONTROLLERS`), a PPO zip path, an SB3 model or a
             :class:`Controller`.
         references: the walks (``.npz``), each evaluated ``episodes`` times; episode ``e`` of
             walk ``w`` is reset with :func:`episode_seed` ``(seed, w, e)``.
@@ -740,7 +750,7 @@ def summary_line(results: dict) -> str:
 def markdown_table(results: Sequence[dict]) -> str:
     """One row per (policy, condition, family), the baselines first; success with its count and
     Wilson 95 % interval, survival apart."""
-    order = {name: i for i, name in enumerate(BASELINES)}
+    order = {name: i for i, name in enumerate(CONTROLLERS)}
     results = sorted(results, key=lambda r: order.get(r["policy"], len(order)))
     head = ("| policy | condition | family | success (95 % CI) | survival | falls | final base "
             "err. [cm] | final heading err. [°] | CoM RMS [cm] |")
@@ -801,7 +811,7 @@ def plot_results(results: Sequence[dict], path: str | Path) -> Path:
     return save_figure(per_walk_figure(results), path, dpi=100)
 
 
-__all__ = ["BASELINES", "CONDITIONS", "Controller", "EpisodeStore", "EvaluationInterrupted",
+__all__ = ["BASELINES", "CONDITIONS", "CONTROLLERS", "Controller", "EpisodeStore", "EvaluationInterrupted",
            "FAMILIES", "METRICS", "PolicyFileError", "PolicyNotFoundError", "SettingsMismatch",
            "SuccessCriteria", "condition_name", "env_spaces", "episode_seed", "evaluate",
            "evaluation_robot", "evaluation_settings", "file_sha256", "load_policy", "load_references",

@@ -9,8 +9,10 @@
 ``--suite NAME`` (straight, turning, sideways, out_of_distribution, or all) evaluates on the
 shipped suites instead of ``--references`` (``policies.suites``: fixed walks, never trained
 on, planned once and cached). ``--policy`` is a PPO zip or a baseline (``expert``,
-``open_loop_pd``, ``stand_still``); ``--baselines`` evaluates the baselines too (all three
-beside a PPO policy, the other two beside a baseline), in the same run and on the same seeds.
+``mpc_expert``, ``open_loop_pd``, ``stand_still``); ``--baselines`` evaluates the baselines too
+(``expert``, ``open_loop_pd`` and ``stand_still`` beside a PPO policy, the other two beside a
+baseline), and ``--mpc-expert`` the MPC expert too (``HRP2WalkEnv(expert="mpc")``: ~10 s per
+walk to build, ~15× an ``expert`` episode), in the same run and on the same seeds.
 Success = no fall, the walk's end reached, the final base within 5 cm and the final heading
 within 10 degrees of the reference's final ones (``policies.evaluation``).
 
@@ -47,7 +49,7 @@ from _cli import (EXIT_INTERRUPTED, ArgumentParser, existing_file, fail,  # noqa
                   nonnegative_int, output_dir, positive_float, positive_int, walking_references)
 
 from envs.robots import ROBOTS  # noqa: E402
-from policies.evaluation import (BASELINES, EpisodeStore, EvaluationInterrupted,  # noqa: E402
+from policies.evaluation import (BASELINES, CONTROLLERS, EpisodeStore, EvaluationInterrupted,  # noqa: E402
                                  PolicyFileError, SettingsMismatch, condition_name, evaluate,
                                  evaluation_robot, evaluation_settings, load_policy,
                                  load_references, markdown_table, plot_results, summary_line,
@@ -67,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(__doc__, prog=Path(__file__).name)
     parser.add_argument("--policy", required=True,
                         help=f"a PPO .zip (scripts/train.py's model.zip), or a baseline: "
-                             f"{', '.join(BASELINES)}")
+                             f"{', '.join(CONTROLLERS)}")
     parser.add_argument("--robot", choices=sorted(ROBOTS), default=None,
                         help="the robot of a baseline --policy and of --suite's walks "
                              "(envs.robots); none: a policy file's own (its training_config), "
@@ -108,6 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--baselines", action="store_true",
                         help=f"also evaluate the baselines ({', '.join(BASELINES)}; not the one "
                              "given as --policy) on the same walks and seeds")
+    parser.add_argument("--mpc-expert", action="store_true",
+                        help="also evaluate the MPC expert (mpc_expert: the ID QP tracking the walk "
+                             "re-planned at 10 Hz; slow) on the same walks and seeds")
     parser.add_argument("--family", type=_name, default=None,
                         help="name every walk's family (e.g. out_of_distribution); default: "
                              "straight/turning/sideways from each walk's gait, or the suite's name")
@@ -207,6 +212,8 @@ def main(argv=None) -> dict:
     if args.baselines:
         plan += [(load_policy(name), out / "baselines" / name) for name in BASELINES
                  if name != args.policy]
+    if args.mpc_expert and args.policy != "mpc_expert":
+        plan.append((load_policy("mpc_expert"), out / "baselines" / "mpc_expert"))
     common = dict(episodes=args.episodes, seed=args.seed, condition=condition,
                   env_kwargs=env_kwargs, families=args.family, robot=robot)
     finished: list[dict] = []
@@ -281,7 +288,7 @@ def _write_summaries(args, finished: list[dict], others: list[dict]) -> list[Pat
     tmp = table_path.with_name(".results.md.tmp")
     tmp.write_text(table)
     tmp.replace(table_path)
-    order = {name: i for i, name in enumerate(BASELINES)}
+    order = {name: i for i, name in enumerate(CONTROLLERS)}
     plot = plot_results(sorted(finished + others, key=lambda r: order.get(r["policy"], len(order))),
                         out / "per_walk.png")
     if not args.quiet:

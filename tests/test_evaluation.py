@@ -123,6 +123,39 @@ def test_evaluate_script_runs_baselines_under_pushes(tmp_path):
                               "--out", str(out), "--push"])
 
 
+def test_mpc_expert_is_the_expert_action_of_an_mpc_env_and_not_a_cheap_baseline():
+    """``mpc_expert`` acts through ``expert_action()`` of an env built with ``expert="mpc"``
+    (the other controllers' envs keep the default ID expert); ``--baselines`` does not run it."""
+    from policies.evaluation import CONTROLLERS, _env_keywords, load_policy
+    mpc = load_policy("mpc_expert")
+    assert mpc.action_mode == "torque" and set(BASELINES) < set(CONTROLLERS)
+    assert "mpc_expert" in CONTROLLERS and "mpc_expert" not in BASELINES
+    for condition in ("nominal", "randomized_hard_push"):
+        assert _env_keywords(mpc, condition, None)["expert"] == "mpc"
+        for name in BASELINES:
+            assert "expert" not in _env_keywords(load_policy(name), condition, None)
+
+
+@pytest.mark.slow
+def test_evaluate_script_runs_the_mpc_expert_on_the_same_seeds(tmp_path):
+    """--mpc-expert: the MPC expert walks the default walk beside the ID expert, on its seed,
+    with a CoM RMS within 1 cm of the ID expert's (issue 26's nominal goal), and its episode
+    folder records the env it ran in."""
+    sys.path.insert(0, str(REPO / "scripts"))
+    import evaluate as evaluate_script
+    out = tmp_path / "eval"
+    evaluate_script.main(["--policy", "expert", "--references", str(default_reference_path()),
+                          "--episodes", "1", "--seed", "0", "--out", str(out), "--mpc-expert",
+                          "--quiet"])
+    expert = json.loads((out / "results.json").read_text())
+    mpc = json.loads((out / "baselines" / "mpc_expert.json").read_text())
+    assert mpc["policy"] == "mpc_expert" and mpc["summary"]["success_rate"] == 1.0
+    assert [w["episodes"][0]["seed"] for w in mpc["walks"]] == [w["episodes"][0]["seed"] for w in expert["walks"]]
+    assert abs(mpc["summary"]["com_rms_m"] - expert["summary"]["com_rms_m"]) < 0.01
+    settings = json.loads((out / "baselines" / "mpc_expert" / "settings.json").read_text())
+    assert settings["env_kwargs"]["expert"] == "mpc"
+
+
 def test_evaluate_script_push_force_reaches_every_env_and_labels_the_condition(tmp_path, monkeypatch):
     """--push-force LOW HIGH: the policy's and the baselines' envs get pushes of that range, and
     every result says so (condition label and push_force_N); without --push it is refused."""
