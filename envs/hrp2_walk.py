@@ -505,8 +505,13 @@ class HRP2WalkEnv(gym.Env):
     |                         |              | (the same QP on a plan re-planned every 0.1 s from  |
     |                         |              | the state: :mod:`envs.mpc_expert`; its construction |
     |                         |              | plans the walk again, ~10 s a reference)            |
-    | ``mpc``                 | None         | :class:`planner.mpc.MPCSettings` or a dict          |
+    | ``mpc``                 | None         | :class:`planner.mpc.MPCSettings`, or a dict over    |
+    |                         |              | its defaults (``step_adjustment=True``: a push in a |
+    |                         |              | swing moves its landing, :mod:`planner.stepping`)   |
     | ``mpc_time_limit``      | None         | a re-plan's wall-time bound [s] (None: none)        |
+    | ``mpc_tracks``          | ``"plan"``   | what the QP tracks of a re-plan: ``"plan"`` (all of |
+    |                         |              | it) or ``"centroidal"`` (CoM, momentum, wrenches;   |
+    |                         |              | the walk's joint motion)                            |
 
     ## Rendering
 
@@ -558,7 +563,8 @@ class HRP2WalkEnv(gym.Env):
                  expert_solver=None,
                  render_mode: str | None = None, width: int = 640, height: int = 480,
                  robot: str | Robot = HRP2_LEGS,
-                 expert: str = "id", mpc=None, mpc_time_limit: float | None = None):
+                 expert: str = "id", mpc=None, mpc_time_limit: float | None = None,
+                 mpc_tracks: str | None = None):
         self.robot = robot = get_robot(robot)
         if action_mode not in ACTION_MODES:
             raise ValueError(f"unknown action_mode {action_mode!r}; expected one of {ACTION_MODES}")
@@ -685,10 +691,11 @@ class HRP2WalkEnv(gym.Env):
         self._expert = InverseDynamicsController(self.reference, solver=expert_solver, robot=robot)
         if expert == "mpc":
             from envs.mpc_expert import MPCExpert
-            self._mpc = MPCExpert(self._expert, robot, mpc, mpc_time_limit)
+            self._mpc = MPCExpert(self._expert, robot, mpc, mpc_time_limit,
+                                  "plan" if mpc_tracks is None else mpc_tracks)
             self._mpc.use(self.reference)
-        elif mpc is not None or mpc_time_limit is not None:
-            raise ValueError("mpc and mpc_time_limit are settings of expert='mpc'")
+        elif mpc is not None or mpc_time_limit is not None or mpc_tracks is not None:
+            raise ValueError("mpc, mpc_time_limit and mpc_tracks are settings of expert='mpc'")
 
     # ------------------------------------------------------------------ references
     def _load(self, path: str | os.PathLike) -> WalkingReference:

@@ -14,6 +14,13 @@ refuses a reference whose re-plan is not the file (planned by another version or
 settings: re-plan the file). That costs a plan and the horizons' builds (~4 s and ~5 s for the
 default walk) once per reference and process.
 
+What the QP tracks of a re-plan (``tracks``): ``"plan"`` (default) all of it, the joint motion
+(q, v, τ) and the centroidal quantities (CoM, momentum, wrenches); ``"centroidal"`` only the
+re-planned CoM, momentum and wrenches, with the walk's own joint motion. On pushes the first
+survives 0.72-0.96x as hard as the ID expert on the walk's fixed plan, the second 0.98-1.02x:
+the joint motion of one FDDP iteration from a pushed state is what lowers it (its dynamics
+defect is ~0.6 after a push, 0.14 on the plan); docs/env.md gives the figures.
+
 Deterministic: the MPC re-plans at fixed walk times from the state, so the same seed gives the
 same episode. ``time_limit`` bounds a re-plan's wall time: a late re-plan is discarded (the
 expert keeps the last plan and says so, ``last_status == "late"``), which makes episodes
@@ -22,13 +29,25 @@ depend on the machine's load; None (default) keeps every re-plan.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from planner.mpc import MPCSettings
 from planner.reference import WalkingReference
 
+DEFAULT_SETTINGS = MPCSettings()
+"""The expert's MPC: the planner's defaults, without step adjustment. With it, under the hard
+pushes of the shipped suites, the expert survives about as often (48 against 46 of 80
+episodes) but ends more walks away from their goal (success 15/80 against 35/80), as a push
+in a walk's last step moves its final footstep. A dict of settings is applied over these;
+an :class:`~planner.mpc.MPCSettings` is used as it is."""
+
+TRACKS = {"plan": ("q", "v", "tau", "wrenches", "com", "momentum"),
+          "centroidal": ("wrenches", "com", "momentum")}
+"""``tracks`` values: the reference arrays a re-plan writes over (module docstring)."""
 MPC_STATUSES = ("tracking", "replanned", "late", "failed")
 """``last_status`` values: no re-plan this step, a new plan, a re-plan past ``time_limit``
 (discarded), a re-plan whose subproblem failed (discarded)."""
@@ -45,18 +64,24 @@ class _Walk:
 class MPCExpert:
     """Re-plans with :class:`planner.mpc.ConsensusMPC` and hands the plan to ``controller``."""
 
-    def __init__(self, controller, robot, settings=None, time_limit: float | None = None):
-        from planner.mpc import MPCSettings
-
+    def __init__(self, controller, robot, settings=None, time_limit: float | None = None,
+                 tracks: str = "plan"):
         if settings is None:
-            settings = MPCSettings()
+            settings = DEFAULT_SETTINGS
         elif isinstance(settings, dict):
-            settings = MPCSettings(**settings)
+            unknown = set(settings) - {f.name for f in dataclasses.fields(MPCSettings)}
+            if unknown:
+                raise ValueError(f"unknown mpc settings {sorted(unknown)}; planner.mpc.MPCSettings has "
+                                 f"{[f.name for f in dataclasses.fields(MPCSettings)]}")
+            settings = dataclasses.replace(DEFAULT_SETTINGS, **settings)
         elif not isinstance(settings, MPCSettings):
             raise ValueError(f"mpc settings must be None, a dict or a planner.mpc.MPCSettings, got {settings!r}")
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
             raise ValueError(f"mpc_time_limit must be None or a positive number of seconds, got {time_limit!r}")
+        if tracks not in TRACKS:
+            raise ValueError(f"mpc_tracks must be one of {tuple(TRACKS)}, got {tracks!r}")
         self.controller, self.robot, self.settings, self.time_limit = controller, robot, settings, time_limit
+        self.tracks = tracks
         self._walks: dict[int, tuple[WalkingReference, _Walk]] = {}
         self.reference: WalkingReference | None = None
         self.walk: _Walk | None = None
@@ -136,15 +161,13 @@ class MPCExpert:
         return self.last_status
 
     def _apply(self, cycle) -> None:
-        """Write the horizon over the walk's knots and track the result."""
+        """Write the tracked part of the horizon over the walk's knots and track the result."""
         a, n = cycle.start_knot, cycle.n_knots
         overlay = self.walk.overlay
-        overlay["q"][a:a + n + 1] = cycle.q
-        overlay["v"][a:a + n + 1] = cycle.v
-        overlay["tau"][a:a + n] = cycle.tau
-        overlay["wrenches"][a:a + n] = cycle.wrenches
-        overlay["com"][a:a + n + 1] = cycle.wholebody.consensus.com
-        overlay["momentum"][a:a + n + 1] = cycle.wholebody.consensus.momentum
+        planned = {"q": cycle.q, "v": cycle.v, "tau": cycle.tau, "wrenches": cycle.wrenches,
+                   "com": cycle.wholebody.consensus.com, "momentum": cycle.wholebody.consensus.momentum}
+        for name in TRACKS[self.tracks]:
+            overlay[name][a:a + len(planned[name])] = planned[name]
         reference = self.reference
         plan = WalkingReference(
             t=reference.t, q=overlay["q"].copy(), v=overlay["v"].copy(), tau=overlay["tau"].copy(),

@@ -6,7 +6,10 @@ With the CoM at height z above the ground and ω = sqrt(g / z), the capture poin
 the measured and the planned capture point grows as e(t') = e exp(ω (t' − t)) while the
 support does not move: to keep the walk's plan catchable, the next footstep lands shifted by
 e(T), T its touch-down time (Englsberger et al. 2015; Khadiv et al. 2020 use the same
-offset rule).
+offset rule). The stance sole's centre of pressure holds part of the error: moved by d (at most
+``SteppingLimits.ankle_share`` of the sole's half size per axis), the error grows as
+(e − d) exp(ω (t' − t)) + d, so the landing moves by the excess (e − d) exp(ω (T − t)), and an
+error the ankle holds moves nothing.
 
 :func:`adjusted_gait` applies it during a swing, against the walk's own plan: the swinging
 foot lands at its planned footstep plus e(T), and it keeps that place until its next step,
@@ -50,6 +53,10 @@ class SteppingLimits:
     min_clearance: float = 0.02
     """Smallest gap between the soles' rectangles at any knot from now on [m]; the move is
     scaled down to keep it."""
+    ankle_share: float = 0.25
+    """Share of the stance sole's half size (per axis) by which its centre of pressure may
+    move to hold a capture-point error without a step (0: every error is stepped for, also
+    one the ankles would have held; chosen here on the default walk's pushes, docs/env.md)."""
 
 
 def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
@@ -93,6 +100,10 @@ def adjusted_gait(gait: Gait, walk: Gait, knot: int, measured_com: np.ndarray, m
         return None
     error = (capture_point(measured_com, measured_velocity, height)
              - capture_point(planned_com, planned_velocity, height))
+    # the stance sole's centre of pressure holds up to ankle_share of its half size: with it
+    # moved by d, the error grows as (e - d) exp(ω t) + d, and the landing moves by the excess
+    held = np.clip(error, -limits.ankle_share * np.asarray(sole_half_size), limits.ankle_share * np.asarray(sole_half_size))
+    error = error - held
     if np.linalg.norm(error) < limits.threshold:
         return None
     shift = np.clip(error * math.exp(math.sqrt(GRAVITY / height) * remaining),

@@ -6,12 +6,15 @@ the first double-support phase between two steps; for each direction (forward +x
 left +y, right −y, world frame: the walk goes along +x) the largest magnitude after which the
 expert still walks the reference to its end is found by bisection (5 N). ``--experts id mpc
 mpc-stepping`` measures the inverse-dynamics expert on the walk's fixed plan, the consensus-MPC
-expert (``HRP2WalkEnv(expert="mpc")``, re-planning every 0.1 s) and the same with step
-adjustment (``MPCSettings.step_adjustment``) on the same pushes, in one run. Prints
-a Markdown table per expert and writes JSON (``--out``).
+expert re-planning every 0.1 s (``HRP2WalkEnv(expert="mpc")``) and the same with step
+adjustment (``MPCSettings.step_adjustment``) on the same pushes, in one run;
+``mpc-centroidal`` is the MPC expert tracking only the re-planned CoM, momentum and wrenches
+(``mpc_tracks="centroidal"``: the walk's joint motion). The expert's QP runs without its
+wall-clock limit, so the table does not depend on the machine's load. Prints a Markdown table
+per expert and writes JSON (``--out``).
 
     python scripts/bench_push.py --out out/bench_push.json
-    python scripts/bench_push.py --experts id mpc mpc-stepping --out out/bench_push_mpc.json
+    python scripts/bench_push.py --experts id mpc mpc-stepping mpc-centroidal --out out/bench_push_mpc.json
 """
 
 from __future__ import annotations
@@ -30,8 +33,9 @@ from envs.hrp2_walk import HRP2WalkEnv  # noqa: E402
 from envs.rollout import max_survived_push  # noqa: E402
 
 DIRECTIONS = {"forward": (1, 0, 0), "backward": (-1, 0, 0), "left": (0, 1, 0), "right": (0, -1, 0)}
-EXPERTS = {"id": {"expert": "id"}, "mpc": {"expert": "mpc"},
-           "mpc-stepping": {"expert": "mpc", "mpc": {"step_adjustment": True}}}
+EXPERTS = {"id": {"expert": "id"}, "mpc": {"expert": "mpc", "mpc": {"step_adjustment": False}},
+           "mpc-stepping": {"expert": "mpc", "mpc": {"step_adjustment": True}},
+           "mpc-centroidal": {"expert": "mpc", "mpc": {"step_adjustment": False}, "mpc_tracks": "centroidal"}}
 """``--experts`` names and the env arguments of each."""
 
 
@@ -58,11 +62,14 @@ def main(argv=None) -> dict:
                         help="write the results as JSON here (none: print only)")
     parser.add_argument("--experts", nargs="+", choices=tuple(EXPERTS), default=["id"],
                         help="experts to push, in this order (id: the walk's fixed plan; mpc: re-planned online; "
-                             "mpc-stepping: also moving the swinging foot's landing)")
+                             "mpc-stepping: also moving the swinging foot's landing; mpc-centroidal: "
+                             "tracking only the re-planned CoM, momentum and wrenches)")
     args = parser.parse_args(argv)
     results = {"duration_s": args.duration, "seed": args.seed, "experts": {}}
     for expert in dict.fromkeys(args.experts):
-        env = HRP2WalkEnv(reference=args.reference, **EXPERTS[expert])
+        # no wall-clock limit on the QP (its iteration caps only): the table does not depend
+        # on the machine's load
+        env = HRP2WalkEnv(reference=args.reference, expert_solver={"time_limit": 1e6}, **EXPERTS[expert])
         table = {}
         for phase, mid in phase_midpoints(env.reference).items():
             start = env.dt * round((mid - 0.5 * args.duration) / env.dt)

@@ -13,7 +13,7 @@ import pytest
 
 import envs  # noqa: F401
 from envs.default_reference import load_default_reference, standing_reference
-from envs.expert import InverseDynamicsController
+from envs.expert import InverseDynamicsController, SolverSettings
 from envs.hrp2_walk import DEFAULT_RESIDUAL_SCALE, OBS_LAYOUT, OBS_SLICES, HRP2WalkEnv
 from envs.robot import NJ, SOLE_FRAMES, load_pinocchio_model, pin_to_mj
 from envs.robustness import DomainRandomization, PushSettings
@@ -337,8 +337,10 @@ def test_random_pushes_are_seeded_horizontal_and_in_range():
 
 # ---------------------------------------------------------------- noise injection
 def test_noise_injection_records_the_clean_expert_label():
-    env = ExpertNoiseInjection(HRP2WalkEnv(), noise_std=0.05)
-    expert = InverseDynamicsController(env.unwrapped.reference)
+    # no wall-clock limit on either QP: a loaded machine would cut one call short and not the other
+    unbounded = {"time_limit": 1e6}
+    env = ExpertNoiseInjection(HRP2WalkEnv(expert_solver=unbounded), noise_std=0.05)
+    expert = InverseDynamicsController(env.unwrapped.reference, solver=SolverSettings(**unbounded))
     env.reset(seed=0)
     diffs = []
     for _ in range(40):

@@ -37,6 +37,12 @@ def test_expert_choice_is_checked():
         HRP2WalkEnv(expert="lqr")
     with pytest.raises(ValueError, match="expert='mpc'"):
         HRP2WalkEnv(mpc={"period": 0.2})
+    with pytest.raises(ValueError, match="expert='mpc'"):
+        HRP2WalkEnv(mpc_tracks="centroidal")
+    with pytest.raises(ValueError, match="mpc_tracks"):
+        HRP2WalkEnv(expert="mpc", mpc_tracks="joints")
+    with pytest.raises(ValueError, match="unknown mpc settings.*horizn"):
+        HRP2WalkEnv(expert="mpc", mpc={"horizn": 1.0})
 
 
 @pytest.mark.slow
@@ -64,6 +70,32 @@ def test_each_plan_starts_at_the_measured_state(mpc_env):
             np.testing.assert_allclose(plan.v[knot], v, atol=1e-12)
             assert plan is not env.reference  # the controller tracks the re-planned walk
         env.step(action)
+
+
+def test_tracking_the_centroidal_replan_keeps_the_walks_joint_motion(mpc_env):
+    """mpc_tracks="centroidal": after a push, the controller's reference has the re-planned
+    CoM (that of the measured state at the re-plan's knot) and the walk's own joint motion."""
+    env = mpc_env
+    env._mpc.tracks = "centroidal"
+    try:
+        env.reset(seed=3)
+        for _ in range(11):  # to the third re-plan (steps 0, 5, 10), after a push
+            if env._steps == 7:
+                env.apply_push(np.array([0.0, 120.0, 0.0]), 0.1)
+            if env._steps == 10:
+                q, _ = mj_to_pin(env.data.qpos, env.data.qvel)
+                knot = int(round(env.time / env.reference.dt))
+            env.step(env.expert_action())
+        plan, walk = env.expert.reference, env.reference
+        assert plan is not walk
+        for name in ("q", "v", "tau"):
+            np.testing.assert_array_equal(getattr(plan, name), getattr(walk, name))
+        import pinocchio as pin
+        model = env.robot.pinocchio_model()
+        np.testing.assert_allclose(plan.com[knot], pin.centerOfMass(model, model.createData(), q), atol=1e-9)
+        assert np.linalg.norm(plan.com[knot] - walk.com[knot]) > 1e-3  # the push moved it
+    finally:
+        env._mpc.tracks = "plan"
 
 
 @pytest.mark.slow

@@ -12,6 +12,8 @@ from planner.stepping import GRAVITY, SteppingLimits, adjusted_gait, capture_poi
 
 HALF_SIZE = (0.115, 0.07)
 HEIGHT = 0.8
+PENDULUM = SteppingLimits(ankle_share=0.0)
+"""The pendulum's rule alone: every capture-point error is stepped for."""
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +21,7 @@ def walk():
     return build_gait(GaitParameters(), leg_length=0.6, sole_half_size=HALF_SIZE)
 
 
-def pushed(walk, knot: int, velocity_error: np.ndarray, gait=None, limits=SteppingLimits()):
+def pushed(walk, knot: int, velocity_error: np.ndarray, gait=None, limits=PENDULUM):
     """The adjustment after a CoM velocity error ``velocity_error`` [m/s] at ``knot``."""
     com = np.r_[walk.sole_positions[knot].mean(axis=0)[:2], HEIGHT]
     return adjusted_gait(walk if gait is None else gait, walk, knot, com, np.r_[velocity_error, 0.0],
@@ -60,6 +62,23 @@ def test_forward_push_moves_the_landing_by_the_grown_error_within_bounds(walk):
     # a hard push saturates at the bound
     _, big = pushed(walk, knot, np.array([2.0, 0.0]))
     assert big[0] == pytest.approx(SteppingLimits().max_shift[0])
+
+
+def test_the_stance_sole_holds_its_share_of_the_error(walk):
+    """With ``ankle_share`` a, a capture-point error inside a times the sole's half size (per
+    axis) moves nothing; a larger one moves the landing by its excess, grown to the touch-down."""
+    limits = SteppingLimits(ankle_share=0.5)
+    omega = math.sqrt(GRAVITY / HEIGHT)
+    knot = swing_knot(walk, 1, 0.5)
+    _, _, touchdown = current_swing(walk, knot)
+    held = np.array([0.5 * HALF_SIZE[0], 0.5 * HALF_SIZE[1]])
+    assert pushed(walk, knot, 0.9 * held * omega, limits=limits) is None
+    assert pushed(walk, knot, 0.9 * held * omega, limits=PENDULUM) is not None  # stepped for without it
+    error = 1.4 * held[0]
+    _, shift = pushed(walk, knot, np.array([error * omega, 0.0]), limits=limits)
+    expected = (error - held[0]) * math.exp(omega * (touchdown - knot) * walk.dt)
+    assert limits.min_change < expected < limits.max_shift[0]
+    assert shift[0] == pytest.approx(expected) and shift[1] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_the_walk_s_goal_and_other_steps_are_kept(walk):
