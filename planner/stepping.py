@@ -8,8 +8,8 @@ support does not move: to keep the walk's plan catchable, the next footstep land
 e(T), T its touch-down time (Englsberger et al. 2015; Khadiv et al. 2020 use the same
 offset rule). The stance sole's centre of pressure holds part of the error: moved by d (at most
 ``SteppingLimits.ankle_share`` of the sole's half size per axis), the error grows as
-(e − d) exp(ω (t' − t)) + d, so the landing moves by the excess (e − d) exp(ω (T − t)), and an
-error the ankle holds moves nothing.
+(e − d) exp(ω (t' − t)) + d, so the landing moves by the excess (e − d) exp(ω (T − t)) (the
+new stance sole holds d again), and an error the ankle holds moves nothing.
 
 :func:`adjusted_gait` applies it during a swing, against the walk's own plan: the swinging
 foot lands at its planned footstep plus e(T), and it keeps that place until its next step,
@@ -58,6 +58,10 @@ class SteppingLimits:
     move to hold a capture-point error without a step (0: every error is stepped for, also
     one the ankles would have held; chosen here on the default walk's pushes, docs/env.md)."""
 
+    def __post_init__(self) -> None:
+        if not (isinstance(self.ankle_share, (int, float)) and 0.0 <= self.ankle_share <= 1.0):
+            raise ValueError(f"SteppingLimits.ankle_share must be in [0, 1], got {self.ankle_share!r}")
+
 
 def capture_point(com: np.ndarray, com_velocity: np.ndarray, height: float) -> np.ndarray:
     """(2,) ξ = c_xy + ċ_xy / ω with ω = sqrt(g / height) [m, world]."""
@@ -102,8 +106,9 @@ def adjusted_gait(gait: Gait, walk: Gait, knot: int, measured_com: np.ndarray, m
              - capture_point(planned_com, planned_velocity, height))
     # the stance sole's centre of pressure holds up to ankle_share of its half size: with it
     # moved by d, the error grows as (e - d) exp(ω t) + d, and the landing moves by the excess
-    held = np.clip(error, -limits.ankle_share * np.asarray(sole_half_size), limits.ankle_share * np.asarray(sole_half_size))
-    error = error - held
+    # (the new stance sole holds d again)
+    reach = limits.ankle_share * np.asarray(sole_half_size, dtype=float)
+    error = error - np.clip(error, -reach, reach)
     if np.linalg.norm(error) < limits.threshold:
         return None
     shift = np.clip(error * math.exp(math.sqrt(GRAVITY / height) * remaining),

@@ -79,6 +79,9 @@ def test_the_stance_sole_holds_its_share_of_the_error(walk):
     expected = (error - held[0]) * math.exp(omega * (touchdown - knot) * walk.dt)
     assert limits.min_change < expected < limits.max_shift[0]
     assert shift[0] == pytest.approx(expected) and shift[1] == pytest.approx(0.0, abs=1e-12)
+    for bad in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="ankle_share"):
+            SteppingLimits(ankle_share=bad)
 
 
 def test_the_walk_s_goal_and_other_steps_are_kept(walk):
