@@ -505,8 +505,8 @@ class HRP2WalkEnv(gym.Env):
     |                         |              | (the same QP on a plan re-planned every 0.1 s from  |
     |                         |              | the state: :mod:`envs.mpc_expert`; its construction |
     |                         |              | plans the walk again, ~10 s a reference)            |
-    | ``mpc``                 | None         | :class:`planner.mpc.MPCSettings`, or a dict over    |
-    |                         |              | its defaults (``step_adjustment=True``: a push in a |
+    | ``mpc``                 | None         | :class:`planner.mpc.MPCSettings` or a dict of its   |
+    |                         |              | fields (``{"step_adjustment": True}``: a push in a  |
     |                         |              | swing moves its landing, :mod:`planner.stepping`)   |
     | ``mpc_time_limit``      | None         | a re-plan's wall-time bound [s] (None: none)        |
     | ``mpc_tracks``          | ``"plan"``   | what the QP tracks of a re-plan: ``"plan"`` (all of |

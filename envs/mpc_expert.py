@@ -21,6 +21,12 @@ survives 0.72-0.96x as hard as the ID expert on the walk's fixed plan, the secon
 the joint motion of one FDDP iteration from a pushed state is what lowers it (its dynamics
 defect is ~0.6 after a push, 0.14 on the plan); docs/env.md gives the figures.
 
+Settings: :class:`planner.mpc.MPCSettings`, the planner's defaults unless given (a dict of its
+fields or an instance), so without step adjustment: with it, under the hard pushes of the
+shipped suites, the expert survives about as often (48 against 46 of 80 episodes) but ends
+more walks away from their goal (success 15/80 against 35/80), as a push in a walk's last step
+moves its final footstep.
+
 Deterministic: the MPC re-plans at fixed walk times from the state, so the same seed gives the
 same episode. ``time_limit`` bounds a re-plan's wall time: a late re-plan is discarded (the
 expert keeps the last plan and says so, ``last_status == "late"``), which makes episodes
@@ -37,13 +43,6 @@ import numpy as np
 
 from planner.mpc import MPCSettings
 from planner.reference import WalkingReference
-
-DEFAULT_SETTINGS = MPCSettings()
-"""The expert's MPC: the planner's defaults, without step adjustment. With it, under the hard
-pushes of the shipped suites, the expert survives about as often (48 against 46 of 80
-episodes) but ends more walks away from their goal (success 15/80 against 35/80), as a push
-in a walk's last step moves its final footstep. A dict of settings is applied over these;
-an :class:`~planner.mpc.MPCSettings` is used as it is."""
 
 TRACKS = {"plan": ("q", "v", "tau", "wrenches", "com", "momentum"),
           "centroidal": ("wrenches", "com", "momentum")}
@@ -67,13 +66,13 @@ class MPCExpert:
     def __init__(self, controller, robot, settings=None, time_limit: float | None = None,
                  tracks: str = "plan"):
         if settings is None:
-            settings = DEFAULT_SETTINGS
+            settings = MPCSettings()
         elif isinstance(settings, dict):
-            unknown = set(settings) - {f.name for f in dataclasses.fields(MPCSettings)}
+            fields = [f.name for f in dataclasses.fields(MPCSettings)]
+            unknown = set(settings) - set(fields)
             if unknown:
-                raise ValueError(f"unknown mpc settings {sorted(unknown)}; planner.mpc.MPCSettings has "
-                                 f"{[f.name for f in dataclasses.fields(MPCSettings)]}")
-            settings = dataclasses.replace(DEFAULT_SETTINGS, **settings)
+                raise ValueError(f"unknown mpc settings {sorted(unknown)}; planner.mpc.MPCSettings has {fields}")
+            settings = MPCSettings(**settings)
         elif not isinstance(settings, MPCSettings):
             raise ValueError(f"mpc settings must be None, a dict or a planner.mpc.MPCSettings, got {settings!r}")
         if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):

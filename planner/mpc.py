@@ -42,7 +42,7 @@ from planner.centroidal import CentroidalProblem, CentroidalSolution
 from planner.consensus import Consensus
 from planner.errors import PlanningError
 from planner.gait import Gait
-from planner.stepping import SteppingLimits, adjusted_gait
+from planner.stepping import GRAVITY, SteppingLimits, adjusted_gait
 from planner.wholebody import WholeBodyProblem, WholeBodySolution
 
 
@@ -390,7 +390,7 @@ class ConsensusMPC:
         remainder = w.centroidal.discretisation_remainder(phi_l)
         bound = self.planner.settings.centroidal.max_remainder_fraction
         force = np.linalg.norm(remainder[:, 0:3], axis=1) / self.dt
-        over = force > bound * self.planner.mass * 9.81
+        over = force > bound * self.planner.mass * GRAVITY
         remainder[over] = self._remainder[start:stop][over]
         return remainder
 
